@@ -269,3 +269,15 @@ class GraphStore:
 
     def load_all(self, scans: Iterable[str] | None = None) -> dict[str, NavGraph]:
         return {scan: self[scan] for scan in (scans if scans is not None else self.scans())}
+
+
+def agent_views(graph: NavGraph, path: list[str], start_heading: float) -> list[int]:
+    """The agent's view index at each viewpoint of ``path``.
+
+    At the start it is the level view nearest ``start_heading``; after each move it is the pointId of
+    the candidate moved through, as in the simulator's discretized action space.
+    """
+    views = [geometry.start_view_index(start_heading)]
+    for a, b in zip(path, path[1:], strict=False):
+        views.append(graph.candidate(a, b).point_id)
+    return views
