@@ -2,4 +2,4 @@
 
 from cli.common import not_landed
 
-register = not_landed("eval-agent", 8, "Evaluate an agent or score a predictions file (NE, SR, SPL, nDTW, ...).")
+register = not_landed("eval-agent", 8, "Evaluate an agent or score a predictions file.")

@@ -90,7 +90,9 @@ def _parse_episode(rec: object, i: int, file: Path, sink: ProblemSink, require_p
                    None if distance is None else float(distance))
 
 
-def read_episodes(path: str | Path, sink: ProblemSink | None = None, require_path: bool = False) -> list[Episode]:
+def read_episodes(
+    path: str | Path, sink: ProblemSink | None = None, require_path: bool = False
+) -> list[Episode]:
     """Read an R2R-schema JSON list. Strict by default: the first bad record is a :class:`DataError`."""
     path = Path(path)
     sink = sink or ProblemSink(strict=True)
