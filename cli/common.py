@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 import typer
 from rich.console import Console
+from rich.markup import escape
 from typer.core import TyperGroup
 
 from syfis.errors import SyfisError
@@ -20,8 +21,9 @@ class SyfisGroup(TyperGroup):
         try:
             return super().invoke(ctx)
         except SyfisError as e:
-            err_console.print(f"[bold red]error:[/] {e}", highlight=False, soft_wrap=True)
-            raise click.exceptions.Exit(1) from None
+            # escape: "[record 3]" in a message is text, not rich markup
+            err_console.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False, soft_wrap=True)
+            raise typer.Exit(1) from None  # typer vendors its own click: its Exit, not click's
 
 
 def not_landed(verb: str, issue: int, help_text: str):

@@ -1,5 +1,91 @@
-"""`syfis eval agent` — not landed yet."""
+"""`syfis eval-agent` — evaluate an agent checkpoint, or score any agent's predictions file (DESIGN §8)."""
 
-from cli.common import not_landed
+from __future__ import annotations
 
-register = not_landed("eval-agent", 8, "Evaluate an agent or score a predictions file.")
+from pathlib import Path
+
+import typer
+
+from cli.common import console, err_console
+
+
+def data_dir_or_sample(data_dir: Path | None):
+    from syfis.datadir import DataDir
+
+    if data_dir is not None:
+        return DataDir.open(data_dir)
+    from syfis.sample import default_sample_world
+
+    return default_sample_world(features=True)
+
+
+def print_metrics(title: str, metrics: dict[str, float]) -> None:
+    from rich.table import Table
+
+    table = Table(title=title)
+    for name in ("NE", "SR", "SPL", "OSR", "nDTW", "sDTW", "CLS"):
+        table.add_column(name, justify="right")
+    table.add_row(
+        f"{metrics['NE']:.2f}",
+        *(f"{100 * metrics[k]:.1f}" for k in ("SR", "SPL", "OSR", "nDTW", "sDTW", "CLS")),
+    )
+    console.print(table)
+    console.print(
+        f"{int(metrics['episodes'])} instructions; NE and path length in metres, the rest in %; "
+        f"mean path length {metrics['path_length']:.2f} m"
+    )
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("eval-agent")
+    def eval_agent(
+        checkpoint: Path = typer.Argument(None, help="Agent checkpoint (from `syfis train-agent`)."),
+        split: str = typer.Option("val_unseen", "--split", help="R2R split to evaluate on."),
+        data_dir: Path = typer.Option(
+            None, "--data-dir", help="Data dir (default: the built-in sample world with features)."
+        ),
+        features: Path = typer.Option(
+            None, "--features", help="Per-view features (default: DATA/features/)."
+        ),
+        predictions: Path = typer.Option(
+            None, "--predictions", help="Score this submission file instead of running an agent."
+        ),
+        episodes_file: Path = typer.Option(
+            None, "--episodes", help="R2R-format episode file to score against (default: the split's)."
+        ),
+        out: Path = typer.Option(
+            None, "--out", help="Write the agent's predictions (submission format) here."
+        ),
+        metrics_out: Path = typer.Option(None, "--metrics-out", help="Write the metrics as JSON here."),
+        allow_missing: bool = typer.Option(False, "--allow-missing",
+                                           help="Score only the instructions the file predicts."),
+        batch_size: int = typer.Option(32, "--batch-size"),
+    ) -> None:
+        """NE, SR, SPL, OSR, nDTW, sDTW and CLS of an agent (or of a predictions file) on a split."""
+        import json
+
+        from syfis.errors import SyfisError
+
+        if (checkpoint is None) == (predictions is None):
+            raise SyfisError("give an agent CHECKPOINT or --predictions FILE (exactly one)")
+        data = data_dir_or_sample(data_dir)
+        if predictions is not None:
+            from syfis.episodes import read_episodes
+            from syfis.metrics import score_predictions_file
+
+            file = episodes_file or data.r2r_file(split)
+            episodes = read_episodes(file, require_path=True)
+            metrics, _ = score_predictions_file(predictions, episodes, data.graphs(), allow_missing)
+            print_metrics(f"{predictions.name} on {file.name}", metrics)
+        else:
+            from syfis.agent.evaluate import evaluate_checkpoint, write_predictions
+
+            metrics, preds, skips = evaluate_checkpoint(checkpoint, data.root, split, features, batch_size)
+            for line in skips.lines():
+                err_console.print(f"[yellow]{line}[/]", highlight=False)
+            print_metrics(f"{checkpoint.name} on {split}", metrics)
+            if out is not None:
+                console.print(f"predictions: {write_predictions(out, preds)}")
+        if metrics_out is not None:
+            metrics_out.parent.mkdir(parents=True, exist_ok=True)
+            metrics_out.write_text(json.dumps(metrics, indent=1), encoding="utf-8")

@@ -1,5 +1,41 @@
-"""`syfis eval translator` — not landed yet."""
+"""`syfis eval-translator` — SIG, DSL and grounded-landmark metrics of a translator checkpoint."""
 
-from cli.common import not_landed
+from __future__ import annotations
 
-register = not_landed("eval-translator", 7, "Evaluate a translator checkpoint on a SyFiS split.")
+import json
+from pathlib import Path
+
+import typer
+
+from cli.common import console
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("eval-translator")
+    def eval_translator(
+        checkpoint: Path = typer.Argument(..., help="Translator checkpoint (checkpoint.pt)."),
+        data: Path = typer.Option(..., "--data", help="SyFiS dataset folder."),
+        split: str = typer.Option("val_unseen", "--split", help="Split to evaluate."),
+        features: Path = typer.Option(None, "--features", help="Per-view features (default: training ones)."),
+        max_examples: int = typer.Option(0, "--max-examples", help="Evenly thinned subset; 0 = all steps."),
+        batch_size: int = typer.Option(64, "--batch-size"),
+        json_out: Path = typer.Option(None, "--json", help="Also write the metrics to this JSON file."),
+    ) -> None:
+        """Evaluate a translator checkpoint on a SyFiS split."""
+        from rich.table import Table
+
+        from syfis.translator.evaluate_split import evaluate_checkpoint
+
+        metrics, report = evaluate_checkpoint(checkpoint, data, split, features, max_examples=max_examples,
+                                              batch_size=batch_size)
+        for line in report.lines():
+            console.print(f"[yellow]{line}[/]", highlight=False)
+        table = Table(title=f"{checkpoint} on {split}")
+        table.add_column("metric")
+        table.add_column("value", justify="right")
+        for key, value in metrics.items():
+            table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
+        console.print(table)
+        if json_out is not None:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(metrics, indent=2) + "\n")

@@ -1,5 +1,80 @@
-"""`syfis train agent` — not landed yet."""
+"""`syfis train-agent` — train the VLN-Trans navigation agent (IL + RL + SIG + SS, DESIGN §8)."""
 
-from cli.common import not_landed
+from __future__ import annotations
 
-register = not_landed("train-agent", 8, "Train the VLN-Trans navigation agent (IL + RL + SIG + SS).")
+from pathlib import Path
+
+import typer
+
+from cli.common import console, err_console
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("train-agent")
+    def train_agent(
+        data_dir: Path = typer.Option(
+            None, "--data-dir", help="Data dir (default: the built-in sample world with features)."
+        ),
+        features: Path = typer.Option(
+            None, "--features", help="Per-view features (default: DATA/features/)."
+        ),
+        translator: Path = typer.Option(
+            None,
+            "--translator",
+            help="Pre-trained translator checkpoint; without it the agent is plain Recurrent VLN-BERT.",
+        ),
+        config_file: Path = typer.Option(None, "--config", help="YAML/JSON file of config overrides."),
+        preset: str = typer.Option("small", "--preset", help="small (CPU) or paper (BERT-base)."),
+        out: Path = typer.Option(Path("runs/agent"), "--out", help="Run folder (checkpoints, log.jsonl)."),
+        iters: int = typer.Option(None, "--iters", help="Train until this iteration."),
+        resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly."),
+        blank_instructions: bool = typer.Option(
+            False, "--blank-instructions", help="Replace every instruction by an empty one (ablation)."
+        ),
+        aug: list[Path] = typer.Option([], "--aug", help="Extra R2R-format episode files (augmentation)."),
+        val_split: str = typer.Option("val_unseen", "--val-split", help="Split evaluated periodically."),
+        pretrained: Path = typer.Option(
+            None, "--pretrained", help="PREVALENT / Recurrent-VLN-BERT pytorch_model.bin (paper preset)."
+        ),
+        vocab: Path = typer.Option(None, "--vocab", help="BERT vocab.txt of --pretrained (WordPiece)."),
+        batch_size: int = typer.Option(None, "--batch-size"),
+        seed: int = typer.Option(None, "--seed"),
+        threads: int = typer.Option(0, "--threads", help="torch CPU threads (0: torch's default)."),
+    ) -> None:
+        """Train the navigation agent; evaluates on --val-split and checkpoints to --out.
+
+        Multi-process (DDP): torchrun --nproc_per_node N -m cli.app train-agent --out RUN ...
+        """
+        import torch
+
+        from cli.eval_agent import data_dir_or_sample, print_metrics
+        from syfis.agent.config import load_config
+        from syfis.agent.train import TrainSetup, train
+
+        if threads:
+            torch.set_num_threads(threads)
+        data = data_dir_or_sample(data_dir)
+        config = load_config(
+            preset,
+            config_file,
+            iters=iters,
+            batch_size=batch_size,
+            seed=seed,
+            use_translator=translator is not None,
+            blank_instructions=True if blank_instructions else None,
+        )
+        train_files = [data.r2r_file("train"), *aug] if aug else []
+        setup = TrainSetup(
+            data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume
+        )
+        summary = train(config, setup)
+        for line in summary["skipped"]:
+            err_console.print(f"[yellow]{line}[/]", highlight=False)
+        if summary["final"]:
+            print_metrics(
+                f"{out.name} on {val_split} after {summary['iterations']} iterations", summary["final"]
+            )
+        console.print(
+            f"run: {out} (latest.pt, best.pt, log.jsonl); {summary['train_episodes']} training "
+            f"instructions, {summary['seconds']:.0f} s"
+        )

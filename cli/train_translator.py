@@ -1,5 +1,64 @@
-"""`syfis train translator` — not landed yet."""
+"""`syfis train-translator` — pre-train the translator (SIG + DSL) on SyFiS shards (DESIGN §7)."""
 
-from cli.common import not_landed
+from __future__ import annotations
 
-register = not_landed("train-translator", 7, "Pre-train the translator (SIG + DSL) on SyFiS shards.")
+from pathlib import Path
+
+import typer
+
+from cli.common import console
+
+
+def resolve_features(data: Path, features: Path | None, split: str = "train") -> Path:
+    """``--features``, or the single feature file of the data dir the split was built from."""
+    if features is not None:
+        return features
+    from syfis.errors import DataError
+    from syfis.jsonio import read_json
+
+    info_path = data / "meta" / "info.json"
+    candidates: list[Path] = []
+    if info_path.is_file():
+        built = (read_json(info_path).get("splits") or {}).get(split) or {}
+        root = (built.get("inputs") or {}).get("data_dir") or (built.get("config") or {}).get("data_dir")
+        if isinstance(root, str) and (Path(root) / "features").is_dir():
+            candidates = sorted(p for p in (Path(root) / "features").iterdir()
+                                if p.suffix.lower() in (".h5", ".hdf5", ".tsv"))
+    if len(candidates) == 1:
+        return candidates[0]
+    found = f"found {len(candidates)} feature files" if candidates else "found no feature file"
+    raise DataError(data, split, f"no --features given and {found} in the data dir this split was built from",
+                    "pass --features FILE (HDF5 \"{scan}_{viewpoint}\" -> (36, D), or the R2R TSV)")
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("train-translator")
+    def train_translator(
+        data: Path = typer.Option(..., "--data", help="SyFiS dataset folder (OUT of `syfis build`)."),
+        features: Path = typer.Option(None, "--features", help="Per-view features: HDF5 or R2R TSV."),
+        split: str = typer.Option("train", "--split", help="Split to train on."),
+        val_split: list[str] = typer.Option([], "--val-split", help="Split(s) evaluated periodically."),
+        config_file: Path = typer.Option(None, "--config", help="YAML/JSON file of config overrides."),
+        preset: str = typer.Option("paper", "--preset", help="paper (hidden 768, lr 1e-5) or small."),
+        out: Path = typer.Option(Path("runs/translator"), "--out",
+                                 help="Run folder (checkpoint, log, curve)."),
+        steps: int = typer.Option(None, "--steps", help="Train until this global step."),
+        resume: Path = typer.Option(None, "--resume", help="Checkpoint to resume from (exactly)."),
+        blind_vision: bool = typer.Option(False, "--blind-vision",
+                                          help="Zero the visual features: the language-only baseline."),
+        workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
+        device: str = typer.Option("cpu", "--device", help="torch device (cpu, cuda)."),
+    ) -> None:
+        """Pre-train the translator (SIG + DSL) on SyFiS shards.
+
+        Multi-process: torchrun --nproc_per_node N -m syfis.translator.train --data OUT --features F --out RUN
+        """
+        from syfis.translator.config import load_config
+        from syfis.translator.train import train
+
+        feature_path = resolve_features(data, features, split)
+        config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
+                             num_workers=workers)
+        ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
+                     resume=resume, steps=steps, console=console, device=device)
+        console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}\ncurve: {out / 'curve.png'}")

@@ -1,5 +1,81 @@
-"""`syfis vocab motion` — not landed yet."""
+"""`syfis vocab motion` — extract the motion-phrase dictionary from R2R instructions (DESIGN §3)."""
 
-from cli.common import not_landed
+from __future__ import annotations
 
-register = not_landed("motion", 3, "Extract the motion-verb dictionary from R2R train instructions.")
+from pathlib import Path
+
+import typer
+
+from cli.common import console, err_console
+from syfis.nlp import DEFAULT_SPACY_MODEL
+
+# A step's positive, anchor and three negatives each take a different verb (DESIGN §6).
+MIN_DISTINCT_VERBS = 5
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("motion")
+    def motion(
+        data_dir: Path = typer.Option(None, "--data-dir", help="Data dir with r2r/R2R_<split>.json "
+                                      "(default: the built-in sample world)."),
+        split: str = typer.Option("train", "--split", help="Which R2R split's instructions to read."),
+        instructions: Path = typer.Option(None, "--instructions",
+                                          help="Any R2R-schema file instead of --data-dir/--split."),
+        spacy_model: str = typer.Option(DEFAULT_SPACY_MODEL, "--spacy-model",
+                                        help="An installed spaCy pipeline (package name or path)."),
+        min_count: int = typer.Option(5, "--min-count", help="Drop phrases seen fewer times than this."),
+        batch_size: int = typer.Option(256, "--batch-size", help="Texts per nlp.pipe batch."),
+        out: Path = typer.Option(Path("vocab/motion_verbs.json"), "--out", help="Dictionary to write."),
+    ) -> None:
+        """Extract motion phrases (verb + particle / preposition) per category from instructions."""
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+        from rich.table import Table
+
+        from syfis.jsonio import read_json
+        from syfis.motion.phrasebook import SUPPLEMENT_FILE
+        from syfis.motion.vocab import build_motion_vocab, size_comparison, write_json_atomic
+
+        source = instructions if instructions is not None else _split_file(data_dir, split)
+        with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                      TimeRemainingColumn(), console=console, transient=True) as progress:
+            task = progress.add_task(f"parsing {source.name}", total=None)
+            doc = build_motion_vocab(
+                source, spacy_model, min_count, batch_size,
+                on_start=lambda n: progress.update(task, total=n),
+                progress=lambda done: progress.update(task, completed=done) if done % 64 == 0 else None,
+            )
+        write_json_atomic(doc, out)
+        supplement_path = out.parent / SUPPLEMENT_FILE
+        supplement = read_json(supplement_path) if supplement_path.is_file() else None
+        src = doc["source"]
+        table = Table(title=f"motion phrases from {src['instructions']} instructions "
+                            f"({src['spacy_model']} {src['spacy_model_version']}, min count {min_count})")
+        for col in ("category", "extracted", "+ supplement", "distinct verbs", "paper"):
+            table.add_column(col, justify="left" if col == "category" else "right")
+        for category, n, extra, verbs, paper in size_comparison(doc, supplement):
+            table.add_row(category, str(n), str(extra) if supplement else "-", str(verbs), str(paper))
+        console.print(table)
+        console.print(f"wrote {out}")
+        for category, _n, _extra, verbs, _paper in size_comparison(doc, supplement):
+            if verbs < MIN_DISTINCT_VERBS:
+                err_console.print(
+                    f"warning: {category} has {verbs} distinct verbs; a step needs {MIN_DISTINCT_VERBS} "
+                    f"(positive, anchor, 3 negatives): lower --min-count or add phrases to "
+                    f"{supplement_path}", markup=False, highlight=False, soft_wrap=True)
+
+
+def _split_file(data_dir: Path | None, split: str) -> Path:
+    from syfis.datadir import DataDir
+    from syfis.errors import DataError
+
+    if data_dir is None:
+        from syfis.sample import default_sample_world
+
+        data = default_sample_world()
+    else:
+        data = DataDir.open(data_dir)
+    path = data.r2r_file(split)
+    if not path.is_file():
+        raise DataError(path, "", f"no R2R file for split {split!r}",
+                        f"splits in {data.root}: {', '.join(data.splits()) or 'none'}")
+    return path

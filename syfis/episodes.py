@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import ast
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from syfis.errors import DataError, Problem, ProblemSink
-from syfis.graph import GraphStore
+from syfis.graph import GraphStore, NavGraph
 from syfis.jsonio import read_json
+
+# R2R's recorded distances equal the camera-position path length within this many metres.
+DISTANCE_TOLERANCE = 0.005
 
 
 @dataclass(frozen=True)
@@ -71,15 +75,20 @@ def _parse_episode(rec: object, i: int, file: Path, sink: ProblemSink, require_p
         sink.add(file, where, "path has a single viewpoint: nothing to navigate",
                  "the test split holds only start viewpoints; use a split with full paths")
         ok = False
-    if not isinstance(heading, (int, float)) or not math.isfinite(heading):
+    if isinstance(heading, bool) or not isinstance(heading, (int, float)) or not math.isfinite(heading):
         sink.add(file, where, "'heading' must be a finite number (radians)")
         ok = False
     if not isinstance(instructions, list) or not all(isinstance(s, str) for s in instructions):
         sink.add(file, where, "'instructions' must be a list of strings")
         ok = False
-    elif not instructions or not any(s.strip() for s in instructions):
-        sink.add(file, where, "empty instruction list")
+    elif not instructions:
+        sink.add(file, where, "empty instruction list", "every episode needs at least one instruction")
         ok = False
+    else:
+        for j, text in enumerate(instructions):
+            if not text.strip():
+                sink.add(file, f"{where} instruction {j}", "empty instruction text")
+                ok = False
     distance = rec.get("distance")
     if distance is not None and not isinstance(distance, (int, float)):
         sink.add(file, where, "'distance' must be a number")
@@ -95,7 +104,7 @@ def read_episodes(
 ) -> list[Episode]:
     """Read an R2R-schema JSON list. Strict by default: the first bad record is a :class:`DataError`."""
     path = Path(path)
-    sink = sink or ProblemSink(strict=True)
+    sink = ProblemSink(strict=True) if sink is None else sink
     try:
         data = read_json(path)
     except DataError as e:
@@ -103,6 +112,13 @@ def read_episodes(
             raise
         sink.problems.append(e.problem)
         return []
+    return parse_episodes(data, path, sink, require_path)
+
+
+def parse_episodes(data: object, path: str | Path, sink: ProblemSink, require_path: bool = False
+                   ) -> list[Episode]:
+    """Episodes of parsed R2R-schema JSON; every bad record is reported to ``sink`` and left out."""
+    path = Path(path)
     if not isinstance(data, list):
         sink.add(path, "", "expected a JSON list of episodes")
         return []
@@ -114,23 +130,67 @@ def read_episodes(
     return episodes
 
 
-def check_episodes_against_graphs(episodes: list[Episode], graphs: GraphStore, file: str | Path,
-                                  sink: ProblemSink) -> None:
-    """Every scan is known, every viewpoint is in its graph, every step is an edge."""
+def check_episodes_against_graphs(episodes: list[Episode], graphs: GraphStore | Mapping[str, NavGraph],
+                                  file: str | Path, sink: ProblemSink) -> None:
+    """Every scan is known, every viewpoint is an included node of its graph, every step is an edge.
+
+    ``graphs`` is a :class:`GraphStore` or a mapping of already loaded graphs (``syfis validate``
+    passes the graphs that loaded cleanly).
+    """
+    unreadable: set[str] = set()
     for ep in episodes:
         where = f"path_id {ep.path_id}"
-        if ep.scan not in graphs:
-            sink.add(file, where, f"unknown scan {ep.scan!r} (no connectivity file)")
+        if ep.scan in unreadable:
             continue
-        graph = graphs[ep.scan]
-        missing = [vp for vp in ep.path if vp not in graph]
-        if missing:
-            sink.add(file, where, f"viewpoint {missing[0]} is not an included viewpoint of scan {ep.scan}")
+        if ep.scan not in graphs:
+            sink.add(file, where, f"unknown scan {ep.scan!r} (no connectivity/{ep.scan}_connectivity.json)",
+                     "the episode file and the connectivity folder are from different datasets")
+            continue
+        try:
+            graph = graphs[ep.scan]
+        except DataError as e:
+            unreadable.add(ep.scan)
+            sink.add(file, where, f"the graph of scan {ep.scan} cannot be read ({e.problem.reason}); "
+                     "paths of this scan were not checked")
+            continue
+        bad = False
+        for k, vp in enumerate(ep.path):
+            if vp in graph:
+                continue
+            bad = True
+            if vp in graph.index:
+                sink.add(file, where, f"path[{k}] {vp} is excluded from the graph of scan {ep.scan} "
+                         "(included = false)")
+            else:
+                sink.add(file, where, f"path[{k}] {vp} is not a viewpoint of scan {ep.scan}")
+        if bad:
             continue
         for k, (a, b) in enumerate(zip(ep.path, ep.path[1:], strict=False)):
             if not graph.has_edge(a, b):
                 sink.add(file, f"{where} step {k}", f"{a} -> {b} is not an edge of scan {ep.scan}",
-                         "the path and the connectivity graph disagree")
+                         "the path and the connectivity graph disagree (unobstructed is false)")
+
+
+def check_distances(episodes: list[Episode], graphs: GraphStore | Mapping[str, NavGraph], file: str | Path,
+                    sink: ProblemSink, tolerance: float = DISTANCE_TOLERANCE) -> None:
+    """Warn where a recorded ``distance`` differs from the metric length of the path.
+
+    R2R's ``distance`` is the path length over camera positions; all official paths agree within 5 mm.
+    Run it after :func:`check_episodes_against_graphs`: episodes that failed there are skipped.
+    """
+    for ep in episodes:
+        if ep.distance is None or len(ep.path) < 2 or ep.scan not in graphs:
+            continue
+        try:
+            graph = graphs[ep.scan]
+        except DataError:
+            continue
+        if not all(graph.has_edge(a, b) for a, b in zip(ep.path, ep.path[1:], strict=False)):
+            continue
+        length = graph.path_length(ep.path)
+        if abs(length - ep.distance) > tolerance:
+            sink.warn(file, f"path_id {ep.path_id}",
+                      f"'distance' is {ep.distance:.3f} m but the path is {length:.3f} m long")
 
 
 def read_fgr2r(path: str | Path) -> tuple[list[FgEpisode], list[Problem]]:
@@ -168,10 +228,12 @@ def read_fgr2r(path: str | Path) -> tuple[list[FgEpisode], list[Problem]]:
             s = subs[j] if j < len(subs) else None
             c = chunk_view[j] if j < len(chunk_view) else None
             if s is None or c is None or len(s) != len(c):
-                ns = "none" if s is None else len(s)
-                nc = "none" if c is None else len(c)
-                sink.add(path, f"{where} instruction {j}",
-                         f"{ns} sub-instructions but {nc} chunks: instruction skipped")
+                if s is None or c is None:
+                    reason = (f"the record has {len(subs)} sub-instruction lists and {len(chunk_view)} chunk "
+                              f"lists for {len(base.instructions)} instructions: instruction skipped")
+                else:
+                    reason = f"{len(s)} sub-instructions but {len(c)} chunks: instruction skipped"
+                sink.warn(path, f"{where} instruction {j}", reason)
                 sub_out.append([])
                 chunk_out.append([])
                 continue
@@ -183,8 +245,9 @@ def read_fgr2r(path: str | Path) -> tuple[list[FgEpisode], list[Problem]]:
                     break
                 chunks.append((pair[0] - 1, pair[1] - 1))
             if not valid:
-                sink.add(path, f"{where} instruction {j}",
-                         f"chunk {pair!r} is not a 1-based inclusive range within the {n}-viewpoint path")
+                sink.warn(path, f"{where} instruction {j}",
+                          f"chunk {pair!r} is not a 1-based inclusive range within the {n}-viewpoint path: "
+                          "instruction skipped")
                 sub_out.append([])
                 chunk_out.append([])
                 continue

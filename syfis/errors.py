@@ -14,6 +14,16 @@ class Problem:
     record: str
     reason: str
     hint: str = ""
+    # "error": the input is wrong; "warning": suspicious or a documented, counted skip.
+    severity: str = "error"
+
+    @property
+    def is_error(self) -> bool:
+        return self.severity == "error"
+
+    def to_dict(self) -> dict[str, str]:
+        return {"file": self.file, "record": self.record, "reason": self.reason, "hint": self.hint,
+                "severity": self.severity}
 
     def __str__(self) -> str:
         where = f"{self.file}" + (f" [{self.record}]" if self.record else "")
@@ -48,6 +58,25 @@ class ProblemSink:
         if self.strict:
             raise DataError(file, record, reason, hint)
         self.problems.append(Problem(str(file), record, reason, hint))
+
+    def warn(self, file: str | Path, record: str, reason: str, hint: str = "") -> None:
+        """Record a warning (never raises, even when strict)."""
+        self.problems.append(Problem(str(file), record, reason, hint, severity="warning"))
+
+    def extend(self, problems: list[Problem]) -> None:
+        """Take over problems found elsewhere; a strict sink raises the first error among them."""
+        for p in problems:
+            if self.strict and p.is_error:
+                raise DataError(p.file, p.record, p.reason, p.hint)
+            self.problems.append(p)
+
+    @property
+    def errors(self) -> list[Problem]:
+        return [p for p in self.problems if p.is_error]
+
+    @property
+    def warnings(self) -> list[Problem]:
+        return [p for p in self.problems if not p.is_error]
 
     def __len__(self) -> int:
         return len(self.problems)

@@ -69,25 +69,34 @@ def view_index(heading_ix: int, elevation_row: int) -> int:
 def start_view_index(heading: float) -> int:
     """Agent's view index at the start of an episode: the nearest 30° heading, level row.
 
-    The simulator snaps to the nearest discretized heading (round, not floor). Exact halves
-    (15°, 45°, ...) round half to even like Python's ``round``; R2R headings never hit them exactly.
+    The simulator normalises the heading to [0, 2*pi) and snaps it with C++ ``std::lround`` (round,
+    not floor; exact halves such as 15° go up, away from zero), then wraps column 12 to 0.
     """
-    column = round(normalize_heading(heading) / VIEW_STEP) % VIEWS_PER_ROW
+    column = math.floor(normalize_heading(heading) / VIEW_STEP + 0.5) % VIEWS_PER_ROW
     return view_index(column, 1)
+
+
+def visible_views(heading: float) -> list[int]:
+    """The views (ascending) in which the simulator lists a navigable location at ``heading``.
+
+    The simulator's test is ``cos(Δh) >= cos(VFOV * width / height / 2)``: |Δh| ≤ 40°, whatever the
+    elevation, so a location shows up in 2 or 3 heading columns of every elevation row.
+    """
+    return [ix for ix in range(NUM_VIEWS)
+            if abs(wrap_angle(heading - view_heading(ix))) <= VISIBLE_HALF_WIDTH]
 
 
 def point_id(heading: float, elevation: float) -> int:
     """The discretized view in which the simulator places a navigable location.
 
-    Among the views whose heading lies within ±40° of the location's heading (wrap-aware), the one
-    minimising sqrt(Δh² + Δe²); ties go to the lower view index.
+    Among the :func:`visible_views` of the location, the one minimising sqrt(Δh² + Δe²) (Δh wrapped,
+    Δe = elevation − view elevation); ties go to the lower view index, as a scan over views 0-35 that
+    keeps the first minimum does.
     """
     best_ix = -1
     best_dist = math.inf
-    for ix in range(NUM_VIEWS):
+    for ix in visible_views(heading):
         dh = wrap_angle(heading - view_heading(ix))
-        if abs(dh) > VISIBLE_HALF_WIDTH:
-            continue
         de = elevation - view_elevation(ix)
         dist = math.sqrt(dh * dh + de * de)
         if dist < best_dist:

@@ -186,7 +186,8 @@ def parse_connectivity(records: object, scan: str, file: str | Path, sink: Probl
             ok = False
         pose = rec.get("pose")
         if not (isinstance(pose, list) and len(pose) == 16
-                and all(isinstance(v, (int, float)) and math.isfinite(v) for v in pose)):
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        for v in pose)):
             got = f"{len(pose)} values" if isinstance(pose, list) else type(pose).__name__
             sink.add(file, where, f"'pose' must be 16 finite numbers (4×4 row-major), got {got}")
             ok = False
@@ -225,7 +226,7 @@ def parse_connectivity(records: object, scan: str, file: str | Path, sink: Probl
 def load_graph(path: str | Path, sink: ProblemSink | None = None) -> NavGraph | None:
     """Read ``<scan>_connectivity.json``. Raises :class:`DataError` unless a non-strict sink is given."""
     path = Path(path)
-    sink = sink or ProblemSink(strict=True)
+    sink = ProblemSink(strict=True) if sink is None else sink
     if not path.name.endswith(CONNECTIVITY_SUFFIX):
         raise DataError(path, "", f"a connectivity file must be named <scan>{CONNECTIVITY_SUFFIX}")
     try:

@@ -19,7 +19,7 @@ def read_json(path: str | Path) -> Any:
     except json.JSONDecodeError as e:
         raise DataError(
             path, f"line {e.lineno} column {e.colno}", f"malformed JSON: {e.msg}",
-            "the file is truncated or corrupt; download it again (syfis download r2r)",
+            "the file is truncated or corrupt: get it again, e.g. with `syfis download r2r`",
         ) from None
     except UnicodeDecodeError as e:
         raise DataError(path, f"byte {e.start}", "not UTF-8 text", "the file is corrupt") from None

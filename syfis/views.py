@@ -14,7 +14,8 @@ IMAGE_SUFFIXES = (".jpg", ".png", ".jpeg")
 def view_image_path(views_dir: str | Path, scan: str, viewpoint: str, ix: int) -> Path | None:
     """The image file of view ``ix`` or None when the folder has no image for it."""
     base = Path(views_dir) / scan
-    for folder in (base / viewpoint, base / f"{viewpoint}_rgb"):
+    # ``_rgb`` first: where both exist, the plain folder holds the semantic-label images.
+    for folder in (base / f"{viewpoint}_rgb", base / viewpoint):
         for suffix in IMAGE_SUFFIXES:
             candidate = folder / f"{ix}{suffix}"
             if candidate.is_file():

@@ -38,3 +38,24 @@ def run_cli(*args: str):
     from cli.app import app
 
     return CliRunner().invoke(app, [str(a) for a in args])
+
+
+# --- sample world (syfis.sample) --------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def sample_world(tmp_path_factory):
+    """The default sample world (no images, no features), built once per test session."""
+    from syfis.sample import build_sample_world
+
+    return build_sample_world(tmp_path_factory.mktemp("sample_world") / "world")
+
+
+@pytest.fixture(scope="session")
+def sample_world_full(tmp_path_factory):
+    """A smaller sample world with view images and per-view features (1 train and 1 unseen house, no test)."""
+    from syfis.sample import build_sample_world
+
+    return build_sample_world(tmp_path_factory.mktemp("sample_world_full") / "world", num_train_houses=1,
+                              num_unseen_houses=1, num_test_houses=0, paths_per_house=10,
+                              val_seen_paths_per_house=4, images=True, features=True)

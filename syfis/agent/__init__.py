@@ -1,0 +1,5 @@
+"""The VLN-Trans navigation agent (DESIGN §8): Recurrent VLN-BERT with the pre-trained translator in the loop.
+
+Heavy imports (torch) live in the submodules: ``syfis.agent.model``, ``syfis.agent.train``,
+``syfis.agent.evaluate``; ``syfis.agent.tokenizer`` has no torch dependency.
+"""

@@ -1,0 +1,312 @@
+"""Recurrent VLN-BERT (Hong et al. 2021) with the VLN-Trans translator in the loop
+(Zhang & Kordjamshidi 2023).
+
+Parameter names follow the PREVALENT-initialised Recurrent-VLN-BERT so its public weights load:
+``vln_bert.embeddings.*``, ``vln_bert.lalayer.{i}.*`` (BERT layers of the language branch),
+``vln_bert.addlayer.{i}.{visual_attention,visn_self_att,visn_inter,visn_output}.*`` (cross-modal layers),
+``vln_bert.vision_encoder.{visn_fc,visn_layer_norm}``, ``vln_bert.pooler.dense``, and the state heads
+``action_state_project.0``, ``action_LayerNorm``, ``vis_lang_LayerNorm``, ``state_proj``, ``state_LayerNorm``;
+the critic is ``critic.state2value.{0,3}``.
+
+Per episode the language branch runs once: [CLS] w1..wn [SEP] -> pooled state s0 and token states X.
+Per step: the state (with the previous action's angle feature) and the candidates attend to the text
+(with the translator, text = [X; X~'; X''], X~' = translator.attend(X, candidates), X'' = MLP(X~') ⊙ X),
+then state + candidates self-attend; the state's attention scores over the candidates (mean over heads)
+are the action logits, and the state is updated from the pooled state token and the attended text ⊙
+attended candidates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from syfis.agent.config import AgentConfig
+
+MASKED = -10000.0  # additive attention mask, as in BERT
+
+
+def extended_mask(mask: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """(B, N) bool -> (B, 1, 1, N) additive mask."""
+    return (1.0 - mask[:, None, None, :].to(dtype)) * MASKED
+
+
+class BertEmbeddings(nn.Module):
+    def __init__(self, c: AgentConfig, vocab_size: int) -> None:
+        super().__init__()
+        self.word_embeddings = nn.Embedding(vocab_size, c.hidden, padding_idx=0)
+        self.position_embeddings = nn.Embedding(c.max_positions, c.hidden)
+        self.token_type_embeddings = nn.Embedding(c.type_vocab, c.hidden)
+        self.LayerNorm = nn.LayerNorm(c.hidden, eps=c.layer_norm_eps)
+        self.dropout = nn.Dropout(c.dropout)
+
+    def forward(self, ids: torch.Tensor) -> torch.Tensor:
+        positions = torch.arange(ids.shape[1], device=ids.device)[None, :]
+        x = (
+            self.word_embeddings(ids)
+            + self.position_embeddings(positions)
+            + self.token_type_embeddings(torch.zeros_like(ids))
+        )
+        return self.dropout(self.LayerNorm(x))
+
+
+class MultiHeadAttention(nn.Module):
+    """Scaled dot-product attention returning the context and the raw (masked) scores (B, heads, Q, K)."""
+
+    def __init__(self, c: AgentConfig, ctx_dim: int | None = None) -> None:
+        super().__init__()
+        self.heads = c.heads
+        self.head_dim = c.hidden // c.heads
+        self.query = nn.Linear(c.hidden, c.hidden)
+        self.key = nn.Linear(ctx_dim or c.hidden, c.hidden)
+        self.value = nn.Linear(ctx_dim or c.hidden, c.hidden)
+        self.dropout = nn.Dropout(c.dropout)
+
+    def _split(self, x: torch.Tensor) -> torch.Tensor:
+        b, n, _ = x.shape
+        return x.view(b, n, self.heads, self.head_dim).transpose(1, 2)
+
+    def forward(
+        self, x: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        q, k, v = self._split(self.query(x)), self._split(self.key(ctx)), self._split(self.value(ctx))
+        scores = q @ k.transpose(-1, -2) / math.sqrt(self.head_dim) + mask
+        probs = self.dropout(scores.softmax(dim=-1))
+        out = (probs @ v).transpose(1, 2).reshape(x.shape[0], x.shape[1], -1)
+        return out, scores
+
+
+class AddNorm(nn.Module):
+    """dense -> dropout -> LayerNorm(x + residual): BERT's SelfOutput / Output."""
+
+    def __init__(self, c: AgentConfig, in_dim: int) -> None:
+        super().__init__()
+        self.dense = nn.Linear(in_dim, c.hidden)
+        self.LayerNorm = nn.LayerNorm(c.hidden, eps=c.layer_norm_eps)
+        self.dropout = nn.Dropout(c.dropout)
+
+    def forward(self, x: torch.Tensor, residual: torch.Tensor) -> torch.Tensor:
+        return self.LayerNorm(self.dropout(self.dense(x)) + residual)
+
+
+class Intermediate(nn.Module):
+    def __init__(self, c: AgentConfig) -> None:
+        super().__init__()
+        self.dense = nn.Linear(c.hidden, c.intermediate)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return nn.functional.gelu(self.dense(x))
+
+
+class SelfAttentionBlock(nn.Module):
+    """BERT's ``attention`` (``self`` + ``output``)."""
+
+    def __init__(self, c: AgentConfig) -> None:
+        super().__init__()
+        self.self = MultiHeadAttention(c)
+        self.output = AddNorm(c, c.hidden)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        ctx, scores = self.self(x, x, mask)
+        return self.output(ctx, x), scores
+
+
+class CrossAttentionBlock(nn.Module):
+    """``visual_attention`` (``att`` + ``output``): queries from one stream, keys/values from another."""
+
+    def __init__(self, c: AgentConfig) -> None:
+        super().__init__()
+        self.att = MultiHeadAttention(c)
+        self.output = AddNorm(c, c.hidden)
+
+    def forward(
+        self, x: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        out, scores = self.att(x, ctx, mask)
+        return self.output(out, x), scores
+
+
+class BertLayer(nn.Module):
+    def __init__(self, c: AgentConfig) -> None:
+        super().__init__()
+        self.attention = SelfAttentionBlock(c)
+        self.intermediate = Intermediate(c)
+        self.output = AddNorm(c, c.intermediate)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        x, _ = self.attention(x, mask)
+        return self.output(self.intermediate(x), x)
+
+
+class CrossModalLayer(nn.Module):
+    """One LXRTX layer of Recurrent VLN-BERT: [state; candidates] attend to the text, then self-attend."""
+
+    def __init__(self, c: AgentConfig) -> None:
+        super().__init__()
+        self.visual_attention = CrossAttentionBlock(c)
+        self.visn_self_att = SelfAttentionBlock(c)
+        self.visn_inter = Intermediate(c)
+        self.visn_output = AddNorm(c, c.intermediate)
+
+    def forward(
+        self,
+        state: torch.Tensor,
+        text: torch.Tensor,
+        text_mask: torch.Tensor,
+        vis: torch.Tensor,
+        sv_mask: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        sv = torch.cat([state, vis], dim=1)
+        sv, cross_scores = self.visual_attention(sv, text, text_mask)
+        sv, self_scores = self.visn_self_att(sv, sv_mask)
+        sv = self.visn_output(self.visn_inter(sv), sv)
+        # state -> text scores and state -> candidate scores, per head
+        return sv[:, :1], sv[:, 1:], cross_scores[:, :, 0, :], self_scores[:, :, 0, 1:]
+
+
+class VisionEncoder(nn.Module):
+    def __init__(self, c: AgentConfig, feature_dim: int) -> None:
+        super().__init__()
+        self.visn_fc = nn.Linear(feature_dim, c.hidden)
+        self.visn_layer_norm = nn.LayerNorm(c.hidden, eps=1e-12)
+        self.dropout = nn.Dropout(c.dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.dropout(self.visn_layer_norm(self.visn_fc(x)))
+
+
+class Pooler(nn.Module):
+    def __init__(self, c: AgentConfig) -> None:
+        super().__init__()
+        self.dense = nn.Linear(c.hidden, c.hidden)
+
+    def forward(self, first: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.dense(first))
+
+
+class VLNBert(nn.Module):
+    """The PREVALENT backbone: language branch (``lalayer``) and cross-modal branch (``addlayer``)."""
+
+    def __init__(self, c: AgentConfig, vocab_size: int, feature_dim: int) -> None:
+        super().__init__()
+        self.embeddings = BertEmbeddings(c, vocab_size)
+        self.lalayer = nn.ModuleList(BertLayer(c) for _ in range(c.la_layers))
+        self.addlayer = nn.ModuleList(CrossModalLayer(c) for _ in range(c.vl_layers))
+        self.vision_encoder = VisionEncoder(c, feature_dim)
+        self.pooler = Pooler(c)
+
+
+class Critic(nn.Module):
+    def __init__(self, c: AgentConfig) -> None:
+        super().__init__()
+        width = 512 if c.hidden >= 512 else c.hidden
+        self.state2value = nn.Sequential(
+            nn.Linear(c.hidden, width), nn.ReLU(), nn.Dropout(c.dropout), nn.Linear(width, 1)
+        )
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        return self.state2value(state).squeeze(-1)
+
+
+@dataclass
+class TextContext:
+    """What the language branch produced for a batch, reused at every step."""
+
+    tokens: torch.Tensor  # (B, L-1, H): X, the token states without [CLS]
+    mask: torch.Tensor  # (B, L-1) bool
+
+
+@dataclass
+class StepOutput:
+    state: torch.Tensor  # (B, H) the updated recurrent state
+    logits: torch.Tensor  # (B, K) action scores, -inf where masked
+    translated: torch.Tensor | None  # (B, L-1, Ht) X~' (translator's space), None without translator
+    translator_text: torch.Tensor | None  # (B, L-1, Ht) X as the translator sees it
+
+
+class NavigationAgent(nn.Module):
+    """Recurrent VLN-BERT + (optionally) the translator; ``critic`` estimates state values for A2C."""
+
+    def __init__(
+        self, config: AgentConfig, vocab_size: int, feature_dim: int, translator: nn.Module | None = None
+    ):
+        super().__init__()
+        c = self.config = config
+        self.vocab_size = vocab_size
+        self.feature_dim = feature_dim  # visual + angle, as the environment provides
+        self.vln_bert = VLNBert(c, vocab_size, feature_dim)
+        self.action_state_project = nn.Sequential(nn.Linear(c.hidden + c.angle_dim, c.hidden), nn.Tanh())
+        self.action_LayerNorm = nn.LayerNorm(c.hidden, eps=c.layer_norm_eps)
+        self.vis_lang_LayerNorm = nn.LayerNorm(c.hidden, eps=c.layer_norm_eps)
+        self.state_proj = nn.Linear(c.hidden * 2, c.hidden)
+        self.state_LayerNorm = nn.LayerNorm(c.hidden, eps=c.layer_norm_eps)
+        self.drop_env = nn.Dropout(c.feat_dropout)
+        self.critic = Critic(c)
+        self.translator = translator
+        if translator is not None:
+            ht = translator.config.hidden
+            if translator.view_dim != feature_dim:
+                raise ValueError(
+                    f"the translator reads {translator.view_dim}-dimensional candidate views but the "
+                    f"environment gives {feature_dim}"
+                )
+            # Identity at the paper's size (translator hidden = BERT hidden = 768).
+            self.text_to_translator = nn.Identity() if ht == c.hidden else nn.Linear(c.hidden, ht)
+            self.translator_to_text = nn.Identity() if ht == c.hidden else nn.Linear(ht, c.hidden)
+            self.translation_gate = nn.Sequential(
+                nn.Linear(ht, c.hidden), nn.ReLU(), nn.Linear(c.hidden, c.hidden)
+            )
+
+    # --- language branch: once per episode --------------------------------------------------------
+    def encode_language(self, ids: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, TextContext]:
+        """Token ids (B, L) with [CLS] first -> initial state (B, H) and the text context."""
+        x = self.vln_bert.embeddings(ids)
+        ext = extended_mask(mask, x.dtype)
+        for layer in self.vln_bert.lalayer:
+            x = layer(x, ext)
+        return self.vln_bert.pooler(x[:, 0]), TextContext(x[:, 1:], mask[:, 1:])
+
+    # --- one navigation step ----------------------------------------------------------------------
+    def step(
+        self,
+        state: torch.Tensor,
+        text: TextContext,
+        action_angle: torch.Tensor,
+        cand_feats: torch.Tensor,
+        cand_mask: torch.Tensor,
+    ) -> StepOutput:
+        c = self.config
+        state_in = self.action_LayerNorm(self.action_state_project(torch.cat([state, action_angle], dim=-1)))
+        visual, angle = cand_feats.split([self.feature_dim - c.angle_dim, c.angle_dim], dim=-1)
+        cand_feats = torch.cat([self.drop_env(visual), angle], dim=-1)
+
+        tokens, tmask = text.tokens, text.mask
+        translated = translator_text = None
+        if self.translator is not None:
+            translator_text = self.text_to_translator(tokens)
+            translated = self.translator.attend(translator_text, tmask, cand_feats, cand_mask)
+            gated = self.translation_gate(translated) * tokens  # X'' = MLP(X~') ⊙ X
+            tokens = torch.cat([tokens, self.translator_to_text(translated), gated], dim=1)
+            tmask = torch.cat([tmask, tmask, tmask], dim=1)
+
+        vis_embed = self.vln_bert.vision_encoder(cand_feats)
+        text_ext = extended_mask(tmask, vis_embed.dtype)
+        sv_mask = torch.cat([torch.ones_like(cand_mask[:, :1]), cand_mask], dim=1)
+        sv_ext = extended_mask(sv_mask, vis_embed.dtype)
+        s, vis = state_in[:, None, :], vis_embed
+        for layer in self.vln_bert.addlayer:
+            s, vis, text_scores, cand_scores = layer(s, tokens, text_ext, vis, sv_ext)
+        h = self.vln_bert.pooler(s[:, 0])
+        text_logits = text_scores.mean(dim=1)
+        logits = cand_scores.mean(dim=1).masked_fill(~cand_mask, float("-inf"))
+        attended_text = (text_logits.softmax(dim=-1)[..., None] * tokens).sum(dim=1)
+        attended_vis = (logits.softmax(dim=-1)[..., None] * vis_embed).sum(dim=1)
+        mixed = self.vis_lang_LayerNorm(attended_text * attended_vis)
+        new_state = self.state_LayerNorm(self.state_proj(torch.cat([h, mixed], dim=-1)))
+        return StepOutput(new_state, logits, translated, translator_text)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())

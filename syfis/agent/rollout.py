@@ -1,0 +1,313 @@
+"""Rollouts of the agent in the environment: teacher forcing (IL + SIG + SS), sampling (A2C), greedy (eval).
+
+Losses (paper §3.4): ``L = λ·L_IL + L_RL + β2·SIG + β3·SS``.
+- ``L_IL``: cross-entropy of the action logits against the teacher action, mean over live steps.
+- ``L_RL``: advantage actor-critic on a sampled rollout; reward per move = sign of the decrease of the
+  distance to the goal, at STOP +2 if within 3 m else −2; discounted returns (γ); the critic regresses
+  the returns; an entropy bonus keeps exploration.
+- ``SIG``: the translator's generation head, at every token of the current sub-instruction, predicts the
+  next word of that sub-instruction (``<eos>`` after its last word), in the translator's vocabulary
+  (words outside it are not targets).
+- ``SS``: per-token BCE between the translator's sigmoid split head and the current sub-instruction's
+  span in the full instruction.
+SIG and SS are computed during the teacher-forced rollout, only for live steps on the reference path of
+instructions that have an FG-R2R alignment, never after an episode has ended.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from syfis.agent.model import NavigationAgent, TextContext
+from syfis.agent.tokenizer import AgentTokenizer, Encoded
+from syfis.env import IGNORE, NavEnv, NavEpisode, StepObservation
+from syfis.geometry import angle_feature
+
+SUCCESS_DISTANCE = 3.0
+
+
+@dataclass
+class TextBatch:
+    ids: torch.Tensor  # (B, L) long
+    mask: torch.Tensor  # (B, L) bool
+    word_index: np.ndarray  # (B, L-1): word of each X position (-1 for [SEP] / padding)
+    last_piece: np.ndarray  # (B, L-1) bool
+
+
+class EpisodeEncoder:
+    """Tokenizes episodes once (cached by instr_id); ``blank`` replaces every instruction by an empty one."""
+
+    def __init__(
+        self, tokenizer: AgentTokenizer, max_len: int, blank: bool = False, translator_vocab=None
+    ) -> None:
+        self.tokenizer = tokenizer
+        self.max_len = max_len
+        self.blank = blank
+        self.translator_vocab = translator_vocab
+        self._cache: dict[str, Encoded] = {}
+
+    def encode(self, ep: NavEpisode) -> Encoded:
+        enc = self._cache.get(ep.instr_id)
+        if enc is None:
+            enc = self.tokenizer.encode([] if self.blank else ep.words, self.max_len)
+            self._cache[ep.instr_id] = enc
+        return enc
+
+    def batch(self, episodes: list[NavEpisode], device: torch.device) -> TextBatch:
+        encs = [self.encode(ep) for ep in episodes]
+        width = max(len(e.ids) for e in encs)
+        ids = np.full((len(encs), width), self.tokenizer.pad_id, dtype=np.int64)
+        mask = np.zeros((len(encs), width), dtype=bool)
+        word_index = np.full((len(encs), width - 1), -1, dtype=np.int64)
+        last = np.zeros((len(encs), width - 1), dtype=bool)
+        for b, e in enumerate(encs):
+            ids[b, : len(e.ids)] = e.ids
+            mask[b, : len(e.ids)] = True
+            word_index[b, : len(e.ids) - 1] = e.word_index[1:]
+            last[b, : len(e.ids) - 1] = e.last_piece[1:]
+        return TextBatch(
+            torch.from_numpy(ids).to(device), torch.from_numpy(mask).to(device), word_index, last
+        )
+
+    def sub_instruction_targets(
+        self, ep: NavEpisode, b: int, text: TextBatch, path_index: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(span 0/1, valid, SIG target ids) over X positions for one live step, or None without alignment."""
+        if self.blank:
+            return None
+        words_in_span = ep.sub_word_mask(path_index)
+        if words_in_span is None:
+            return None
+        wi = text.word_index[b]
+        valid = wi >= 0
+        span = np.where(valid, words_in_span[np.clip(wi, 0, None)], 0.0).astype(np.float32)
+        if not span.any():
+            return None
+        sig = np.full(wi.shape, IGNORE, dtype=np.int64)
+        if self.translator_vocab is not None:
+            from syfis.translator.tokenizer import EOS_ID
+
+            index = self.translator_vocab.index
+            for p in np.flatnonzero(span > 0):
+                if not text.last_piece[b, p]:
+                    continue
+                nxt = wi[p] + 1
+                if nxt >= len(ep.words) or words_in_span[nxt] == 0:
+                    sig[p] = EOS_ID
+                else:
+                    # words the translator never saw are not targets (predicting <unk> teaches nothing)
+                    sig[p] = index.get(ep.words[nxt], IGNORE)
+        return span, valid, sig
+
+
+@dataclass
+class RolloutResult:
+    losses: dict[str, torch.Tensor] = field(default_factory=dict)
+    stats: dict[str, float] = field(default_factory=dict)
+    predictions: list[dict] = field(default_factory=list)
+
+
+def _tensor(obs: StepObservation, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.from_numpy(obs.cand_feats).to(device), torch.from_numpy(obs.cand_mask).to(device)
+
+
+def _start_angle(batch: int, device: torch.device) -> torch.Tensor:
+    return torch.from_numpy(np.tile(angle_feature(0.0, 0.0), (batch, 1))).to(device)
+
+
+def _chosen_angles(cand_feats: torch.Tensor, actions: torch.Tensor, angle_dim: int) -> torch.Tensor:
+    idx = actions.clamp(min=0)[:, None, None].expand(-1, 1, cand_feats.shape[-1])
+    return cand_feats.gather(1, idx)[:, 0, -angle_dim:]
+
+
+def teacher_rollout(
+    agent: NavigationAgent,
+    env: NavEnv,
+    episodes: list[NavEpisode],
+    encoder: EpisodeEncoder,
+    device: torch.device,
+) -> RolloutResult:
+    """Follow the teacher; IL cross-entropy, and SIG + SS where the translator and alignments exist."""
+    c = agent.config
+    text = encoder.batch(episodes, device)
+    state, ctx = agent.encode_language(text.ids, text.mask)
+    obs = env.reset(episodes)
+    angle = _start_angle(len(episodes), device)
+    il_terms, ss_terms, sig_terms = [], [], []
+    il_count = ss_count = sig_count = 0
+    while not env.done:
+        feats, cmask = _tensor(obs, device)
+        out = agent.step(state, ctx, angle, feats, cmask)
+        teacher = torch.from_numpy(obs.teacher).to(device)
+        il_terms.append(
+            F.cross_entropy(
+                out.logits.masked_fill(~cmask, -1e4), teacher, ignore_index=IGNORE, reduction="sum"
+            )
+        )
+        il_count += int((teacher != IGNORE).sum())
+        if agent.translator is not None:
+            ss, ssn, sig, sign = _sub_instruction_losses(
+                agent, out, ctx, obs, episodes, encoder, text, device
+            )
+            ss_terms.append(ss)
+            sig_terms.append(sig)
+            ss_count += ssn
+            sig_count += sign
+        state = out.state
+        angle = _chosen_angles(feats, teacher, c.angle_dim)
+        obs = env.step(obs.teacher.clip(min=0))
+    zero = state.sum() * 0.0
+    res = RolloutResult()
+    res.losses["il"] = torch.stack(il_terms).sum() / max(il_count, 1)
+    if agent.translator is not None:
+        res.losses["ss"] = torch.stack(ss_terms).sum() / max(ss_count, 1) if ss_terms else zero
+        res.losses["sig"] = torch.stack(sig_terms).sum() / max(sig_count, 1) if sig_terms else zero
+    res.stats.update(il_steps=il_count, ss_tokens=ss_count, sig_tokens=sig_count)
+    return res
+
+
+def _sub_instruction_losses(
+    agent: NavigationAgent,
+    out,
+    ctx: TextContext,
+    obs: StepObservation,
+    episodes: list[NavEpisode],
+    encoder: EpisodeEncoder,
+    text: TextBatch,
+    device: torch.device,
+) -> tuple[torch.Tensor, int, torch.Tensor, int]:
+    shape = ctx.mask.shape
+    span = np.zeros(shape, dtype=np.float32)
+    valid = np.zeros(shape, dtype=bool)
+    sig = np.full(shape, IGNORE, dtype=np.int64)
+    for b, ep in enumerate(episodes):
+        if obs.ended[b] or obs.path_index[b] < 0:
+            continue
+        targets = encoder.sub_instruction_targets(ep, b, text, int(obs.path_index[b]))
+        if targets is None:
+            continue
+        span[b], valid[b], sig[b] = targets
+    split_logits = agent.translator.split_logits(out.translated, out.translator_text)
+    gen_logits = agent.translator.generate_logits(out.translated, out.translator_text)
+    valid_t = torch.from_numpy(valid).to(device)
+    bce = F.binary_cross_entropy_with_logits(
+        split_logits, torch.from_numpy(span).to(device), reduction="none"
+    )
+    ss = (bce * valid_t).sum()
+    sig_t = torch.from_numpy(sig).to(device)
+    ce = F.cross_entropy(
+        gen_logits.reshape(-1, gen_logits.shape[-1]), sig_t.reshape(-1), ignore_index=IGNORE, reduction="sum"
+    )
+    if not (sig_t != IGNORE).any():
+        ce = gen_logits.sum() * 0.0  # keeps every parameter in the graph (DDP)
+    return ss, int(valid.sum()), ce, int((sig != IGNORE).sum())
+
+
+def sample_rollout(
+    agent: NavigationAgent,
+    env: NavEnv,
+    episodes: list[NavEpisode],
+    encoder: EpisodeEncoder,
+    device: torch.device,
+    generator: torch.Generator | None = None,
+) -> RolloutResult:
+    """Sample actions from the policy; A2C loss (policy + critic + entropy)."""
+    c = agent.config
+    text = encoder.batch(episodes, device)
+    state, ctx = agent.encode_language(text.ids, text.mask)
+    obs = env.reset(episodes)
+    batch = len(episodes)
+    angle = _start_angle(batch, device)
+    log_probs, entropies, values, rewards, live = [], [], [], [], []
+    last_dist = np.array([env.distance_to_goal(b) for b in range(batch)])
+    while not env.done:
+        feats, cmask = _tensor(obs, device)
+        out = agent.step(state, ctx, angle, feats, cmask)
+        alive = ~obs.ended
+        probs = out.logits.softmax(dim=-1)
+        actions = torch.multinomial(probs.detach(), 1, generator=generator)[:, 0]
+        logp = torch.log_softmax(out.logits, dim=-1)
+        log_probs.append(logp.gather(1, actions[:, None])[:, 0])
+        entropies.append(-(probs * logp.masked_fill(~cmask, 0.0)).sum(dim=-1))
+        values.append(agent.critic(out.state))
+        acts = actions.cpu().numpy()
+        obs_next = env.step(acts)
+        reward = np.zeros(batch, dtype=np.float32)
+        dist = np.array([env.distance_to_goal(b) for b in range(batch)])
+        for b in np.flatnonzero(alive):
+            if acts[b] == obs.n_candidates[b]:
+                reward[b] = 2.0 if dist[b] < SUCCESS_DISTANCE else -2.0
+            else:
+                reward[b] = float(np.sign(last_dist[b] - dist[b]))
+        rewards.append(reward)
+        live.append(alive.astype(np.float32))
+        last_dist = dist
+        state = out.state
+        angle = _chosen_angles(feats, actions, c.angle_dim)
+        obs = obs_next
+    returns = np.zeros((len(rewards), batch), dtype=np.float32)
+    running = np.zeros(batch, dtype=np.float32)
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + c.gamma * running * live[t]
+        returns[t] = running
+    ret = torch.from_numpy(returns).to(device)
+    mask = torch.from_numpy(np.stack(live)).to(device)
+    v = torch.stack(values)
+    lp = torch.stack(log_probs)
+    ent = torch.stack(entropies)
+    n = mask.sum().clamp(min=1.0)
+    advantage = (ret - v).detach()
+    policy = -(lp * advantage * mask).sum() / n
+    critic = 0.5 * ((ret - v) ** 2 * mask).sum() / n
+    entropy = (ent * mask).sum() / n
+    res = RolloutResult()
+    res.losses["rl"] = policy + c.critic_weight * critic - c.entropy_weight * entropy
+    if agent.translator is not None:
+        # keep the translator's heads in the graph for DDP (they carry no RL loss)
+        res.losses["rl"] = res.losses["rl"] + sum(p.sum() for p in _head_params(agent)) * 0.0
+    res.stats.update(
+        rl_return=float(returns[0].mean()),
+        entropy=float(entropy.detach()),
+        sample_success=float(np.mean([last_dist < SUCCESS_DISTANCE])),
+    )
+    res.predictions = env.predictions()
+    return res
+
+
+def _head_params(agent: NavigationAgent) -> list[nn.Parameter]:
+    t = agent.translator
+    return (
+        list(t.generator.parameters())
+        + list(t.split_head.parameters())
+        + list(t.embedding.parameters())
+        + list(t.text_lstm.parameters())
+    )
+
+
+@torch.no_grad()
+def greedy_rollout(
+    agent: NavigationAgent,
+    env: NavEnv,
+    episodes: list[NavEpisode],
+    encoder: EpisodeEncoder,
+    device: torch.device,
+) -> list[dict]:
+    """The argmax policy; returns the submission records of the batch."""
+    c = agent.config
+    text = encoder.batch(episodes, device)
+    state, ctx = agent.encode_language(text.ids, text.mask)
+    obs = env.reset(episodes)
+    angle = _start_angle(len(episodes), device)
+    while not env.done:
+        feats, cmask = _tensor(obs, device)
+        out = agent.step(state, ctx, angle, feats, cmask)
+        actions = out.logits.argmax(dim=-1)
+        state = out.state
+        angle = _chosen_angles(feats, actions, c.angle_dim)
+        obs = env.step(actions.cpu().numpy())
+    return env.predictions()

@@ -1,0 +1,402 @@
+"""Train the navigation agent: imitation + A2C, with SIG and SS through the translator (paper §3.4).
+
+Reads top to bottom: data -> tokenizer -> model (+ pre-trained translator, + optional PREVALENT weights)
+-> optimizer -> (resume) -> loop {teacher rollout, sampled rollout, one optimizer step, log, evaluate,
+checkpoint}. Everything that defines a run is in ``AgentConfig``, saved in every checkpoint.
+
+Data order is a pure function of (seed, iteration, rank), and checkpoints hold model, optimizer and RNG
+states, so ``--resume`` continues exactly where a run stopped.
+
+Distributed (DDP) on one machine or many::
+
+    torchrun --nproc_per_node=2 -m cli.app train-agent --out runs/agent   # or: syfis train-agent ...
+
+Each rank takes a disjoint slice of every global batch; rank 0 evaluates, logs and checkpoints.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from syfis.agent.checkpoint import (
+    build_agent,
+    load_checkpoint,
+    load_pretrained_translator,
+    load_pretrained_weights,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
+from syfis.agent.config import AgentConfig
+from syfis.agent.model import NavigationAgent
+from syfis.agent.rollout import EpisodeEncoder, greedy_rollout, sample_rollout, teacher_rollout
+from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer
+from syfis.datadir import DataDir
+from syfis.determinism import stable_seed
+from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
+from syfis.errors import DataError, SyfisError
+from syfis.features import FeatureStore, open_features
+from syfis.metrics import score_trajectory, summarize
+
+LATEST = "latest.pt"
+BEST = "best.pt"
+LOG = "log.jsonl"
+
+
+@dataclass
+class TrainSetup:
+    """Where the data and the optional initialisations come from."""
+
+    data_dir: Path
+    out_dir: Path
+    features: Path | None = None  # default: the data dir's features/*.h5 (or *.tsv)
+    train_files: list[Path] = field(default_factory=list)  # default: r2r/R2R_train.json; more = augmentation
+    val_split: str = "val_unseen"
+    translator: Path | None = None  # a `syfis train-translator` checkpoint
+    pretrained: Path | None = None  # PREVALENT / Recurrent-VLN-BERT pytorch_model.bin
+    vocab_txt: Path | None = None  # the BERT vocab.txt of those weights
+    resume: bool = False
+
+
+def default_features(data: DataDir) -> Path:
+    found = sorted(data.features_dir.glob("*.h5")) + sorted(data.features_dir.glob("*.tsv"))
+    if not found:
+        raise DataError(
+            data.features_dir, "", "no feature file (*.h5 or *.tsv) in the data dir", "pass --features FILE"
+        )
+    return found[0]
+
+
+# --- distributed ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Dist:
+    rank: int = 0
+    world: int = 1
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def init_distributed() -> Dist:
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return Dist()
+    import torch.distributed as tdist
+
+    if not tdist.is_initialized():
+        tdist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return Dist(tdist.get_rank(), tdist.get_world_size())
+
+
+def batch_indices(n: int, iteration: int, batch: int, dist: Dist, seed: int) -> list[int]:
+    """This rank's examples at ``iteration``: a disjoint slice of the global batch; epochs are seeded
+    permutations, so the order depends only on (seed, iteration, rank, world)."""
+    out = []
+    first = (iteration * dist.world + dist.rank) * batch
+    perms: dict[int, np.ndarray] = {}
+    for g in range(first, first + batch):
+        epoch, pos = divmod(g, n)
+        if epoch not in perms:
+            perms[epoch] = np.random.default_rng(stable_seed(seed, "agent-epoch", epoch)).permutation(n)
+        out.append(int(perms[epoch][pos]))
+    return out
+
+
+# --- loss -------------------------------------------------------------------------------------------
+
+
+class NavigationLoss(nn.Module):
+    """One training iteration's loss as a module, so DDP sees one forward per backward."""
+
+    def __init__(self, agent: NavigationAgent) -> None:
+        super().__init__()
+        self.agent = agent
+
+    def forward(
+        self, env: NavEnv, episodes: list[NavEpisode], encoder: EpisodeEncoder, device: torch.device
+    ) -> tuple[torch.Tensor, dict[str, float]]:
+        c = self.agent.config
+        parts = teacher_rollout(self.agent, env, episodes, encoder, device)
+        total = c.il_weight * parts.losses["il"]
+        if "sig" in parts.losses:
+            total = total + c.sig_weight * parts.losses["sig"] + c.ss_weight * parts.losses["ss"]
+        logs = {k: float(v.detach()) for k, v in parts.losses.items()} | dict(parts.stats)
+        if c.rl_weight > 0:
+            rl = sample_rollout(self.agent, env, episodes, encoder, device)
+            total = total + c.rl_weight * rl.losses["rl"]
+            logs |= {"rl": float(rl.losses["rl"].detach())} | rl.stats
+        logs["loss"] = float(total.detach())
+        return total, logs
+
+
+# --- evaluation -------------------------------------------------------------------------------------
+
+
+def predict(
+    agent: NavigationAgent,
+    episodes: list[NavEpisode],
+    env: NavEnv,
+    encoder: EpisodeEncoder,
+    batch_size: int,
+    device: torch.device,
+    on_batch: Callable[[int], None] | None = None,
+) -> list[dict]:
+    """Greedy trajectories of every episode, as submission records."""
+    was_training = agent.training
+    agent.eval()
+    out = []
+    for start in range(0, len(episodes), batch_size):
+        out.extend(greedy_rollout(agent, env, episodes[start : start + batch_size], encoder, device))
+        if on_batch:
+            on_batch(min(batch_size, len(episodes) - start))
+    agent.train(was_training)
+    return out
+
+
+def evaluate(
+    agent: NavigationAgent,
+    episodes: list[NavEpisode],
+    env: NavEnv,
+    encoder: EpisodeEncoder,
+    batch_size: int,
+    device: torch.device,
+) -> tuple[dict[str, float], list[dict]]:
+    """Greedy predictions and their mean metrics (each instruction scored against its own path)."""
+    preds = predict(agent, episodes, env, encoder, batch_size, device)
+    scores = [
+        score_trajectory(env.graphs[ep.scan], ep.path, [s[0] for s in p["trajectory"]], ep.instr_id)
+        for p, ep in zip(preds, episodes, strict=True)
+    ]
+    return summarize(scores), preds
+
+
+# --- setup ------------------------------------------------------------------------------------------
+
+
+def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer:
+    """A BERT vocab.txt WordPiece when given, else the project's word vocabulary of the training instructions
+    (the translator keeps its own vocabulary for SIG targets: instructions use words SyFiS never does)."""
+    if setup.vocab_txt is not None:
+        return WordPieceTokenizer.from_file(setup.vocab_txt)
+    return WordTokenizer.build([ep.instruction for ep in train])
+
+
+def load_split(
+    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs
+) -> list[NavEpisode]:
+    file = data.r2r_file(split)
+    if not file.is_file():
+        raise DataError(
+            file, "", f"no R2R file for split {split!r}", f"splits here: {', '.join(data.splits())}"
+        )
+    fg = data.fgr2r_file(split)
+    episodes, _ = load_nav_episodes(file, graphs, features, fg if fg.is_file() else None, skips)
+    return episodes
+
+
+def _log(out_dir: Path, record: dict) -> None:
+    with open(out_dir / LOG, "a", encoding="utf-8") as fh:
+        fh.write(json.dumps(record) + "\n")
+
+
+def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict:
+    """Run (or resume) a training run; returns a summary (final metrics, skips, paths)."""
+    dist = init_distributed()
+    device = (
+        torch.device("cuda", dist.rank % max(torch.cuda.device_count(), 1))
+        if torch.cuda.is_available()
+        else torch.device("cpu")
+    )
+    out_dir = Path(setup.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    # resume: the checkpoint's config wins (iters may be raised to continue a finished run)
+    resume_ckpt = None
+    if setup.resume:
+        latest = out_dir / LATEST
+        if not latest.is_file():
+            raise SyfisError(f"--resume: no {LATEST} in {out_dir}; start a run without --resume")
+        resume_ckpt = load_checkpoint(latest)
+        config = AgentConfig.from_dict(
+            {**resume_ckpt["config"], "iters": max(config.iters, resume_ckpt["config"]["iters"])}
+        )
+    elif (out_dir / LATEST).exists():
+        raise SyfisError(
+            f"{out_dir} already holds a run ({LATEST}); pass --resume to continue it or choose another --out"
+        )
+
+    # data
+    data = DataDir.open(setup.data_dir)
+    graphs = data.graphs()
+    feature_path = setup.features or default_features(data)
+    features = open_features(feature_path)
+    skips = SkipReport()
+    train_files = setup.train_files or [data.r2r_file("train")]
+    train_eps: list[NavEpisode] = []
+    for f in train_files:
+        fg = data.fgr2r_file("train") if Path(f) == data.r2r_file("train") else None
+        eps, _ = load_nav_episodes(
+            f, graphs, features, fg if fg is not None and fg.is_file() else None, skips
+        )
+        train_eps.extend(eps)
+    if not train_eps:
+        raise SyfisError(f"no trainable episodes in {', '.join(map(str, train_files))}: {skips.lines()}")
+    val_eps = load_split(data, setup.val_split, features, skips, graphs)
+    if config.eval_max_episodes:
+        val_eps = val_eps[: config.eval_max_episodes]
+
+    # model
+    torch.manual_seed(config.seed + dist.rank)
+    np.random.seed((config.seed + dist.rank) % 2**32)
+    feature_dim = features.dim + config.angle_dim
+    translator_info = None
+    if resume_ckpt is not None:
+        agent, tokenizer, translator_info = build_agent(resume_ckpt, str(out_dir / LATEST))
+    else:
+        translator = None
+        if config.use_translator:
+            if setup.translator is None:
+                raise SyfisError(
+                    "this config uses the translator (use_translator: true): pass --translator CKPT "
+                    "(from `syfis train-translator`) or --no-translator"
+                )
+            translator, translator_info = load_pretrained_translator(setup.translator)
+            if translator_info.feature_dim != features.dim:
+                raise DataError(
+                    setup.translator,
+                    "features",
+                    f"the translator was trained on "
+                    f"{translator_info.feature_dim}-dimensional features but {feature_path} holds "
+                    f"{features.dim}",
+                    "use the feature file the translator was trained with",
+                )
+        tokenizer = make_tokenizer(setup, train_eps)
+        agent = NavigationAgent(config, len(tokenizer), feature_dim, translator)
+        if setup.pretrained is not None:
+            load_pretrained_weights(agent, setup.pretrained, tokenizer)
+    agent.to(device)
+    if agent.feature_dim != feature_dim:
+        raise DataError(
+            feature_path,
+            "",
+            f"features are {features.dim}-dimensional but the checkpoint expects "
+            f"{agent.feature_dim - config.angle_dim}",
+        )
+    optimizer = torch.optim.AdamW(agent.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    start_iter, best_spl, history = 0, -1.0, []
+    if resume_ckpt is not None:
+        optimizer.load_state_dict(resume_ckpt["optimizer"])
+        start_iter = resume_ckpt["iteration"]
+        best_spl = resume_ckpt["extra"].get("best_spl", -1.0)
+        rngs = resume_ckpt["rng"]
+        set_rng_state(rngs[dist.rank] if dist.rank < len(rngs) else rngs[0])
+    loss_module: nn.Module = NavigationLoss(agent)
+    if dist.world > 1:
+        loss_module = nn.parallel.DistributedDataParallel(loss_module, find_unused_parameters=True)
+
+    env = NavEnv(graphs, features, config.max_actions)
+    translator_vocab = None
+    if agent.translator is not None and translator_info is not None:
+        from syfis.translator.tokenizer import Vocab
+
+        translator_vocab = Vocab(translator_info.vocab)
+    encoder = EpisodeEncoder(tokenizer, config.max_instr_len, config.blank_instructions, translator_vocab)
+    features_meta = {"dim": features.dim, "file_dim": features.file_dim, "path": str(feature_path)}
+
+    def checkpoint(path: Path, iteration: int, gather: bool = True) -> None:
+        rng = [rng_state()]
+        if gather and dist.world > 1:
+            import torch.distributed as tdist
+
+            gathered: list = [None] * dist.world
+            tdist.all_gather_object(gathered, rng[0])
+            rng = gathered
+        if dist.main:
+            save_checkpoint(
+                path,
+                model=agent,
+                optimizer=optimizer,
+                tokenizer=tokenizer,
+                iteration=iteration,
+                features=features_meta,
+                translator=translator_info,
+                rng=rng,
+                extra={"best_spl": best_spl, "val_split": setup.val_split, "skipped": dict(skips.counts)},
+            )
+
+    def run_eval(iteration: int) -> dict:
+        saved = rng_state()
+        metrics, _ = evaluate(agent, val_eps, env, encoder, config.batch_size, device)
+        set_rng_state(saved)
+        record = {"iter": iteration, "split": setup.val_split, **metrics}
+        _log(out_dir, {"eval": record})
+        history.append(record)
+        return metrics
+
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    bar = Progress(
+        TextColumn("train-agent"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TextColumn("{task.fields[info]}"),
+        TimeRemainingColumn(),
+        disable=not (progress and dist.main),
+    )
+    t0 = time.time()
+    last_metrics: dict = {}
+    with bar:
+        task = bar.add_task("train", total=config.iters, completed=start_iter, info="")
+        for it in range(start_iter, config.iters):
+            agent.train()
+            batch = [
+                train_eps[i] for i in batch_indices(len(train_eps), it, config.batch_size, dist, config.seed)
+            ]
+            loss, logs = loss_module(env, batch, encoder, device)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if config.grad_clip > 0:
+                nn.utils.clip_grad_norm_(agent.parameters(), config.grad_clip)
+            optimizer.step()
+            done = it + 1
+            if dist.main and (done % config.log_every == 0 or done == config.iters):
+                _log(out_dir, {"train": {"iter": done, "time": round(time.time() - t0, 2), **logs}})
+            bar.update(task, completed=done, info=f"loss {logs['loss']:.3f}")
+            is_eval = config.eval_every and (done % config.eval_every == 0 or done == config.iters)
+            if is_eval and dist.main:
+                last_metrics = run_eval(done)
+                if last_metrics["SPL"] > best_spl:
+                    best_spl = last_metrics["SPL"]
+                    checkpoint(out_dir / BEST, done, gather=False)
+                bar.update(
+                    task, info=f"loss {logs['loss']:.3f} {setup.val_split} SR {last_metrics['SR']:.3f}"
+                )
+            if done % config.checkpoint_every == 0 or done == config.iters:
+                checkpoint(out_dir / LATEST, done)
+    if dist.world > 1:
+        import torch.distributed as tdist
+
+        tdist.barrier()
+    return {
+        "iterations": config.iters,
+        "train_episodes": len(train_eps),
+        "val_episodes": len(val_eps),
+        "skipped": skips.lines(),
+        "final": last_metrics,
+        "history": history,
+        "out": str(out_dir),
+        "seconds": time.time() - t0,
+        "model": agent,
+    }

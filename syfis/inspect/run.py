@@ -1,0 +1,200 @@
+"""What `syfis inspect` does, in order: validate → summarise → mentions → samples → JSON → HTML."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from syfis.errors import SyfisError
+from syfis.inspect.context import InstructionIndex, StepContext
+from syfis.inspect.dataset import BuiltDataset, DatasetInfo
+from syfis.inspect.stats import SUMMARY_COLUMNS, summarize
+
+HTML_DEFAULT_SAMPLES = 12
+
+
+@dataclass
+class InspectRequest:
+    out: Path
+    split: str | None = None
+    json_file: Path | None = None
+    validate: bool = False
+    samples: int = 0
+    where: str | None = None
+    viewpoint: str | None = None
+    seed: int = 0
+    html: Path | None = None
+    views: list[Path] = field(default_factory=list)
+    mentions: str | None = None
+    data_dir: Path | None = None
+    top: int = 15
+
+
+def _recorded_paths(info: DatasetInfo | None, key: str) -> dict[str, Path]:
+    """Per split, a path the build recorded in its config (``data_dir``, ``trajectories``), if it exists."""
+    out = {}
+    for name, split in info.splits.items() if info is not None else ():
+        value = split.config.get(key)
+        if isinstance(value, str) and value and Path(value).exists():
+            out[name] = Path(value)
+    return out
+
+
+def instruction_index(request: InspectRequest, info: DatasetInfo | None) -> InstructionIndex:
+    """R2R / FG-R2R text from --data-dir, else from the data dir and trajectory files the build recorded."""
+    if request.data_dir is not None and not request.data_dir.is_dir():
+        raise SyfisError(
+            f"--data-dir {request.data_dir}: folder not found "
+            "(pass the folder the build read, e.g. ../shared/data)"
+        )
+    recorded = _recorded_paths(info, "data_dir")
+    data_dir = request.data_dir or (next(iter(recorded.values())) if recorded else None)
+    trajectories = {} if request.data_dir is not None else _recorded_paths(info, "trajectories")
+    return InstructionIndex(data_dir, trajectories)
+
+
+def views_dirs(request: InspectRequest, index: InstructionIndex) -> list[Path]:
+    for folder in request.views:
+        if not folder.is_dir():
+            raise SyfisError(
+                f"--views {folder}: folder not found (it should hold <scan>/<viewpoint>/<ix>.jpg)"
+            )
+    dirs = list(request.views)
+    if index.data is not None:
+        dirs += [d for d in index.data.views_dirs() if d not in dirs]
+    return dirs
+
+
+def run_inspect(request: InspectRequest, console, err_console) -> bool:
+    """Run the requested parts; False when validation found problems."""
+    from syfis.inspect import tables
+
+    started = time.perf_counter()
+    dataset = BuiltDataset(request.out)
+    info = dataset.info_or_none()
+    result: dict[str, Any] = {"dataset": str(request.out), "split": request.split}
+    ok = True
+
+    if request.validate:
+        from syfis.inspect.validate import validate_dataset
+
+        report = validate_dataset(dataset)
+        result["validation"] = {
+            "ok": report.ok,
+            "shards_checked": report.shards_checked,
+            "rows_checked": report.rows_checked,
+            "problems": [
+                {"file": p.file, "where": p.record, "what": p.reason, "hint": p.hint} for p in report.problems
+            ],
+        }
+        if report.ok:
+            console.print(
+                f"[green]valid:[/] {report.shards_checked} shards, {report.rows_checked:,} rows match "
+                "meta/info.json (checksums, counts, types, values)"
+            )
+        else:
+            err_console.print(tables.problems_renderable(report.problems, str(request.out)))
+            err_console.print(f"[bold red]invalid:[/] {len(report.problems)} problem(s) in {request.out}")
+            ok = False
+            _write_json(request.json_file, result)
+            return ok
+
+    table = dataset.read(
+        columns=None if (request.samples or request.html) else _summary_columns(request), split=request.split
+    )
+    n_samples = request.samples or (HTML_DEFAULT_SAMPLES if request.html else 0)
+    selected = None
+    if n_samples:
+        from syfis.inspect.where import apply_where
+
+        selected = apply_where(table, request.where)  # a bad --where fails before any output
+    elif request.where or request.viewpoint:
+        option = "--where" if request.where else "--viewpoint"
+        raise SyfisError(f"{option} chooses the sampled steps: add --samples N or --html FILE")
+    drops = info.drop_reasons if info is not None else None
+    if request.split and drops:
+        drops = {k: v for k, v in drops.items() if k == request.split}
+    summary = summarize(table, top=request.top, drop_reasons=drops)
+    result["summary"] = summary
+    title = f"SyFiS · {request.out.name}" + (f" · {request.split}" if request.split else "")
+    console.print(tables.summary_renderable(summary, title))
+
+    index = instruction_index(request, info)
+    mentions = None
+    if request.mentions:
+        from syfis.inspect.context import rows_mentioning
+        from syfis.inspect.samples import mention_analysis
+
+        mask = rows_mentioning(table, request.mentions, index)
+        mentions = mention_analysis(table, mask, request.mentions, top=request.top)
+        result["mentions"] = mentions
+        console.print(tables.mentions_renderable(mentions))
+
+    rows: list[dict[str, Any]] = []
+    contexts: list[StepContext | None] = []
+    if selected is not None:
+        from syfis.inspect.samples import sample_rows
+
+        if request.viewpoint and request.viewpoint not in set(selected.column("viewpoint").to_pylist()):
+            err_console.print(f"[yellow]note:[/] no selected step is at viewpoint {request.viewpoint}")
+        rows = sample_rows(selected, n_samples, request.seed, request.viewpoint)
+        contexts = [
+            index.context(r["split"], str(r["path_id"]), int(r["step"]), r.get("instructions")) for r in rows
+        ]
+        result["samples"] = {
+            "where": request.where,
+            "seed": request.seed,
+            "matching_rows": selected.num_rows,
+            "steps": [{"split": r["split"], "traj_id": r["traj_id"], "step": r["step"]} for r in rows],
+        }
+        if request.samples:
+            console.print(tables.samples_renderable(rows, contexts))
+            if not index.available() and "instructions" not in table.column_names:
+                console.print("[dim]instruction context: pass --data-dir to show the R2R instructions[/]")
+
+    _write_json(request.json_file, result)
+    if request.json_file:
+        console.print(f"numbers written to {request.json_file}")
+    if request.html:
+        from syfis.inspect.html import ReportInputs, write_report
+
+        dirs = views_dirs(request, index)
+        notes = []
+        if request.where:
+            notes.append(f"Steps matching: {request.where} ({result['samples']['matching_rows']:,} rows).")
+        if not dirs:
+            notes.append(
+                "No view images: pass --views DIR (or --data-dir with views/) to see each step's views."
+            )
+        panel = None
+        if request.viewpoint:
+            from syfis.inspect.viewpoint import build_panel
+
+            panel = build_panel(table, dirs, request.viewpoint, info, request.out)
+            if panel is None:
+                notes.append(
+                    f"Viewpoint {request.viewpoint}: no step of the dataset and no view folder names it."
+                )
+        inputs = ReportInputs(title, summary, rows, contexts, dirs, mentions, notes, panel)
+        path = write_report(request.html, inputs)
+        size = os.path.getsize(path)
+        console.print(f"report written to {path} ({size / 1e6:.2f} MB, {len(rows)} step cards)")
+    console.print(f"[dim]inspected {table.num_rows:,} rows in {time.perf_counter() - started:.1f} s[/]")
+    return ok
+
+
+def _summary_columns(request: InspectRequest) -> list[str]:
+    return list(SUMMARY_COLUMNS) + (["path_id", "instructions"] if request.mentions else [])
+
+
+def _write_json(path: Path | None, result: dict[str, Any]) -> None:
+    if path is None:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(result, indent=2, ensure_ascii=False), encoding="utf-8")
+    os.replace(tmp, path)

@@ -1,0 +1,243 @@
+"""The CLIP detector: p(c) = softmax(cos(b, w_c) / τ) over the label vocabulary, top-k (DESIGN §4).
+
+Text embeddings are computed once per run; view images stream through a DataLoader (decoding in
+workers, batched inference, autocast on CUDA), or precomputed image embeddings are read from HDF5.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+from syfis.errors import DataError, SyfisError
+from syfis.landmarks import clip_model
+from syfis.landmarks.detector import DetectionChunk, Detector, ViewKey
+from syfis.landmarks.vocabulary import Vocabulary, parse_vocabulary, read_vocabulary
+
+DEFAULT_MODEL = "ViT-B-32"
+DEFAULT_PRETRAINED = "openai"
+DEFAULT_PROMPT = "a photo of a {label}"
+DEFAULT_TAU = 0.01
+DEFAULT_TOP_K = 5
+MISSING_EMBEDDING = "missing embedding"
+# Embedding rows are flushed to a part file this often, so an interrupted run keeps what it computed.
+EMBEDDING_FLUSH_ROWS = 4096
+
+
+def default_vocabulary_path() -> Path:
+    return Path(__file__).resolve().parents[2] / "vocab" / "landmarks.txt"
+
+
+def pick_device(device: str) -> str:
+    import torch
+
+    if device == "auto":
+        device = "cuda" if torch.cuda.is_available() else "cpu"
+    if device == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise SyfisError(f"--device {device}: CUDA is not available here (use --device cpu)")
+    return device
+
+
+class ClipDetector(Detector):
+    name = "clip"
+
+    def __init__(self, model: str = DEFAULT_MODEL, pretrained: str | None = DEFAULT_PRETRAINED,
+                 vocab: str | Path | Vocabulary | list[str] | None = None, prompt: str = DEFAULT_PROMPT,
+                 tau: float = DEFAULT_TAU, top_k: int | None = DEFAULT_TOP_K, views: str | Path | None = None,
+                 image_embeddings: str | Path | None = None, write_embeddings: str | Path | None = None,
+                 device: str = "auto", rank: int = 0, **unused) -> None:
+        if isinstance(vocab, Vocabulary):
+            self.vocab = vocab
+        elif isinstance(vocab, list):
+            self.vocab = parse_vocabulary(vocab)
+        else:
+            self.vocab = read_vocabulary(vocab or default_vocabulary_path())
+        if "{label}" not in prompt:
+            raise DataError("--prompt", "", f"prompt template {prompt!r} has no {{label}} placeholder",
+                            'e.g. --prompt "a photo of a {label}"')
+        if not tau > 0:
+            raise DataError("--tau", "", f"temperature must be positive, got {tau}")
+        top_k = DEFAULT_TOP_K if top_k is None else top_k
+        if top_k < 1:
+            raise DataError("--top-k", "", f"top-k must be at least 1, got {top_k}")
+        if views is not None and image_embeddings is not None:
+            raise SyfisError("give either --views or --image-embeddings, not both")
+        if views is None and image_embeddings is None:
+            raise SyfisError("the clip detector needs view images (--views DIR) or precomputed image "
+                             "embeddings (--image-embeddings FILE)")
+        if views is not None and not Path(views).is_dir():
+            raise DataError(views, "", "views folder not found",
+                            "it must hold <scan>/<viewpoint>/<ix>.jpg|png")
+        if image_embeddings is not None and write_embeddings is not None:
+            raise SyfisError("--write-embeddings writes embeddings computed from images; with "
+                             "--image-embeddings there is nothing new to write")
+        self.spec = clip_model.resolve(model, pretrained)
+        self.prompt, self.tau, self.top_k = prompt, float(tau), int(top_k)
+        self.views_dir = Path(views) if views is not None else None
+        self.embeddings_path = Path(image_embeddings) if image_embeddings is not None else None
+        self.write_path = Path(write_embeddings) if write_embeddings is not None else None
+        self.device_option = device
+        self.rank = rank
+        self._loaded = False
+        self._writer = None
+
+    @property
+    def detector_id(self) -> dict:
+        return {
+            "detector": "clip",
+            "model": self.spec.name,
+            "model_config": self.spec.config_digest,
+            "weights": self.spec.weights_id,
+            "vocabulary": self.vocab.digest(),
+            "vocabulary_size": len(self.vocab),
+            "prompt": self.prompt,
+            "k": self.top_k,
+            "tau": self.tau,
+        }
+
+    # --- model and text side --------------------------------------------------------------------
+
+    def load(self) -> None:
+        """Load the model and embed the vocabulary (once)."""
+        if self._loaded:
+            return
+        import torch
+
+        self.device = pick_device(self.device_option)
+        self.model, self.preprocess, self.tokenizer = clip_model.load(self.spec, self.device)
+        self.text = self.embed_vocabulary()
+        self.embed_dim = int(self.text.shape[1])
+        self.labels = self.vocab.labels
+        self._autocast = (torch.autocast("cuda", dtype=torch.float16) if self.device.startswith("cuda")
+                          else contextlib.nullcontext())
+        self._loaded = True
+
+    def embed_vocabulary(self, batch: int = 256):
+        """One unit vector per landmark: the normalised mean of its synonyms' normalised embeddings."""
+        import torch
+        import torch.nn.functional as F
+
+        names = [name for synonyms in self.vocab.synonyms for name in synonyms]
+        prompts = [self.prompt.replace("{label}", name) for name in names]
+        parts = []
+        with torch.inference_mode():
+            for start in range(0, len(prompts), batch):
+                tokens = self.tokenizer(prompts[start:start + batch]).to(self.device)
+                parts.append(F.normalize(self.model.encode_text(tokens).float(), dim=-1))
+        per_name = torch.cat(parts)
+        rows, start = [], 0
+        for synonyms in self.vocab.synonyms:
+            rows.append(per_name[start:start + len(synonyms)].mean(dim=0))
+            start += len(synonyms)
+        return F.normalize(torch.stack(rows), dim=-1)
+
+    # --- image side -----------------------------------------------------------------------------
+
+    def encode_images(self, batch):
+        import torch
+
+        with torch.inference_mode(), self._autocast:
+            return self.model.encode_image(batch.to(self.device, non_blocking=True)).float()
+
+    def score(self, image_embeddings) -> list[tuple[tuple[str, ...], tuple[float, ...]]]:
+        """Top-k (labels, probabilities) per row of raw image embeddings."""
+        import torch
+        import torch.nn.functional as F
+
+        with torch.inference_mode():
+            b = F.normalize(image_embeddings.to(self.text.device).float(), dim=-1)
+            probs = (b @ self.text.T / self.tau).softmax(dim=-1)
+            values, indices = probs.topk(min(self.top_k, probs.shape[1]), dim=-1)
+        values, indices = values.cpu().tolist(), indices.cpu().tolist()
+        return [(tuple(self.labels[j] for j in idx), tuple(vals))
+                for vals, idx in zip(values, indices, strict=True)]
+
+    # --- the Detector interface ----------------------------------------------------------------
+
+    def writer(self):
+        if self.write_path is None:
+            return None
+        if self._writer is None:
+            from syfis.landmarks.embeddings import EmbeddingWriter
+
+            self.load()
+            self._writer = EmbeddingWriter(self.write_path, self.embed_dim, self.spec.name,
+                                           self.spec.weights_id, rank=self.rank)
+        return self._writer
+
+    def extra_views(self, views: list[ViewKey]) -> set[ViewKey]:
+        """Views to process even when the table has them: those lacking a written embedding."""
+        writer = self.writer()
+        if writer is None:
+            return set()
+        present = writer.present()
+        return {v for v in views if v not in present}
+
+    def finalize(self, is_main: bool) -> None:
+        if is_main and self.writer() is not None:
+            self.writer().merge()
+
+    def run(self, views: list[ViewKey], *, batch_size: int = 64,
+            workers: int = 2) -> Iterator[DetectionChunk]:
+        if not views:
+            return
+        self.load()
+        if self.embeddings_path is not None:
+            yield from self._run_embeddings(views, batch_size)
+        else:
+            yield from self._run_images(views, batch_size, workers)
+
+    def _run_images(self, views: list[ViewKey], batch_size: int, workers: int) -> Iterator[DetectionChunk]:
+        from syfis.landmarks.images import image_loader
+
+        loader = image_loader(self.views_dir, views, self.preprocess, batch_size=batch_size, workers=workers,
+                              pin_memory=self.device.startswith("cuda"))
+        writer = self.writer()
+        pending: dict = {}
+        try:
+            for indices, batch, bad in loader:
+                chunk = DetectionChunk(skipped=[(views[i], reason, name) for i, reason, name in bad])
+                if batch is not None:
+                    emb = self.encode_images(batch)
+                    for i, det in zip(indices, self.score(emb), strict=True):
+                        chunk.results[views[i]] = det
+                    if writer is not None:
+                        rows = emb.cpu().numpy()
+                        pending.update({views[i]: rows[n] for n, i in enumerate(indices)})
+                        if len(pending) >= EMBEDDING_FLUSH_ROWS:
+                            writer.write_part(pending)
+                            pending = {}
+                yield chunk
+        finally:
+            if writer is not None:
+                writer.write_part(pending)
+
+    def _run_embeddings(self, views: list[ViewKey], batch_size: int) -> Iterator[DetectionChunk]:
+        import numpy as np
+        import torch
+
+        from syfis.landmarks.embeddings import EmbeddingReader, h5_key
+
+        reader = EmbeddingReader(self.embeddings_path, self.embed_dim, self.spec.name, self.spec.weights_id)
+        try:
+            for start in range(0, len(views), batch_size):
+                chunk = DetectionChunk()
+                keys, rows = [], []
+                for view in views[start:start + batch_size]:
+                    row = reader.row(view)
+                    if row is None:
+                        where = f"{self.embeddings_path}[{h5_key(view[0], view[1])}][{view[2]}]"
+                        chunk.skipped.append((view, MISSING_EMBEDDING, where))
+                    else:
+                        keys.append(view)
+                        rows.append(row)
+                if rows:
+                    for view, det in zip(keys, self.score(torch.from_numpy(np.stack(rows))), strict=True):
+                        chunk.results[view] = det
+                yield chunk
+        finally:
+            reader.close()

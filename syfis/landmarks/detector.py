@@ -1,0 +1,73 @@
+"""The detector interface: a detector turns views ``(scan, viewpoint, ix)`` into ranked labels + scores."""
+
+from __future__ import annotations
+
+import difflib
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+from syfis.errors import SyfisError
+
+ViewKey = tuple[str, str, int]
+Detection = tuple[tuple[str, ...], tuple[float, ...]]
+
+
+def view_name(view: ViewKey) -> str:
+    scan, vp, ix = view
+    return f"{scan}/{vp}/{ix}"
+
+
+@dataclass
+class DetectionChunk:
+    """The outcome of one batch: detections, and the views skipped with their reason and culprit."""
+
+    results: dict[ViewKey, Detection] = field(default_factory=dict)
+    skipped: list[tuple[ViewKey, str, str]] = field(default_factory=list)
+
+
+class Detector(ABC):
+    """Maps views to their top-k labels with scores (DESIGN §4).
+
+    ``detector_id`` identifies everything that changes the output (model, weights, vocabulary, prompt,
+    k, τ); a landmark table holds the detections of exactly one detector id.
+    """
+
+    name: str = ""
+
+    @property
+    @abstractmethod
+    def detector_id(self) -> dict: ...
+
+    @abstractmethod
+    def run(self, views: list[ViewKey], *, batch_size: int, workers: int) -> Iterator[DetectionChunk]:
+        """Detect ``views`` in order, one chunk per batch; a skipped view is reported, not raised."""
+
+
+def top_k_sorted(pairs: list[tuple[str, float]], k: int | None) -> Detection:
+    """Sort (label, score) by descending score, ties by label, and keep the first k."""
+    ranked = sorted(pairs, key=lambda p: (-p[1], p[0]))
+    if k is not None:
+        ranked = ranked[:k]
+    return tuple(p[0] for p in ranked), tuple(float(p[1]) for p in ranked)
+
+
+def _registry() -> dict:
+    from syfis.landmarks.annotations import AnnotationsDetector
+    from syfis.landmarks.clip import ClipDetector
+
+    return {"clip": ClipDetector, "annotations": AnnotationsDetector}
+
+
+def detector_names() -> list[str]:
+    return sorted(_registry())
+
+
+def make_detector(name: str, **options) -> Detector:
+    """Build a detector by name (``clip`` or ``annotations``) with its options."""
+    registry = _registry()
+    if name not in registry:
+        close = difflib.get_close_matches(name, registry, n=3)
+        hint = f" — did you mean {', '.join(close)}?" if close else ""
+        raise SyfisError(f"unknown detector {name!r}{hint} (known: {', '.join(sorted(registry))})")
+    return registry[name](**options)

@@ -1,0 +1,170 @@
+"""Per-view image embeddings in HDF5: key ``"{scan}_{viewpoint}"`` → float32 array (36, D).
+
+Rows of views that were never computed are NaN. The file's attributes name the model and weights that
+made it, so embeddings of another model are refused instead of scored against the wrong text tower.
+Writers append ``.npz`` parts beside the file and merge them (atomically) at the end of a run.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from syfis.errors import DataError
+
+ViewKey = tuple[str, str, int]
+VIEWS = 36
+LAYOUT = "key {scan}_{viewpoint} -> (36, D) float32; NaN rows = not computed"
+
+
+def h5_key(scan: str, viewpoint: str) -> str:
+    return f"{scan}_{viewpoint}"
+
+
+def parts_dir(path: Path) -> Path:
+    return path.with_name(path.name + ".parts")
+
+
+class EmbeddingReader:
+    """Reads rows of an embeddings file, checking its width and provenance once."""
+
+    def __init__(self, path: str | Path, embed_dim: int, model: str, weights: str) -> None:
+        import h5py
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise DataError(self.path, "", "image-embeddings file not found")
+        try:
+            self.file = h5py.File(self.path, "r")
+        except OSError as e:
+            raise DataError(self.path, "", f"not a readable HDF5 file: {e}") from None
+        attrs = dict(self.file.attrs)
+        for attr, want in (("model", model), ("weights", weights)):
+            have = attrs.get(attr)
+            if have is not None and str(have) != want:
+                raise DataError(self.path, "", f"embeddings were made with {attr} {have!r}, but the detector "
+                                f"uses {want!r}", "pass the same --clip-model/--clip-pretrained as made them")
+        self.embed_dim = embed_dim
+        self._cache: tuple[str, np.ndarray | None] | None = None
+
+    def row(self, view: ViewKey) -> np.ndarray | None:
+        scan, vp, ix = view
+        key = h5_key(scan, vp)
+        if self._cache is None or self._cache[0] != key:
+            self._cache = (key, self._read(key))
+        block = self._cache[1]
+        if block is None:
+            return None
+        row = block[ix]
+        return None if np.isnan(row).any() else row
+
+    def _read(self, key: str) -> np.ndarray | None:
+        if key not in self.file:
+            return None
+        data = self.file[key]
+        if data.ndim != 2 or data.shape[0] != VIEWS or data.shape[1] != self.embed_dim:
+            raise DataError(self.path, key, f"embeddings have shape {tuple(data.shape)}, expected "
+                            f"({VIEWS}, {self.embed_dim}) for this model",
+                            "use embeddings made by the same open_clip model (--clip-model)")
+        return np.asarray(data, dtype=np.float32)
+
+    def close(self) -> None:
+        self.file.close()
+
+
+class EmbeddingWriter:
+    """Collects computed embeddings into parts; ``merge`` folds them into the HDF5 file."""
+
+    def __init__(self, path: str | Path, embed_dim: int, model: str, weights: str, rank: int = 0) -> None:
+        self.path = Path(path)
+        self.embed_dim, self.model, self.weights, self.rank = embed_dim, model, weights, rank
+        if self.path.exists():
+            # Validates width and provenance before any work is done.
+            EmbeddingReader(self.path, embed_dim, model, weights).close()
+
+    def present(self) -> set[ViewKey]:
+        """Views that already have an embedding in the file or in pending parts."""
+        import h5py
+
+        have: set[ViewKey] = set()
+        if self.path.is_file():
+            with h5py.File(self.path, "r") as f:
+                for key in f:
+                    rows = np.asarray(f[key])
+                    scan, vp = _scan_vp(f[key], key)
+                    have.update((scan, vp, ix) for ix in range(len(rows)) if not np.isnan(rows[ix]).any())
+        for part in sorted(parts_dir(self.path).glob("*.npz")):
+            keys, _ = _read_part(part)
+            have.update(keys)
+        return have
+
+    def write_part(self, rows: dict[ViewKey, np.ndarray]) -> None:
+        if not rows:
+            return
+        pdir = parts_dir(self.path)
+        pdir.mkdir(parents=True, exist_ok=True)
+        keys = sorted(rows)
+        name = f"r{self.rank:04d}-{os.getpid()}-{uuid.uuid4().hex[:12]}"
+        tmp = pdir / f".{name}.tmp.npz"
+        np.savez(tmp, scan=np.array([k[0] for k in keys]), viewpoint=np.array([k[1] for k in keys]),
+                 ix=np.array([k[2] for k in keys], dtype=np.int16),
+                 emb=np.stack([rows[k] for k in keys]).astype(np.float32))
+        os.replace(tmp, pdir / f"{name}.npz")
+
+    def merge(self) -> int:
+        """Fold pending parts into the file (written to a temporary name, then renamed); rows written."""
+        import h5py
+
+        parts = sorted(parts_dir(self.path).glob("*.npz"))
+        if not parts:
+            return 0
+        new: dict[str, dict[int, np.ndarray]] = {}
+        names: dict[str, tuple[str, str]] = {}
+        for part in parts:
+            keys, emb = _read_part(part)
+            for (scan, vp, ix), row in zip(keys, emb, strict=True):
+                new.setdefault(h5_key(scan, vp), {})[ix] = row
+                names[h5_key(scan, vp)] = (scan, vp)
+        tmp = self.path.with_name(f".{self.path.name}.{uuid.uuid4().hex[:8]}.tmp")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            with h5py.File(tmp, "w") as out:
+                out.attrs.update({"model": self.model, "weights": self.weights, "embed_dim": self.embed_dim,
+                                  "layout": LAYOUT})
+                old = h5py.File(self.path, "r") if self.path.is_file() else None
+                try:
+                    for key in sorted(set(new) | set(old.keys() if old else ())):
+                        block = (np.asarray(old[key], dtype=np.float32) if old is not None and key in old
+                                 else np.full((VIEWS, self.embed_dim), np.nan, np.float32))
+                        for ix, row in new.get(key, {}).items():
+                            block[ix] = row
+                        scan, vp = names[key] if key in names else _scan_vp(old[key], key)
+                        data = out.create_dataset(key, data=block)
+                        data.attrs.update({"scan": scan, "viewpoint": vp})
+                finally:
+                    if old is not None:
+                        old.close()
+            os.replace(tmp, self.path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        for part in parts:
+            part.unlink(missing_ok=True)
+        return sum(len(v) for v in new.values())
+
+
+def _scan_vp(dataset, key: str) -> tuple[str, str]:
+    """The (scan, viewpoint) of a dataset: from its attributes, else split at the first ``_``."""
+    if "scan" in dataset.attrs and "viewpoint" in dataset.attrs:
+        return str(dataset.attrs["scan"]), str(dataset.attrs["viewpoint"])
+    scan, _, vp = key.partition("_")
+    return scan, vp
+
+
+def _read_part(part: Path) -> tuple[list[ViewKey], np.ndarray]:
+    with np.load(part) as z:
+        keys = [(str(s), str(v), int(i)) for s, v, i in zip(z["scan"], z["viewpoint"], z["ix"], strict=True)]
+        return keys, np.asarray(z["emb"])

@@ -1,0 +1,220 @@
+"""The cached landmark table: top-k labels and scores per view, one Parquet file plus pending parts.
+
+Layout of a table at ``PATH``::
+
+    PATH                       the merged table (written to a temporary name, then renamed)
+    PATH.parts/*.parquet       chunks appended by runs that have not been merged yet
+
+Every file carries the detector id (JSON) in its schema metadata. Reading merges the main file with
+the parts, so an interrupted run loses at most the chunk it was writing; a file from another detector
+is an error, never silently mixed in.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import uuid
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+from syfis.errors import DataError
+
+ViewKey = tuple[str, str, int]
+Detection = tuple[tuple[str, ...], tuple[float, ...]]
+
+DETECTOR_ID_KEY = b"syfis.detector_id"
+TABLE_VERSION_KEY = b"syfis.landmark_table_version"
+TABLE_VERSION = "1"
+COLUMNS = ("scan", "viewpoint", "ix", "labels", "scores")
+
+
+def parts_dir(path: str | Path) -> Path:
+    path = Path(path)
+    return path.with_name(path.name + ".parts")
+
+
+def describe_id_difference(a: dict, b: dict) -> str:
+    keys = sorted(set(a) | set(b))
+    diffs = [f"{k} {a.get(k)!r} there, {b.get(k)!r} here" for k in keys if a.get(k) != b.get(k)]
+    return "; ".join(diffs) or "(ids differ)"
+
+
+class LandmarkTable:
+    """Detections keyed by view ``(scan, viewpoint, ix)``, held in a dict for fast lookups.
+
+    ``lookup`` returns None for a view that was never detected and empty tuples for a view that was
+    detected and shows no landmark.
+    """
+
+    def __init__(self, detector_id: dict, rows: dict[ViewKey, Detection] | None = None) -> None:
+        self.detector_id = dict(detector_id)
+        self.rows: dict[ViewKey, Detection] = rows if rows is not None else {}
+
+    def lookup(self, scan: str, viewpoint: str, ix: int) -> Detection | None:
+        return self.rows.get((scan, viewpoint, ix))
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def __contains__(self, key: object) -> bool:
+        return key in self.rows
+
+    def keys(self) -> list[ViewKey]:
+        return sorted(self.rows)
+
+    def add(self, key: ViewKey, labels: Iterable[str], scores: Iterable[float]) -> None:
+        self.rows.setdefault(key, (tuple(labels), tuple(float(s) for s in scores)))
+
+    # --- reading ------------------------------------------------------------------------------
+
+    @classmethod
+    def read(cls, path: str | Path) -> LandmarkTable:
+        """Read a table (main file and pending parts). A missing table is a :class:`DataError`."""
+        table = read_table_if_present(path)
+        if table is None:
+            raise DataError(path, "", "no landmark table here",
+                            "make it with `syfis landmarks --table PATH ...`")
+        return table
+
+    def to_arrow(self):
+        import pyarrow as pa
+
+        keys = sorted(self.rows)
+        labels = [list(self.rows[k][0]) for k in keys]
+        scores = [list(self.rows[k][1]) for k in keys]
+        arrays = [
+            pa.array([k[0] for k in keys], pa.string()),
+            pa.array([k[1] for k in keys], pa.string()),
+            pa.array([k[2] for k in keys], pa.int16()),
+            pa.array(labels, pa.list_(pa.string())),
+            pa.array(scores, pa.list_(pa.float32())),
+        ]
+        return pa.Table.from_arrays(arrays, schema=table_schema(self.detector_id))
+
+
+def table_schema(detector_id: dict):
+    import pyarrow as pa
+
+    fields = [
+        pa.field("scan", pa.string(), nullable=False),
+        pa.field("viewpoint", pa.string(), nullable=False),
+        pa.field("ix", pa.int16(), nullable=False),
+        pa.field("labels", pa.list_(pa.string())),
+        pa.field("scores", pa.list_(pa.float32())),
+    ]
+    metadata = {DETECTOR_ID_KEY: json.dumps(detector_id, sort_keys=True).encode("utf-8"),
+                TABLE_VERSION_KEY: TABLE_VERSION.encode()}
+    return pa.schema(fields, metadata=metadata)
+
+
+def _table_files(path: Path) -> list[Path]:
+    files = [path] if path.is_file() else []
+    pdir = parts_dir(path)
+    if pdir.is_dir():
+        files += sorted(p for p in pdir.glob("*.parquet") if p.is_file())
+    return files
+
+
+def _read_file(file: Path):
+    import pyarrow.parquet as pq
+
+    try:
+        data = pq.read_table(file)
+    except Exception as e:  # pyarrow raises several unrelated types for a damaged file
+        raise DataError(file, "", f"not a readable Parquet landmark table: {e}",
+                        "delete it to recompute those views") from None
+    meta = data.schema.metadata or {}
+    if DETECTOR_ID_KEY not in meta:
+        raise DataError(file, "", "Parquet file has no syfis detector id in its metadata",
+                        "it was not written by `syfis landmarks`; point --table elsewhere")
+    missing = [c for c in COLUMNS if c not in data.column_names]
+    if missing:
+        raise DataError(file, "", f"landmark table lacks columns {missing}")
+    return json.loads(meta[DETECTOR_ID_KEY]), data
+
+
+def _rows_of(data, rows: dict[ViewKey, Detection], interned: dict[str, str]) -> None:
+    scans = data.column("scan").to_pylist()
+    vps = data.column("viewpoint").to_pylist()
+    ixs = data.column("ix").to_pylist()
+    labels = data.column("labels").to_pylist()
+    scores = data.column("scores").to_pylist()
+    for scan, vp, ix, labs, scs in zip(scans, vps, ixs, labels, scores, strict=True):
+        key = (interned.setdefault(scan, scan), sys.intern(vp), int(ix))
+        if key not in rows:
+            rows[key] = (tuple(interned.setdefault(x, x) for x in labs or ()), tuple(scs or ()))
+
+
+def read_table_if_present(path: str | Path, expected_id: dict | None = None) -> LandmarkTable | None:
+    """The table at ``path`` (main file + parts), or None when there is none.
+
+    With ``expected_id`` every file must carry exactly that detector id.
+    """
+    path = Path(path)
+    files = _table_files(path)
+    if not files:
+        return None
+    detector_id = expected_id
+    rows: dict[ViewKey, Detection] = {}
+    interned: dict[str, str] = {}
+    for file in files:
+        file_id, data = _read_file(file)
+        if detector_id is None:
+            detector_id = file_id
+        elif file_id != detector_id:
+            raise DataError(file, "", "landmark table made by a different detector: "
+                            + describe_id_difference(file_id, detector_id),
+                            "use another --table for this detector, or delete the old table to recompute")
+        _rows_of(data, rows, interned)
+    return LandmarkTable(detector_id, rows)
+
+
+# --- writing --------------------------------------------------------------------------------------
+
+
+def _write_atomic(arrow_table, target: Path) -> None:
+    import pyarrow.parquet as pq
+
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        pq.write_table(arrow_table, tmp, compression="zstd")
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_part(path: str | Path, detector_id: dict, rows: dict[ViewKey, Detection], rank: int = 0) -> Path:
+    """Append one chunk of detections as a new part file (atomically)."""
+    pdir = parts_dir(path)
+    name = f"r{rank:04d}-{os.getpid()}-{uuid.uuid4().hex[:12]}.parquet"
+    part = pdir / name
+    _write_atomic(LandmarkTable(detector_id, dict(rows)).to_arrow(), part)
+    return part
+
+
+def compact(path: str | Path, detector_id: dict) -> LandmarkTable:
+    """Merge the main file and all parts into the main file (rows sorted by view), then drop the parts.
+
+    Crashing between the rename and the deletions leaves duplicates, which reading ignores.
+    """
+    path = Path(path)
+    table = read_table_if_present(path, expected_id=detector_id) or LandmarkTable(detector_id)
+    pending = _table_files(path)
+    if pending != [path]:
+        _write_atomic(table.to_arrow(), path)
+        for part in pending:
+            if part != path:
+                part.unlink(missing_ok=True)
+        pdir = parts_dir(path)
+        if pdir.is_dir() and not any(pdir.iterdir()):
+            pdir.rmdir()
+    return table
+
+
+def iter_chunks(items: list, size: int) -> Iterator[list]:
+    for start in range(0, len(items), size):
+        yield items[start:start + size]

@@ -1,0 +1,100 @@
+"""The motion-phrase dictionary (``vocab/motion_verbs.json`` + curated supplement) and seeded draws."""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from syfis.errors import DataError, SyfisError
+from syfis.jsonio import read_json
+from syfis.motion.rules import CATEGORIES
+
+VERBS_FILE = "motion_verbs.json"
+SUPPLEMENT_FILE = "motion_supplement.json"
+SCHEMA = "syfis.motion_verbs/1"
+
+
+def default_vocab_dir() -> Path:
+    import syfis
+
+    return Path(syfis.__file__).resolve().parent.parent / "vocab"
+
+
+@dataclass
+class PhraseBook:
+    """Motion phrases per category, with the head verb of each phrase and where they came from."""
+
+    by_category: dict[str, list[str]]
+    verbs: dict[str, str]
+    counts: dict[str, int] = field(default_factory=dict)
+    source: dict = field(default_factory=dict)
+
+    @classmethod
+    def load(cls, path: str | Path | None = None, supplement: str | Path | None = None) -> PhraseBook:
+        """Read a dictionary file and the supplement beside it (the repo's ``vocab/`` by default)."""
+        path = Path(path) if path is not None else default_vocab_dir() / VERBS_FILE
+        if not path.is_file():
+            raise DataError(path, "", "motion dictionary not found",
+                            "build it with `syfis vocab motion --out vocab/motion_verbs.json`")
+        supplement = Path(supplement) if supplement is not None else path.parent / SUPPLEMENT_FILE
+        by_category: dict[str, set[str]] = {c: set() for c in CATEGORIES}
+        verbs: dict[str, str] = {}
+        counts: dict[str, int] = {}
+        data = read_json(path)
+        _merge(path, data, by_category, verbs, counts)
+        source = dict(data.get("source", {})) if isinstance(data, dict) else {}
+        if supplement.is_file():
+            _merge(supplement, read_json(supplement), by_category, verbs, counts)
+            source["supplement"] = supplement.name
+        return cls({c: sorted(ps) for c, ps in by_category.items()}, verbs, counts, source)
+
+    def phrases(self, category: str) -> list[str]:
+        if category not in self.by_category:
+            raise SyfisError(f"unknown motion category {category!r}: expected one of {', '.join(CATEGORIES)}")
+        return self.by_category[category]
+
+    def verb_of(self, phrase: str) -> str:
+        return self.verbs.get(phrase) or phrase.split()[0]
+
+    def distinct_verbs(self, category: str) -> list[str]:
+        return sorted({self.verb_of(p) for p in self.phrases(category)})
+
+    def draw(self, rng: random.Random, category: str, avoid: Collection[str] = ()) -> str:
+        return draw_phrase(rng, self.phrases(category), avoid, category)
+
+
+def _merge(file: Path, data: object, by_category: dict[str, set[str]], verbs: dict[str, str],
+           counts: dict[str, int]) -> None:
+    if not isinstance(data, dict) or not isinstance(data.get("categories"), dict):
+        raise DataError(file, "", "expected an object with a 'categories' mapping",
+                        "rebuild it with `syfis vocab motion`")
+    for category, entries in data["categories"].items():
+        if category not in by_category:
+            raise DataError(file, f"category {category}", f"unknown category; expected one of {CATEGORIES}")
+        if not isinstance(entries, list):
+            raise DataError(file, f"category {category}", "expected a list of phrase entries")
+        for k, entry in enumerate(entries):
+            phrase = entry.get("phrase") if isinstance(entry, dict) else entry
+            if not isinstance(phrase, str) or not phrase.strip():
+                raise DataError(file, f"category {category} entry {k}", "phrase must be a non-empty string")
+            phrase = " ".join(phrase.lower().split())
+            by_category[category].add(phrase)
+            if isinstance(entry, dict):
+                if isinstance(entry.get("verb"), str):
+                    verbs[phrase] = entry["verb"]
+                if isinstance(entry.get("count"), int):
+                    counts[phrase] = counts.get(phrase, 0) + entry["count"]
+
+
+def draw_phrase(rng: random.Random, phrases: Sequence[str], avoid: Collection[str] = (),
+                category: str = "") -> str:
+    """A seeded draw from the sorted ``phrases`` not in ``avoid``; reuses phrases once all are avoided."""
+    pool = sorted(set(phrases))
+    if not pool:
+        what = f"category {category}" if category else "the category"
+        raise SyfisError(f"no motion phrases in {what}: add some to vocab/{SUPPLEMENT_FILE} "
+                         "or rebuild vocab/motion_verbs.json with a lower --min-count")
+    fresh = [p for p in pool if p not in avoid]
+    return rng.choice(fresh or pool)

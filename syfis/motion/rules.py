@@ -1,0 +1,105 @@
+"""Move categories: which motion indicator describes the move from one viewpoint to the next (DESIGN §3).
+
+Rules:
+
+- ``paper`` (default): UP / DOWN when the move's elevation is at least θe above / below the horizon,
+  else RIGHT / LEFT when its heading relative to the agent's view is beyond ±θh, else FORWARD.
+- ``reference``: the authors' released scripts, d = pointId(v') − agent view (0–35, no wrap-around):
+  4…10 RIGHT, −10…−4 LEFT, ≥ 12 UP, ≤ −12 DOWN, otherwise FORWARD.
+- ``goal``: the ``paper`` rule, except that a FORWARD move that arrives at the goal is STOP — people
+  name the last move by where it ends ("stop at the bed"), not by its direction.
+
+The last viewpoint of a path is STOP.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from syfis.errors import SyfisError
+from syfis.graph import NavGraph, agent_views
+
+CATEGORIES = ("FORWARD", "LEFT", "RIGHT", "UP", "DOWN", "STOP")
+RULES = ("paper", "reference", "goal")
+
+DEFAULT_THETA_H_DEG = 30.0
+# Chosen by agreement with FG-R2R val_seen (docs/motion.md, benchmarks/eval_motion_fgr2r.py).
+DEFAULT_THETA_E_DEG = 7.5
+
+
+@dataclass(frozen=True)
+class MotionRule:
+    """Which rule categorises a move, with its thresholds in degrees."""
+
+    name: str = "paper"
+    theta_h_deg: float = DEFAULT_THETA_H_DEG
+    theta_e_deg: float = DEFAULT_THETA_E_DEG
+
+    def __post_init__(self) -> None:
+        if self.name not in RULES:
+            raise SyfisError(f"unknown motion rule {self.name!r}: choose one of {', '.join(RULES)}")
+        if not (0.0 <= self.theta_h_deg < 180.0):
+            raise SyfisError(f"theta_h must be in [0°, 180°), got {self.theta_h_deg}°")
+        if not (0.0 < self.theta_e_deg < 90.0):
+            raise SyfisError(f"theta_e must be in (0°, 90°), got {self.theta_e_deg}°")
+
+    def describe(self) -> str:
+        if self.name == "reference":
+            return "reference (pointId difference 4…10 / ≥12, no wrap-around)"
+        return f"{self.name} (θh={self.theta_h_deg:g}°, θe={self.theta_e_deg:g}°)"
+
+
+def category_from_angles(rel_heading: float, elevation: float, rule: MotionRule) -> str:
+    """The ``paper`` thresholds applied to a relative heading and an elevation (radians)."""
+    if elevation >= math.radians(rule.theta_e_deg):
+        return "UP"
+    if elevation <= -math.radians(rule.theta_e_deg):
+        return "DOWN"
+    if rel_heading > math.radians(rule.theta_h_deg):
+        return "RIGHT"
+    if rel_heading < -math.radians(rule.theta_h_deg):
+        return "LEFT"
+    return "FORWARD"
+
+
+def category_from_view_difference(target_point_id: int, agent_view: int) -> str:
+    """The ``reference`` rule: plain difference of view indices, without wrap-around."""
+    d = target_point_id - agent_view
+    if d >= 12:
+        return "UP"
+    if d <= -12:
+        return "DOWN"
+    if 4 <= d <= 10:
+        return "RIGHT"
+    if -10 <= d <= -4:
+        return "LEFT"
+    return "FORWARD"
+
+
+def move_category(graph: NavGraph, viewpoint: str, next_viewpoint: str, agent_view: int,
+                  rule: MotionRule = MotionRule(), arrives_at_goal: bool = False) -> str:
+    """Category of the move ``viewpoint -> next_viewpoint`` for an agent looking along ``agent_view``.
+
+    ``arrives_at_goal`` (``next_viewpoint`` ends the path) matters only to the ``goal`` rule.
+    """
+    cand = graph.candidate(viewpoint, next_viewpoint)
+    if rule.name == "reference":
+        return category_from_view_difference(cand.point_id, agent_view)
+    category = category_from_angles(cand.rel_heading(agent_view), cand.elevation, rule)
+    if rule.name == "goal" and arrives_at_goal and category == "FORWARD":
+        return "STOP"
+    return category
+
+
+def path_categories(graph: NavGraph, path: list[str], start_heading: float,
+                    rule: MotionRule = MotionRule()) -> list[str]:
+    """One category per viewpoint of ``path``: the move leaving it, and STOP at the last one."""
+    if not path:
+        return []
+    views = agent_views(graph, path, start_heading)
+    last = len(path) - 1
+    out = [move_category(graph, a, b, views[i], rule, arrives_at_goal=i + 1 == last)
+           for i, (a, b) in enumerate(zip(path, path[1:], strict=False))]
+    out.append("STOP")
+    return out

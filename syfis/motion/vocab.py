@@ -1,0 +1,121 @@
+"""Building ``vocab/motion_verbs.json`` from an R2R-schema instruction file."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+from syfis.episodes import read_episodes
+from syfis.errors import DataError
+from syfis.motion.extract import extract_phrases, load_motion_pipeline
+from syfis.motion.phrasebook import SCHEMA
+from syfis.motion.rules import CATEGORIES
+
+# Category sizes of the paper's dictionary (VLN-Trans, §3.2), for comparison.
+PAPER_SIZES = {"FORWARD": 131, "LEFT": 28, "RIGHT": 23, "UP": 11, "DOWN": 11, "STOP": 26}
+DEFAULT_MIN_COUNT = 5
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_instructions(path: str | Path) -> list[str]:
+    """All non-empty instructions of an R2R-schema file, in file order."""
+    path = Path(path)
+    episodes = read_episodes(path)
+    texts = [s for ep in episodes for s in ep.instructions if s.strip()]
+    if not texts:
+        raise DataError(path, "", "the file holds no instructions to extract motion phrases from",
+                        "pass an R2R-schema file with non-empty 'instructions', e.g. r2r/R2R_train.json")
+    return texts
+
+
+def build_motion_vocab(instruction_file: str | Path, model: str, min_count: int = DEFAULT_MIN_COUNT,
+                       batch_size: int = 256, on_start: Callable[[int], None] | None = None,
+                       progress: Callable[[int], None] | None = None) -> dict:
+    """The dictionary document: phrases with counts per category and what made them.
+
+    ``on_start`` gets the number of instructions before parsing starts; ``progress`` the number done.
+    """
+    import spacy
+
+    if min_count < 1:
+        raise DataError(instruction_file, "", f"--min-count must be at least 1, got {min_count}")
+    path = Path(instruction_file)
+    texts = read_instructions(path)
+    nlp = load_motion_pipeline(model)
+    if on_start is not None:
+        on_start(len(texts))
+    extraction = extract_phrases(texts, nlp, batch_size=batch_size, progress=progress)
+    kept = extraction.kept(min_count)
+    return {
+        "schema": SCHEMA,
+        "source": {
+            "file": path.name,
+            "sha256": file_sha256(path),
+            "instructions": extraction.texts,
+            "spacy_model": f"{nlp.meta.get('lang', 'xx')}_{nlp.meta.get('name', model)}",
+            "spacy_model_version": nlp.meta.get("version", "unknown"),
+            "spacy_version": spacy.__version__,
+            "min_count": min_count,
+            "phrases_seen": len(extraction.counts),
+        },
+        "categories": {
+            c: [{"phrase": p, "verb": extraction.verbs[p], "count": n} for p, n in kept[c]]
+            for c in CATEGORIES
+        },
+    }
+
+
+def dumps_vocab(doc: dict) -> str:
+    """JSON with one phrase entry per line, so rebuilds diff line by line."""
+    lines = ["{"]
+    for key, value in doc.items():
+        if key != "categories":
+            lines.append(f"  {json.dumps(key)}: {json.dumps(value, ensure_ascii=False, sort_keys=True)},")
+    lines.append('  "categories": {')
+    cats = list(doc.get("categories", {}).items())
+    for ci, (category, entries) in enumerate(cats):
+        lines.append(f"    {json.dumps(category)}: [")
+        for ei, entry in enumerate(entries):
+            comma = "," if ei < len(entries) - 1 else ""
+            lines.append(f"      {json.dumps(entry, ensure_ascii=False)}{comma}")
+        lines.append("    ]" + ("," if ci < len(cats) - 1 else ""))
+    lines.append("  }")
+    lines.append("}")
+    return "\n".join(lines) + "\n"
+
+
+def write_text_atomic(text: str, out: str | Path) -> Path:
+    """Write via a temporary file and ``os.replace``, so a reader never sees a half-written file."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, out)
+    return out
+
+
+def write_json_atomic(doc: dict, out: str | Path) -> Path:
+    return write_text_atomic(dumps_vocab(doc), out)
+
+
+def size_comparison(doc: dict, supplement: dict | None = None) -> list[tuple[str, int, int, int, int]]:
+    """Rows (category, extracted, supplement, distinct verbs in both, paper size)."""
+    rows = []
+    for c in CATEGORIES:
+        entries = doc["categories"].get(c, [])
+        extra = (supplement or {}).get("categories", {}).get(c, [])
+        phrases = {e["phrase"] for e in entries}
+        extra = [e for e in extra if e["phrase"] not in phrases]
+        verbs = {e["verb"] for e in entries} | {e.get("verb", e["phrase"].split()[0]) for e in extra}
+        rows.append((c, len(entries), len(extra), len(verbs), PAPER_SIZES[c]))
+    return rows

@@ -1,0 +1,240 @@
+"""Building the sample world into a data directory, and the cached default world.
+
+The layout and every file format are those of the real data (``docs/sample_world.md``)::
+
+    connectivity/<scan>_connectivity.json, connectivity/scans.txt
+    r2r/R2R_{train,val_seen,val_unseen,test}.json, r2r/split_scans.json
+    fgr2r/FGR2R_{train,val_seen}.json
+    reverie_bbox/<scan>_<viewpoint>.json
+    views/<scan>/<viewpoint>/<ix>.png          (images=True)
+    features/sample_features.h5                (features=True)
+    plans/<scan>.png                           floor plans (plans=True)
+    sample_world.json                          the build's config; written last
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from syfis.datadir import DataDir
+from syfis.determinism import stable_seed
+from syfis.errors import SyfisError
+from syfis.sample.annotations import house_annotations, reverie_json
+from syfis.sample.episodes import connectivity_records, episode_record, house_graph, sample_paths
+from syfis.sample.house import generate_house
+
+SAMPLE_WORLD_VERSION = 2  # bump whenever the generated files change, so cached worlds are rebuilt
+MARKER = "sample_world.json"
+_OUTPUTS = ("connectivity", "r2r", "fgr2r", "reverie_bbox", "views", "features", "plans", MARKER)
+
+
+@dataclass(frozen=True)
+class SampleWorldConfig:
+    seed: int = 0
+    num_train_houses: int = 8
+    num_unseen_houses: int = 3
+    num_test_houses: int = 2
+    paths_per_house: int = 40
+    val_seen_paths_per_house: int = 8
+    images: bool = False
+    features: bool = False
+    feature_dim: int = 512
+    plans: bool = False
+    version: int = SAMPLE_WORLD_VERSION
+
+
+DEFAULT_CONFIG = SampleWorldConfig()
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _dump(path: Path, data: object, style: str) -> None:
+    """JSON written the way each real file is: compact graphs, indented episode and annotation files."""
+    if style == "compact":
+        text = json.dumps(data, separators=(",", ":"))
+    elif style == "r2r":  # the official release: Python 2 json with indent=2 (", " leaves trailing blanks)
+        text = json.dumps(data, indent=2, separators=(", ", ": "))
+    else:
+        text = json.dumps(data, indent=int(style))
+    _write_text(path, text)
+
+
+def build_sample_world(
+    out_dir: str | Path,
+    *,
+    seed: int = 0,
+    num_train_houses: int = 8,
+    num_unseen_houses: int = 3,
+    num_test_houses: int = 2,
+    paths_per_house: int = 40,
+    val_seen_paths_per_house: int = 8,
+    images: bool = False,
+    features: bool = False,
+    feature_dim: int = 512,
+    plans: bool = False,
+    progress: bool = False,
+) -> DataDir:
+    """Generate the sample world into ``out_dir`` (created; must be empty or an earlier sample world).
+
+    Train and val_seen episodes come from the train houses (different paths); val_unseen and test
+    each from their own held-out houses. The same arguments always give byte-identical files.
+    """
+    cfg = SampleWorldConfig(
+        seed,
+        num_train_houses,
+        num_unseen_houses,
+        num_test_houses,
+        paths_per_house,
+        val_seen_paths_per_house,
+        images,
+        features,
+        feature_dim,
+        plans,
+    )
+    if min(num_train_houses, num_unseen_houses) < 1 or num_test_houses < 0 or paths_per_house < 1:
+        raise SyfisError(
+            "the sample world needs at least one train and one unseen house and one path per house"
+        )
+    root = Path(out_dir)
+    _prepare(root)
+    for sub in ("connectivity", "r2r", "fgr2r", "reverie_bbox"):
+        (root / sub).mkdir(parents=True, exist_ok=True)
+
+    n_houses = num_train_houses + num_unseen_houses + num_test_houses
+    houses = [generate_house(seed, i) for i in range(n_houses)]
+    split_houses = {
+        "train": houses[:num_train_houses],
+        "val_unseen": houses[num_train_houses : num_train_houses + num_unseen_houses],
+        "test": houses[num_train_houses + num_unseen_houses :],
+    }
+    r2r: dict[str, list[dict]] = {s: [] for s in ("train", "val_seen", "val_unseen", "test")}
+    fg: dict[str, list[dict]] = {s: [] for s in ("train", "val_seen")}
+    path_id = 0
+    annotations: dict[str, dict] = {}
+    for house in houses:
+        records = connectivity_records(house)
+        _dump(root / "connectivity" / f"{house.scan}_connectivity.json", records, "compact")
+        graph = house_graph(house, records)
+        ann = house_annotations(house)
+        annotations[house.scan] = ann
+        for vp, objs in ann.items():
+            _write_text(root / "reverie_bbox" / f"{house.scan}_{vp}.json", reverie_json(vp, objs))
+        rng = random.Random(stable_seed("syfis-sample-paths", seed, house.scan))
+        taken: set[tuple[str, str]] = set()
+        if house in split_houses["train"]:
+            plan = [("train", paths_per_house), ("val_seen", val_seen_paths_per_house)]
+        elif house in split_houses["val_unseen"]:
+            plan = [("val_unseen", paths_per_house)]
+        else:
+            plan = [("test", paths_per_house)]
+        for split, count in plan:
+            for path, heading in sample_paths(house, graph, count, rng, taken):
+                path_id += 1
+                rec, fg_rec = episode_record(house, graph, path, heading, path_id, seed, test=split == "test")
+                r2r[split].append(rec)
+                if split in fg:
+                    fg[split].append(fg_rec)
+    _write_text(root / "connectivity" / "scans.txt", "\n".join(sorted(h.scan for h in houses)))
+    for split, recs in r2r.items():
+        if split != "test" or num_test_houses:  # no test houses: no test file, rather than an empty one
+            _dump(root / "r2r" / f"R2R_{split}.json", recs, "r2r")
+    for split, recs in fg.items():
+        _dump(root / "fgr2r" / f"FGR2R_{split}.json", recs, "4")
+    split_scans = {
+        "train": [h.scan for h in split_houses["train"]],
+        "val_seen": [h.scan for h in split_houses["train"]],
+        "val_unseen": [h.scan for h in split_houses["val_unseen"]],
+        "test": [h.scan for h in split_houses["test"]],
+    }
+    _dump(root / "r2r" / "split_scans.json", split_scans, "1")
+    if images:
+        from syfis.sample.render import write_view_images
+
+        write_view_images(root / "views", houses, annotations, progress=progress)
+    if features:
+        from syfis.sample.features import write_features
+
+        write_features(root / "features" / "sample_features.h5", houses, annotations, seed, feature_dim)
+    if plans:
+        from syfis.sample.plans import write_floor_plans
+
+        write_floor_plans(root / "plans", houses)
+    _dump(root / MARKER, asdict(cfg), "2")
+    return DataDir.open(root)
+
+
+def _prepare(root: Path) -> None:
+    """Refuse to write into a folder holding anything but an earlier sample world; clear that one."""
+    if root.exists() and any(root.iterdir()):
+        if not (root / MARKER).is_file():
+            raise SyfisError(f"{root} is not empty and is not a sample world; give an empty or new folder")
+        for name in _OUTPUTS:
+            p = root / name
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+    root.mkdir(parents=True, exist_ok=True)
+
+
+def cache_root() -> Path:
+    env = os.environ.get("SYFIS_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "syfis"
+
+
+def _read_marker(root: Path) -> dict | None:
+    try:
+        return json.loads((root / MARKER).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def default_sample_world(images: bool = False, features: bool = False) -> DataDir:
+    """The default sample world, built once into the cache and reused.
+
+    It lives in ``$SYFIS_CACHE`` (default ``~/.cache/syfis``) under ``sample-world-v<N>`` (with
+    ``-images`` / ``-features`` appended for those options). It is built in a temporary folder and
+    renamed into place, so an interrupted build is never mistaken for a complete one; a folder whose
+    recorded config differs from the current one is rebuilt.
+    """
+    cfg = replace(DEFAULT_CONFIG, images=images, features=features)
+    name = (
+        f"sample-world-v{SAMPLE_WORLD_VERSION}"
+        + ("-images" if images else "")
+        + ("-features" if features else "")
+    )
+    final = cache_root() / name
+    if _read_marker(final) == asdict(cfg):
+        return DataDir.open(final)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=final.parent))
+    try:
+        fields = {k: v for k, v in asdict(cfg).items() if k != "version"}
+        build_sample_world(tmp, **fields, progress=images)
+        os.chmod(tmp, 0o755)  # mkdtemp makes it private; the finished world is an ordinary folder
+        if _read_marker(final) == asdict(cfg):  # another process finished the same build meanwhile
+            return DataDir.open(final)
+        if final.exists():
+            stale = final.with_name(f".{name}.stale.{os.getpid()}")
+            os.replace(final, stale)
+            shutil.rmtree(stale, ignore_errors=True)
+        try:
+            os.replace(tmp, final)
+        except OSError:
+            # another process finished the same build first; keep theirs if it is complete
+            if _read_marker(final) != asdict(cfg):
+                raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    return DataDir.open(final)

@@ -1,0 +1,109 @@
+"""The translator's configuration: one dataclass, saved inside every checkpoint.
+
+Presets live in a registry (``PRESETS``); a YAML/JSON config file or keyword overrides refine a preset.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
+
+from syfis.errors import DataError
+
+GENERATOR_INPUTS = ("attended", "attended+text")
+
+
+@dataclass(frozen=True)
+class TranslatorConfig:
+    # model
+    hidden: int = 768
+    embed: int = 300
+    dropout: float = 0.1
+    # None: every value the feature file holds; an int keeps the first ``feature_dim`` (HAMT/DUET slicing)
+    feature_dim: int | None = None
+    angle_dim: int = 128
+    # "attended" is the paper's X' = softmax(MLP(X~')); "attended+text" also feeds X~ to the MLP
+    generator_input: str = "attended"
+    blind_vision: bool = False  # zero the visual features (angle features kept): the language-only baseline
+    # losses (paper §3.3)
+    alpha_sig: float = 1.0
+    alpha_dsl: float = 1.0
+    margin: float = 1.0
+    # optimisation (paper: AdamW, lr 1e-5, batch 16)
+    lr: float = 1e-5
+    weight_decay: float = 0.01
+    batch_size: int = 16
+    steps: int = 20000
+    grad_clip: float = 0.0  # 0 = off
+    # data
+    max_len: int = 32
+    num_workers: int = 0
+    seed: int = 0
+    # schedule
+    log_every: int = 20
+    eval_every: int = 1000
+    checkpoint_every: int = 1000
+    eval_max_examples: int = 2000  # 0 = the whole validation split
+
+    def __post_init__(self) -> None:
+        if self.generator_input not in GENERATOR_INPUTS:
+            raise ValueError(f"generator_input must be one of {GENERATOR_INPUTS}, "
+                             f"not {self.generator_input!r}")
+        for name in ("hidden", "embed", "batch_size", "max_len"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> TranslatorConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise DataError(source, "", f"unknown translator config keys: {', '.join(unknown)}",
+                            f"known keys: {', '.join(sorted(known))}")
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as e:
+            raise DataError(source, "", f"invalid translator config: {e}") from None
+
+    def override(self, **changes) -> TranslatorConfig:
+        changes = {k: v for k, v in changes.items() if v is not None}
+        try:
+            return replace(self, **changes)
+        except (TypeError, ValueError) as e:
+            raise DataError("config", "", f"invalid translator config: {e}") from None
+
+
+PRESETS: dict[str, TranslatorConfig] = {
+    # the paper's values
+    "paper": TranslatorConfig(),
+    # a model that trains in minutes on a CPU: for tests, demos and the sample world
+    "small": TranslatorConfig(hidden=128, embed=64, dropout=0.1, lr=2e-3, steps=3000, eval_every=250,
+                              checkpoint_every=250, log_every=10, eval_max_examples=1000),
+}
+
+
+def load_config(preset: str = "paper", path: str | Path | None = None, **overrides) -> TranslatorConfig:
+    """A preset, refined by a YAML/JSON file, refined by keyword overrides (None values ignored)."""
+    if preset not in PRESETS:
+        raise DataError("--preset", preset, "unknown preset", f"choose one of {', '.join(PRESETS)}")
+    config = PRESETS[preset]
+    if path is not None:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as e:
+            raise DataError(path, "", f"cannot read config: {e}") from None
+        if path.suffix.lower() == ".json":
+            data = json.loads(text)
+        else:
+            import yaml
+
+            data = yaml.safe_load(text) or {}
+        if not isinstance(data, dict):
+            raise DataError(path, "", "a config file must hold a mapping of config keys to values")
+        config = TranslatorConfig.from_dict({**config.to_dict(), **data}, source=str(path))
+    return config.override(**overrides)

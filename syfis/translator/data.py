@@ -1,0 +1,260 @@
+"""SyFiS shards -> translator examples -> padded batches.
+
+Every (trajectory, step) row of a split is one example (the authors' release supervised only each
+trajectory's first viewpoint). An example holds the step's texts (positive, anchor, real negatives) as
+token ids and the step's candidate views. Candidate views are the row's ``candidate_views`` (the
+pointIds of its candidates) plus its ``target_view`` when that is not one of them (the STOP step, whose
+landmark is in the agent's own view). Angle features use each view's centre relative to the agent's
+view — the same rule for every candidate, so no candidate (e.g. the target) is told apart by its angle.
+"""
+
+from __future__ import annotations
+
+import re
+from collections import Counter, OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from syfis.errors import DataError
+from syfis.features import FeatureStore, feature_key, view_angle_table
+from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID, Vocab
+
+REQUIRED_COLUMNS = ("scan", "viewpoint", "step", "agent_view", "target_view", "verb", "landmark",
+                    "positive", "anchor", "negatives", "candidate_views")
+OPTIONAL_COLUMNS = ("traj_id", "category", "fallback")
+SHARD_NAME = re.compile(r"^(?P<split>.+)-(?P<i>\d{5})-of-(?P<n>\d{5})\.parquet$")
+
+SKIP_NO_FEATURES = "no features for viewpoint"
+SKIP_EMPTY_POSITIVE = "empty positive"
+
+
+def shard_files(data_dir: str | Path, split: str) -> list[Path]:
+    """The complete shards of one split under ``DATA/data/`` (temporary partial files are not shards)."""
+    data_dir = Path(data_dir)
+    folder = data_dir / "data"
+    if not folder.is_dir():
+        raise DataError(data_dir, "", "not a SyFiS dataset: it has no data/ folder",
+                        "build one with `syfis build --split SPLIT --out DIR`")
+    found: dict[str, list[Path]] = {}
+    for p in sorted(folder.iterdir()):
+        m = SHARD_NAME.match(p.name)
+        if m:
+            found.setdefault(m["split"], []).append(p)
+    if split not in found:
+        have = ", ".join(sorted(found)) or "none"
+        raise DataError(folder, split, "no shards for this split", f"splits present: {have}")
+    return found[split]
+
+
+def read_rows(data_dir: str | Path, split: str) -> list[dict]:
+    """Rows of a split (needed columns only), in shard order; missing columns are an error."""
+    import pyarrow.parquet as pq
+
+    rows: list[dict] = []
+    for path in shard_files(data_dir, split):
+        names = set(pq.read_schema(path).names)
+        missing = [c for c in REQUIRED_COLUMNS if c not in names]
+        if missing:
+            raise DataError(path, "", f"shard lacks columns the translator needs: {', '.join(missing)}",
+                            "rebuild the dataset with a current `syfis build`")
+        columns = list(REQUIRED_COLUMNS) + [c for c in OPTIONAL_COLUMNS if c in names]
+        rows.extend(pq.read_table(path, columns=columns).to_pylist())
+    return rows
+
+
+def texts_of(rows: list[dict]) -> list[str]:
+    """Every text of the rows: for building the vocabulary."""
+    out: list[str] = []
+    for r in rows:
+        out.extend(t for t in (r["positive"], r["anchor"], r["verb"], r["landmark"]) if t)
+        out.extend(n["text"] for n in (r["negatives"] or []) if n and n.get("text"))
+    return out
+
+
+@dataclass
+class Example:
+    name: str  # "traj_id/step" (or scan/viewpoint/step), to report skipped steps by name
+    key: str  # feature key "{scan}_{viewpoint}"
+    agent_view: int
+    views: list[int]
+    positive: list[int]  # word ids, no BOS/EOS
+    anchor: list[int]  # empty when the row has none
+    negatives: list[list[int]]
+    negative_kinds: list[str]  # "hard" (T∩O) / "easy" (O∖T), per negative
+    verb: list[int]
+    landmark: list[int]
+    fallback: bool = False  # the landmark is the target's best label, not a distinctive one
+
+
+@dataclass
+class SkipReport:
+    """Steps left out, by reason, with the first few names of each."""
+
+    counts: Counter = field(default_factory=Counter)
+    examples: dict[str, list[str]] = field(default_factory=dict)
+    kept: int = 0
+
+    def add(self, reason: str, name: str) -> None:
+        self.counts[reason] += 1
+        names = self.examples.setdefault(reason, [])
+        if len(names) < 5:
+            names.append(name)
+
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def lines(self) -> list[str]:
+        return [f"skipped {n} step(s): {reason} (e.g. {', '.join(self.examples[reason])})"
+                for reason, n in sorted(self.counts.items())]
+
+    def to_dict(self) -> dict:
+        return {"kept": self.kept, "skipped": dict(self.counts), "skipped_examples": self.examples}
+
+
+def _row_name(row: dict) -> str:
+    traj = row.get("traj_id") or f"{row['scan']}/{row['viewpoint']}"
+    return f"{traj}/step {row['step']}"
+
+
+def build_examples(rows: list[dict], vocab: Vocab, features: FeatureStore,
+                   max_len: int = 32) -> tuple[list[Example], SkipReport]:
+    """Examples of the rows whose viewpoint has features; the others are counted and named."""
+    report = SkipReport()
+    examples: list[Example] = []
+    limit = max_len - 1  # room for BOS / EOS
+
+    def ids(text: str | None) -> list[int]:
+        return vocab.encode_words(text)[:limit] if text else []
+
+    for row in rows:
+        name = _row_name(row)
+        key = feature_key(row["scan"], row["viewpoint"])
+        if key not in features:
+            report.add(SKIP_NO_FEATURES, f"{name} ({key})")
+            continue
+        positive = ids(row["positive"])
+        if not positive:
+            report.add(SKIP_EMPTY_POSITIVE, name)
+            continue
+        views = [int(v) for v in (row["candidate_views"] or [])]
+        if int(row["target_view"]) not in views:
+            views.append(int(row["target_view"]))
+        real = [n for n in (row["negatives"] or []) if n and n.get("text") and ids(n["text"])]
+        examples.append(Example(name=name, key=key, agent_view=int(row["agent_view"]), views=views,
+                                positive=positive, anchor=ids(row["anchor"]),
+                                negatives=[ids(n["text"]) for n in real],
+                                negative_kinds=[str(n.get("kind") or "") for n in real],
+                                verb=ids(row["verb"]), landmark=ids(row["landmark"]),
+                                fallback=bool(row.get("fallback"))))
+    report.kept = len(examples)
+    return examples, report
+
+
+class TranslatorDataset:
+    """A map-style dataset (torch ``Dataset`` protocol) reading view features lazily per item.
+
+    The features of the last ``cache_size`` viewpoints are kept per process (a viewpoint serves many
+    steps); a pickled copy (a DataLoader worker) starts with an empty cache.
+    """
+
+    def __init__(self, examples: list[Example], features: FeatureStore, cache_size: int = 2048) -> None:
+        self.examples = examples
+        self.features = features
+        self.cache_size = cache_size
+        self._cache: OrderedDict[str, np.ndarray] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self.examples)
+
+    def _views_of(self, key: str) -> np.ndarray:
+        hit = self._cache.get(key)
+        if hit is not None:
+            self._cache.move_to_end(key)
+            return hit
+        value = self.features[key]
+        if self.cache_size > 0:
+            self._cache[key] = value
+            if len(self._cache) > self.cache_size:
+                self._cache.popitem(last=False)
+        return value
+
+    def __getitem__(self, i: int) -> dict:
+        ex = self.examples[i]
+        visual = self._views_of(ex.key)[ex.views]
+        angles = view_angle_table()[ex.agent_view, ex.views]
+        return {"example": ex, "views": np.concatenate([visual, angles], axis=1).astype(np.float32)}
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_cache"] = OrderedDict()
+        return state
+
+
+def _pad(seqs: list[list[int]], length: int) -> np.ndarray:
+    out = np.full((len(seqs), length), PAD_ID, dtype=np.int64)
+    for i, s in enumerate(seqs):
+        out[i, : len(s)] = s
+    return out
+
+
+def collate(items: list[dict]) -> dict:
+    """Pad a list of items into the tensors of one batch.
+
+    Texts are laid out per step as [positive, anchor?, negatives...]; only real texts are encoded.
+    ``text_step`` maps each text to its step; ``anchor_row`` / ``negative_rows`` (-1 where absent) and
+    ``negative_mask`` say which texts form the DSL triples.
+    """
+    import torch
+
+    b = len(items)
+    c = max(len(it["example"].views) for it in items)
+    d = items[0]["views"].shape[1]
+    feats = np.zeros((b, c, d), dtype=np.float32)
+    cand_mask = np.zeros((b, c), dtype=bool)
+    k = max(len(it["example"].negatives) for it in items)
+    texts: list[list[int]] = []
+    text_step: list[int] = []
+    positive_rows, anchor_rows = [], []
+    negative_rows = np.full((b, max(k, 1)), -1, dtype=np.int64)
+    targets: list[list[int]] = []
+    for i, it in enumerate(items):
+        ex = it["example"]
+        n = len(ex.views)
+        feats[i, :n] = it["views"]
+        cand_mask[i, :n] = True
+        positive_rows.append(len(texts))
+        texts.append([BOS_ID] + ex.positive)
+        targets.append(ex.positive + [EOS_ID])
+        text_step.append(i)
+        if ex.anchor:
+            anchor_rows.append(len(texts))
+            texts.append([BOS_ID] + ex.anchor)
+            text_step.append(i)
+        else:
+            anchor_rows.append(-1)
+        for j, neg in enumerate(ex.negatives):
+            negative_rows[i, j] = len(texts)
+            texts.append([BOS_ID] + neg)
+            text_step.append(i)
+    length = max(len(t) for t in texts)
+    tokens = _pad(texts, length)
+    anchor = np.asarray(anchor_rows, dtype=np.int64)
+    negative_mask = (negative_rows >= 0) & (anchor[:, None] >= 0)
+    return {
+        "tokens": torch.from_numpy(tokens),
+        "token_mask": torch.from_numpy(tokens != PAD_ID),
+        "targets": torch.from_numpy(_pad(targets, length)),
+        "text_step": torch.tensor(text_step, dtype=torch.long),
+        "positive_rows": torch.tensor(positive_rows, dtype=torch.long),
+        "anchor_rows": torch.from_numpy(anchor),
+        "negative_rows": torch.from_numpy(negative_rows),
+        "negative_mask": torch.from_numpy(negative_mask),
+        "cand_feats": torch.from_numpy(feats),
+        "cand_mask": torch.from_numpy(cand_mask),
+        "verbs": [it["example"].verb for it in items],
+        "landmarks": [it["example"].landmark for it in items],
+        "fallback": [it["example"].fallback for it in items],
+        "negative_kinds": [it["example"].negative_kinds for it in items],
+    }

@@ -1,0 +1,115 @@
+"""The translator (paper §3.3): sub-instruction and candidate views through LSTMs, soft attention, heads.
+
+Shapes: B examples, L tokens, C candidate views, H hidden, D visual + angle feature size.
+
+- ``encode_text(tokens) -> X~``                       (B, L, H)
+- ``encode_views(cand_feats) -> V~``                  (B, C, H)
+- ``attend(text_states, text_mask, cand_feats, cand_mask) -> X~' = softmax(X~ W V~^T) V~``   (B, L, H)
+- ``generate_logits(attended, text_states) -> MLP(X~')``  (B, L, vocab): the SIG head
+- ``split_logits(attended, text_states)``             (B, L): the Sub-instruction Split head (apply sigmoid)
+
+The agent feeds its own instruction representation to ``attend`` (any (B, L, H) states), so the text
+LSTM is only one possible source of ``text_states``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from syfis.translator.config import TranslatorConfig
+from syfis.translator.tokenizer import PAD_ID
+
+
+@dataclass(frozen=True)
+class TranslatorShape:
+    vocab_size: int
+    feature_dim: int  # visual feature size, without the angle feature
+
+
+class Translator(nn.Module):
+    def __init__(self, config: TranslatorConfig, shape: TranslatorShape) -> None:
+        super().__init__()
+        self.config = config
+        self.shape = shape
+        h = config.hidden
+        self.view_dim = shape.feature_dim + config.angle_dim
+        self.embedding = nn.Embedding(shape.vocab_size, config.embed, padding_idx=PAD_ID)
+        self.text_lstm = nn.LSTM(config.embed, h, batch_first=True)
+        self.view_lstm = nn.LSTM(self.view_dim, h, batch_first=True)
+        self.attention = nn.Linear(h, h, bias=False)  # the W of X~ W V~^T
+        self.dropout = nn.Dropout(config.dropout)
+        gen_in = h if config.generator_input == "attended" else 2 * h
+        self.generator = nn.Sequential(nn.Linear(gen_in, h), nn.ReLU(), nn.Dropout(config.dropout),
+                                       nn.Linear(h, shape.vocab_size))
+        self.split_head = nn.Linear(2 * h, 1)
+
+    # --- encoders -----------------------------------------------------------------------------------
+    def encode_text(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Token ids (B, L), right-padded with ``PAD_ID`` -> X~ (B, L, H).
+
+        The LSTM is unidirectional, so right padding never changes the states of valid tokens.
+        """
+        states, _ = self.text_lstm(self.dropout(self.embedding(tokens)))
+        return states
+
+    def encode_views(self, cand_feats: torch.Tensor) -> torch.Tensor:
+        """Candidate views (B, C, feature_dim + angle_dim), right-padded -> V~ (B, C, H)."""
+        if cand_feats.shape[-1] != self.view_dim:
+            raise ValueError(f"candidate features have size {cand_feats.shape[-1]}, the translator "
+                             f"expects {self.view_dim} ({self.shape.feature_dim} visual + "
+                             f"{self.config.angle_dim} angle)")
+        if self.config.blind_vision:
+            visual, angles = cand_feats.split([self.shape.feature_dim, self.config.angle_dim], dim=-1)
+            cand_feats = torch.cat([torch.zeros_like(visual), angles], dim=-1)
+        states, _ = self.view_lstm(self.dropout(cand_feats))
+        return states
+
+    # --- attention and heads ----------------------------------------------------------------------
+    def attend_states(self, text_states: torch.Tensor, view_states: torch.Tensor,
+                      cand_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """X~' and the attention weights (B, L, C) from already-encoded text and views."""
+        scores = torch.einsum("blh,bch->blc", self.attention(text_states), view_states)
+        scores = scores.masked_fill(~cand_mask[:, None, :], torch.finfo(scores.dtype).min)
+        weights = scores.softmax(dim=-1)
+        return torch.einsum("blc,bch->blh", weights, view_states), weights
+
+    def attend(self, text_states: torch.Tensor, text_mask: torch.Tensor, cand_feats: torch.Tensor,
+               cand_mask: torch.Tensor) -> torch.Tensor:
+        """X~' = softmax(X~ W V~^T) V~ for any text representation (B, L, H); padded tokens give zeros."""
+        attended, _ = self.attend_states(text_states, self.encode_views(cand_feats), cand_mask)
+        return attended * text_mask[..., None].to(attended.dtype)
+
+    def generate_logits(self, attended: torch.Tensor,
+                        text_states: torch.Tensor | None = None) -> torch.Tensor:
+        """The SIG head MLP(X~') (B, L, vocab); position t predicts token t + 1."""
+        x = attended
+        if self.config.generator_input == "attended+text":
+            if text_states is None:
+                raise ValueError("this translator's generator also reads the text states; pass text_states")
+            x = torch.cat([attended, text_states], dim=-1)
+        return self.generator(self.dropout(x))
+
+    def split_logits(self, attended: torch.Tensor, text_states: torch.Tensor) -> torch.Tensor:
+        """Per-token logits (B, L) of "this token belongs to the current sub-instruction"."""
+        return self.split_head(torch.cat([attended, text_states], dim=-1)).squeeze(-1)
+
+    # --- pre-training forward ---------------------------------------------------------------------
+    def forward(self, tokens: torch.Tensor, cand_feats: torch.Tensor, cand_mask: torch.Tensor,
+                text_step: torch.Tensor, gen_rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Encode N texts (N, L) against the views of their steps; return X~' (N, L, H) and SIG logits.
+
+        ``text_step[n]`` is the step (row of ``cand_feats``, (B, C, D)) of text n, so the views of a step
+        are encoded once for its positive, anchor and negatives; ``gen_rows`` are the texts (positives)
+        whose next-token logits are needed.
+        """
+        text_states = self.encode_text(tokens)
+        view_states = self.encode_views(cand_feats)
+        attended, _ = self.attend_states(text_states, view_states[text_step], cand_mask[text_step])
+        logits = self.generate_logits(attended[gen_rows], text_states[gen_rows])
+        return attended, logits
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())

@@ -1,0 +1,348 @@
+"""Pre-train the translator on SyFiS shards: L = α1·SIG + α2·DSL, AdamW (paper §3.3).
+
+Reads top to bottom: data -> model -> optimizer -> (resume) -> loop [batch, loss, step, log, eval, save].
+Every step of every trajectory is an example. Batches come from a seeded per-epoch permutation indexed
+by the global step, so resuming from a checkpoint replays exactly the batches an uninterrupted run sees.
+
+Distributed data parallel (one process per rank, gloo on CPU)::
+
+    torchrun --nproc_per_node 2 -m syfis.translator.train --data OUT --features F.h5 --out RUN
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from syfis.determinism import stable_seed
+from syfis.errors import DataError, SyfisError
+from syfis.features import open_features
+from syfis.translator.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from syfis.translator.config import TranslatorConfig
+from syfis.translator.data import (
+    SkipReport,
+    TranslatorDataset,
+    build_examples,
+    collate,
+    read_rows,
+    texts_of,
+)
+from syfis.translator.evaluate import evaluate
+from syfis.translator.model import Translator, TranslatorShape
+from syfis.translator.objective import losses, run_batch
+from syfis.translator.tokenizer import Vocab
+
+CHECKPOINT_NAME = "checkpoint.pt"
+LOG_NAME = "log.jsonl"
+CURVE_NAME = "curve.png"
+
+
+class StepBatches:
+    """Batch ``s`` of rank ``r`` is a pure function of (seed, s, r): an infinite, resumable batch sampler."""
+
+    def __init__(self, n: int, batch_size: int, seed: int, rank: int = 0, world: int = 1,
+                 start_step: int = 0) -> None:
+        if n < world:
+            raise SyfisError(f"only {n} training examples for {world} ranks")
+        self.n, self.seed, self.rank, self.world, self.start_step = n, seed, rank, world, start_step
+        self.per_rank = n // world
+        self.batch_size = min(batch_size, self.per_rank)
+        self.steps_per_epoch = self.per_rank // self.batch_size
+        self._epoch = -1
+        self._order: np.ndarray | None = None
+
+    def batch_at(self, step: int) -> list[int]:
+        epoch, j = divmod(step, self.steps_per_epoch)
+        if epoch != self._epoch:
+            rng = np.random.default_rng(stable_seed("translator-batches", self.seed, epoch))
+            perm = rng.permutation(self.n)
+            self._order = perm[self.rank :: self.world][: self.per_rank]
+            self._epoch = epoch
+        return self._order[j * self.batch_size : (j + 1) * self.batch_size].tolist()
+
+    def __iter__(self):
+        step = self.start_step
+        while True:
+            yield self.batch_at(step)
+            step += 1
+
+
+@dataclass
+class Distributed:
+    rank: int = 0
+    world: int = 1
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def setup_distributed() -> Distributed:
+    import os
+
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return Distributed()
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return Distributed(rank=dist.get_rank(), world=dist.get_world_size())
+
+
+def _all_rng_states(dist_info: Distributed) -> list[dict]:
+    state = rng_state()
+    if dist_info.world == 1:
+        return [state]
+    import torch.distributed as dist
+
+    states: list = [None] * dist_info.world
+    dist.all_gather_object(states, state)
+    return states
+
+
+def _batches(dataset: TranslatorDataset, sampler, num_workers: int, seed: int):
+    from torch.utils.data import DataLoader
+
+    # an explicit generator keeps DataLoader off the global RNG (dropout's), which exact resume relies on
+    return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate, num_workers=num_workers,
+                      generator=torch.Generator().manual_seed(seed), persistent_workers=False)
+
+
+def eval_batches(dataset: TranslatorDataset, batch_size: int, max_examples: int = 0) -> list[list[int]]:
+    """Fixed batches over a validation set, evenly thinned to ``max_examples`` (0 = all)."""
+    n = len(dataset)
+    idx = np.arange(n)
+    if 0 < max_examples < n:
+        idx = np.linspace(0, n - 1, max_examples).round().astype(int)
+    return [idx[i : i + batch_size].tolist() for i in range(0, len(idx), batch_size)]
+
+
+def evaluate_dataset(model: Translator, dataset: TranslatorDataset, batch_size: int,
+                     max_examples: int = 0, num_workers: int = 0) -> dict:
+    loader = _batches(dataset, eval_batches(dataset, batch_size, max_examples), num_workers, 0)
+    return evaluate(model, loader)
+
+
+class _Log:
+    def __init__(self, path: Path | None) -> None:
+        self.path = path
+
+    def write(self, record: dict) -> None:
+        if self.path is None:
+            return
+        with open(self.path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(record) + "\n")
+
+
+def _load_split(data_dir: Path, split: str, vocab: Vocab | None, features, max_len: int):
+    """``split`` may join several with commas ("train,aug"): their rows are concatenated in that order."""
+    rows = [row for name in split.split(",") for row in read_rows(data_dir, name.strip())]
+    if vocab is None:
+        vocab = Vocab.build(texts_of(rows))
+    examples, report = build_examples(rows, vocab, features, max_len)
+    return vocab, examples, report
+
+
+def _print_report(console, split: str, report: SkipReport) -> None:
+    if console is None:
+        return
+    console.print(f"[bold]{split}[/]: {report.kept} steps")
+    for line in report.lines():
+        console.print(f"  [yellow]{line}[/]")
+
+
+def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, *,
+          config: TranslatorConfig, split: str = "train", val_splits: tuple[str, ...] = (),
+          resume: str | Path | None = None, steps: int | None = None, console=None,
+          device: str = "cpu", curve: bool = True) -> Path:
+    """Train (or resume) and return the path of the final checkpoint ``OUT/checkpoint.pt``."""
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    dist_info = setup_distributed()
+    console = console if dist_info.main else None
+
+    # --- resume: the checkpoint's config, vocabulary and feature slice win --------------------------------
+    ckpt = None
+    vocab = None
+    if resume is not None:
+        ckpt = load_checkpoint(resume)
+        config = TranslatorConfig.from_dict(ckpt["config"], source=f"{resume} config")
+        vocab = Vocab(ckpt["vocab"])
+    if steps is not None:
+        config = config.override(steps=steps)
+
+    # --- data -------------------------------------------------------------------------------------------
+    features = open_features(features_path, dim=config.feature_dim)
+    if ckpt is not None and features.dim != ckpt["features"]["dim"]:
+        raise DataError(features_path, "", f"features have {features.dim} dimensions, the checkpoint "
+                        f"{resume} was trained on {ckpt['features']['dim']}",
+                        "resume with the same --features")
+    built_vocab, examples, report = _load_split(data_dir, split, None, features, config.max_len)
+    if vocab is not None and built_vocab.digest() != vocab.digest():
+        raise DataError(resume, "vocab", f"the checkpoint's vocabulary ({len(vocab)} tokens, digest "
+                        f"{vocab.digest()}) is not the one split {split!r} of {data_dir} builds "
+                        f"({len(built_vocab)} tokens, digest {built_vocab.digest()})",
+                        "resume on the dataset the checkpoint was trained on, or start a fresh run")
+    vocab = built_vocab
+    _print_report(console, split, report)
+    if not examples:
+        raise DataError(data_dir, split, "no training examples left", "check that --features covers the "
+                        "dataset's viewpoints")
+    train_set = TranslatorDataset(examples, features)
+    val_sets: dict[str, TranslatorDataset] = {}
+    for vs in val_splits:
+        _, val_examples, val_report = _load_split(data_dir, vs, vocab, features, config.max_len)
+        _print_report(console, vs, val_report)
+        if val_examples:
+            val_sets[vs] = TranslatorDataset(val_examples, features)
+
+    # --- model and optimizer ----------------------------------------------------------------------------
+    torch.manual_seed(config.seed)
+    model = Translator(config, TranslatorShape(vocab_size=len(vocab), feature_dim=features.dim)).to(device)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    step = 0
+    if ckpt is not None:
+        model.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        step = int(ckpt["step"])
+        states = ckpt["rng"]
+        set_rng_state(states[dist_info.rank] if dist_info.rank < len(states) else states[0])
+    else:
+        torch.manual_seed(stable_seed("translator-dropout", config.seed, dist_info.rank))
+    net = model
+    if dist_info.world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, find_unused_parameters=True)
+    feature_info = {"dim": features.dim, "file_dim": features.file_dim, "path": str(features_path)}
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    log = _Log(out_dir / LOG_NAME if dist_info.main else None)
+    if dist_info.main and ckpt is None:
+        (out_dir / LOG_NAME).unlink(missing_ok=True)
+        (out_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+    ckpt_path = out_dir / CHECKPOINT_NAME
+
+    def save(at_step: int) -> None:
+        states = _all_rng_states(dist_info)
+        if dist_info.main:
+            save_checkpoint(ckpt_path, model=model, optimizer=optimizer, vocab=vocab, step=at_step,
+                            features=feature_info, rng=states,
+                            extra={"data": str(data_dir), "split": split, "skipped": report.to_dict()})
+
+    def run_eval(at_step: int) -> None:
+        if not dist_info.main or not val_sets:
+            return
+        for name, ds in val_sets.items():
+            metrics = evaluate_dataset(model, ds, config.batch_size, config.eval_max_examples)
+            log.write({"step": at_step, "eval": name, **metrics})
+            if console is not None:
+                console.print(f"  step {at_step} {name}: token acc {metrics['sig_token_accuracy']:.3f} "
+                              f"ppl {metrics['sig_perplexity']:.2f} "
+                              f"DSL rank {metrics['dsl_ranking_accuracy']:.3f} "
+                              f"landmark {metrics['landmark_accuracy']:.3f}", highlight=False)
+
+    # --- loop -------------------------------------------------------------------------------------------
+    sampler = StepBatches(len(train_set), config.batch_size, config.seed, dist_info.rank, dist_info.world,
+                          start_step=step)
+    loader = iter(_batches(train_set, sampler, config.num_workers, config.seed))
+    progress = _progress(console)
+    task = progress.add_task("train-translator", total=config.steps, completed=step, loss="")
+    window = {"loss": 0.0, "sig": 0.0, "dsl": 0.0, "n": 0, "data_s": 0.0, "step_s": 0.0}
+    model.train()
+    with progress:
+        while step < config.steps:
+            t0 = time.perf_counter()
+            batch = next(loader)
+            t1 = time.perf_counter()
+            batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
+            out = run_batch(net, batch)
+            loss, sig, dsl = losses(out, batch, config.alpha_sig, config.alpha_dsl, config.margin)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if config.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+            optimizer.step()
+            step += 1
+            t2 = time.perf_counter()
+            for key, value in (("loss", loss), ("sig", sig), ("dsl", dsl)):
+                window[key] += float(value.detach())
+            window["n"] += 1
+            window["data_s"] += t1 - t0
+            window["step_s"] += t2 - t0
+            if step % config.log_every == 0 or step == config.steps:
+                n = window["n"]
+                record = {"step": step, "loss": window["loss"] / n, "sig": window["sig"] / n,
+                          "dsl": window["dsl"] / n, "lr": optimizer.param_groups[0]["lr"],
+                          "step_s": window["step_s"] / n, "data_s": window["data_s"] / n}
+                log.write(record)
+                progress.update(task, loss=f"loss {record['loss']:.3f} sig {record['sig']:.3f} "
+                                f"dsl {record['dsl']:.3f}")
+                window = dict.fromkeys(window, 0.0)
+                window["n"] = 0
+            progress.update(task, completed=step)
+            if config.eval_every and step % config.eval_every == 0 and step < config.steps:
+                run_eval(step)
+            if config.checkpoint_every and step % config.checkpoint_every == 0 and step < config.steps:
+                save(step)
+    save(step)
+    run_eval(step)
+    if dist_info.main and curve:
+        from syfis.translator.plot import plot_curves
+
+        plot_curves({"translator": out_dir / LOG_NAME}, out_dir / CURVE_NAME)
+    if dist_info.world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
+    return ckpt_path
+
+
+def _progress(console):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeRemainingColumn(), TextColumn("{task.fields[loss]}"), console=console,
+                    disable=console is None)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point for ``torchrun -m syfis.translator.train``; same options as ``syfis train-translator``."""
+    import argparse
+
+    from rich.console import Console
+
+    from syfis.translator.config import load_config
+
+    p = argparse.ArgumentParser(prog="python -m syfis.translator.train")
+    p.add_argument("--data", required=True)
+    p.add_argument("--features", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--split", default="train")
+    p.add_argument("--val-split", action="append", default=[])
+    p.add_argument("--preset", default="paper")
+    p.add_argument("--config")
+    p.add_argument("--steps", type=int)
+    p.add_argument("--resume")
+    p.add_argument("--blind-vision", action="store_true")
+    p.add_argument("--no-curve", action="store_true", help="do not draw curve.png at the end")
+    args = p.parse_args(argv)
+    config = load_config(args.preset, args.config, blind_vision=True if args.blind_vision else None)
+    try:
+        train(args.data, args.features, args.out, config=config, split=args.split,
+              val_splits=tuple(args.val_split), resume=args.resume, steps=args.steps, console=Console(),
+              curve=not args.no_curve)
+    finally:
+        import torch.distributed as dist
+
+        if dist.is_available() and dist.is_initialized():
+            dist.destroy_process_group()
+
+
+if __name__ == "__main__":
+    main()

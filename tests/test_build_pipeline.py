@@ -1,0 +1,139 @@
+"""`syfis build` end to end on a hand-made world whose every row is computed by hand."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from syfis.landmarks.table import LandmarkTable
+from conftest import run_cli
+
+# scanX: A at the origin; B north, C east, D south, E north-ish (same view as B), F north of B.
+POSITIONS = {"A": (0, 0), "B": (0, 2), "C": (2, 0), "D": (0, -2), "E": (0.2, 3), "F": (0, 4)}
+EDGES = [("A", "B"), ("A", "C"), ("A", "D"), ("A", "E"), ("B", "F")]
+# Views (scan, viewpoint, ix) -> labels; views 12 = north, 15 = east, 18 = south, 21 = west (level row).
+LABELS = {
+    ("A", 12): ("sofa", "lamp"), ("A", 15): ("lamp", "tv"), ("A", 18): ("sink",),
+    ("B", 12): ("door",), ("B", 18): ("sofa",),
+    ("F", 12): ("window", "plant"), ("F", 18): ("plant",),
+}
+
+
+def _vp(name: str) -> str:
+    return name * 32  # looks like a Matterport3D viewpoint id
+
+
+def write_world(root: Path) -> Path:
+    names = list(POSITIONS)
+    conn = root / "connectivity"
+    conn.mkdir(parents=True)
+    records = []
+    for a in names:
+        x, y = POSITIONS[a]
+        linked = {b for e in EDGES for b in e if a in e and b != a}
+        records.append({"image_id": _vp(a), "pose": [1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, 1.5, 0, 0, 0, 1],
+                        "included": True, "visible": [b in linked for b in names],
+                        "unobstructed": [b in linked for b in names], "height": 1.5})
+    (conn / "scanX_connectivity.json").write_text(json.dumps(records))
+    (conn / "scans.txt").write_text("scanX\n")
+    r2r = root / "r2r"
+    r2r.mkdir()
+    eps = [
+        {"scan": "scanX", "path_id": 7, "path": [_vp(v) for v in "ABF"], "heading": 0.0,
+         "instructions": ["Walk past the sofa to the window."], "distance": 4.0},
+        {"scan": "scanX", "path_id": 3, "path": [_vp(v) for v in "CAD"], "heading": 1.5707963,
+         "instructions": ["Go to the sink."], "distance": 4.0},
+        {"scan": "nope", "path_id": 100, "path": [_vp("A"), _vp("B")], "heading": 0.0, "instructions": ["x"]},
+        {"scan": "scanX", "path_id": 101, "path": [_vp("A"), "Z" * 32], "heading": 0.0, "instructions": ["x"]},
+        {"scan": "scanX", "path_id": 102, "path": [_vp("A")], "heading": 0.0, "instructions": ["x"]},
+        {"scan": "scanX", "path_id": 103, "path": [_vp("C"), _vp("D")], "heading": 0.0, "instructions": ["x"]},
+        {"scan": "scanX", "path_id": 7, "path": [_vp("A"), _vp("C")], "heading": 0.0, "instructions": ["x"]},
+    ]
+    (r2r / "R2R_train.json").write_text(json.dumps(eps))
+    table = LandmarkTable({"detector": "hand-made"})
+    for (vp, ix), labels in LABELS.items():
+        table.add(("scanX", _vp(vp), ix), labels, [1.0 / (k + 1) for k in range(len(labels))])
+    pq.write_table(table.to_arrow(), root / "table.parquet")
+    return root
+
+
+@pytest.fixture(scope="module")
+def hand_build(tmp_path_factory):
+    root = write_world(tmp_path_factory.mktemp("handworld"))
+    out = root / "out"
+    result = run_cli("build", "--split", "train", "--data-dir", root, "--landmark-table", root / "table.parquet",
+                     "--out", out)
+    assert result.exit_code == 0, result.output
+    rows = pq.read_table(out / "data" / "train-00000-of-00001.parquet").to_pylist()
+    info = json.loads((out / "meta" / "info.json").read_text())
+    return rows, info, result.output
+
+
+def test_hand_made_rows(hand_build):
+    rows, _, _ = hand_build
+    got = {(r["traj_id"], r["step"]): r for r in rows}
+    assert list(got) == [("3", 1), ("7", 0), ("7", 1), ("7", 2)]  # sorted by id, then step
+    a, b, stop, left = got["7", 0], got["7", 1], got["7", 2], got["3", 1]
+    # Step A -> B: E shares B's view 12, so O = labels(15) ∪ labels(18).
+    assert (a["agent_view"], a["target_view"], a["category"]) == (12, 12, "FORWARD")
+    assert (a["distinctive"], a["hard"], a["easy"]) == (["sofa"], ["lamp"], ["sink", "tv"])
+    assert a["landmark"] == "sofa" and a["positive"] == f"{a['verb']} sofa" and not a["fallback"]
+    assert a["anchor"].endswith(" sofa") and a["anchor"] != a["positive"]
+    assert sorted((n["landmark"], n["kind"]) for n in a["negatives"]) == [("lamp", "hard"), ("sink", "easy"),
+                                                                          ("tv", "easy")]
+    assert a["num_negatives"] == 3
+    assert a["candidates"] == [_vp(v) for v in "BCDE"] and a["candidate_views"] == [12, 15, 18, 12]
+    assert a["next_viewpoint"] == _vp("B") and a["rel_heading_deg"] == pytest.approx(0.0, abs=1e-4)
+    assert a["instructions"] == ["Walk past the sofa to the window."] and a["num_steps"] == 3
+    assert (b["distinctive"], b["easy"], b["num_negatives"]) == (["door"], ["sofa"], 1)
+    # STOP at F looking north (view 12): T = labels(12); its only candidate B is in view 18.
+    assert (stop["category"], stop["target_view"], stop["next_viewpoint"]) == ("STOP", 12, None)
+    assert stop["rel_heading_deg"] is None and stop["elevation_deg"] is None
+    assert (stop["distinctive"], stop["hard"], stop["landmark"]) == (["window"], ["plant"], "window")
+    assert [(n["landmark"], n["kind"]) for n in stop["negatives"]] == [("plant", "hard")]
+    # Path 3 enters A from C looking west (view 21); A -> D is 90° to the left.
+    assert (left["agent_view"], left["target_view"], left["category"]) == (21, 18, "LEFT")
+    assert left["rel_heading_deg"] == pytest.approx(-90.0, abs=1e-3)
+    assert left["distinctive"] == ["sink"] and left["easy"] == ["lamp", "sofa", "tv"]
+
+
+def test_hand_made_skips_are_counted_and_reported(hand_build):
+    _, info, output = hand_build
+    split = info["splits"]["train"]
+    assert split["dropped_trajectories"] == {"duplicate_traj_id": 1, "path_of_length_1": 1,
+                                             "target_not_among_candidates": 1, "unknown_scan": 1,
+                                             "unknown_viewpoint": 1}
+    # C's view 21 and D's view 18 are not in the table: those two steps are skipped, by name.
+    assert split["dropped_steps"] == {"target_view_not_detected": 2}
+    assert split["steps"] == 6 and split["rows"] == 4
+    assert "unknown_scan" in output and "target_view_not_detected" in output
+
+
+def test_malformed_trajectory_file_is_one_clear_error(tmp_path):
+    root = write_world(tmp_path / "w")
+    bad = tmp_path / "bad.json"
+    bad.write_text('[{"scan": "scanX", "path_id": 1, "path": "AB", "heading": 0}]')
+    result = run_cli("build", "--split", "x", "--data-dir", root, "--trajectories", bad,
+                     "--landmark-table", root / "table.parquet", "--out", tmp_path / "o")
+    assert result.exit_code == 1
+    text = " ".join(result.output.split())
+    assert "bad.json [record 0 (path_id 1)]" in text and "'path' must be" in text
+    truncated = tmp_path / "cut.json"
+    truncated.write_text((root / "r2r" / "R2R_train.json").read_text()[:150])
+    result = run_cli("build", "--split", "x", "--data-dir", root, "--trajectories", truncated,
+                     "--landmark-table", root / "table.parquet", "--out", tmp_path / "o")
+    text = " ".join(result.output.split())
+    assert result.exit_code == 1 and "cut.json" in text and "malformed JSON" in text
+
+
+def test_bad_options_are_errors(tmp_path):
+    root = write_world(tmp_path / "w")
+    common = ["build", "--data-dir", root, "--landmark-table", root / "table.parquet", "--out", tmp_path / "o"]
+    for extra, message in ((["--split", "train", "--hard-negatives", "5"], "--hard-negatives"),
+                           (["--split", "train", "--template", "{verb}"], "{landmark}"),
+                           (["--split", "val"], "no R2R file for split 'val'")):
+        result = run_cli(*common, *extra)
+        assert result.exit_code == 1 and message in " ".join(result.output.split())
