@@ -93,6 +93,8 @@ def register(app: typer.Typer) -> None:
         table: Path = typer.Option(None, "--table",
                                    help="Landmark table (default: landmarks/<detector>.parquet)."),
         device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
+        fast_decode: bool = typer.Option(False, "--fast-decode",
+                                         help="Decode JPEGs at reduced scale (faster; recorded in the id)."),
         progress: bool = typer.Option(True, "--progress/--no-progress"),
     ) -> None:
         """Detect landmarks per view into the cached landmark table (views already there are reused)."""
@@ -111,7 +113,7 @@ def register(app: typer.Typer) -> None:
                        "vocab": vocab or default_vocabulary_path(),
                        "prompt": prompt, "tau": tau, "top_k": top_k, "views": views,
                        "image_embeddings": image_embeddings, "write_embeddings": write_embeddings,
-                       "device": device}
+                       "device": device, "fast_decode": fast_decode}
         else:
             options = {}
         det = make_detector(detector, **options)

@@ -19,7 +19,8 @@ def resolve_features(data: Path, features: Path | None, split: str = "train") ->
     info_path = data / "meta" / "info.json"
     candidates: list[Path] = []
     if info_path.is_file():
-        built = (read_json(info_path).get("splits") or {}).get(split) or {}
+        first = split.split(",")[0].strip()
+        built = (read_json(info_path).get("splits") or {}).get(first) or {}
         root = (built.get("inputs") or {}).get("data_dir") or (built.get("config") or {}).get("data_dir")
         if isinstance(root, str) and (Path(root) / "features").is_dir():
             candidates = sorted(p for p in (Path(root) / "features").iterdir()

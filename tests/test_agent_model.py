@@ -1,4 +1,4 @@
-"""Recurrent VLN-BERT: parameter names of the public checkpoints, loading them, tokenizers, translator in the loop."""
+"""Recurrent VLN-BERT: public checkpoint names and loading, tokenizers, the translator in the loop."""
 
 from __future__ import annotations
 
@@ -50,7 +50,9 @@ def test_paper_size_parameter_names_and_shapes():
     for key, shape in expected.items():
         assert shapes.get(key) == shape, key
     assert sum(1 for k in shapes if k.startswith("vln_bert.lalayer.") and k.endswith("query.weight")) == 9
-    assert sum(1 for k in shapes if k.startswith("vln_bert.addlayer.") and k.endswith("att.query.weight")) == 4
+    assert (
+        sum(1 for k in shapes if k.startswith("vln_bert.addlayer.") and k.endswith("att.query.weight")) == 4
+    )
 
 
 def _batch(agent: NavigationAgent, seed: int = 0):
@@ -83,7 +85,11 @@ def test_load_prevalent_style_weights(tmp_path):
     tokenizer = WordPieceTokenizer(["[PAD]", "[UNK]", "[CLS]", "[SEP]"] + [f"w{i}" for i in range(16)])
     source = NavigationAgent(TINY, vocab_size=len(tokenizer), feature_dim=FEAT)
     # PREVALENT's file: backbone under "bert.", plus pre-training heads the agent does not have
-    state = {"bert." + k[len("vln_bert."):]: v for k, v in source.state_dict().items() if k.startswith("vln_bert.")}
+    state = {
+        "bert." + k[len("vln_bert.") :]: v
+        for k, v in source.state_dict().items()
+        if k.startswith("vln_bert.")
+    }
     state["cls.predictions.bias"] = torch.zeros(len(tokenizer))
     path = tmp_path / "pytorch_model.bin"
     torch.save(state, path)
@@ -91,8 +97,10 @@ def test_load_prevalent_style_weights(tmp_path):
     fresh, ignored = load_pretrained_weights(agent, path, tokenizer)
     assert ignored == ["cls.predictions.bias"]
     assert "state_proj.weight" in fresh and not any(k.startswith("vln_bert.") for k in fresh)
-    torch.testing.assert_close(agent.vln_bert.lalayer[1].attention.self.query.weight,
-                               source.vln_bert.lalayer[1].attention.self.query.weight)
+    torch.testing.assert_close(
+        agent.vln_bert.lalayer[1].attention.self.query.weight,
+        source.vln_bert.lalayer[1].attention.self.query.weight,
+    )
     # a feature size that does not match names the tensor
     other = NavigationAgent(TINY, vocab_size=len(tokenizer), feature_dim=FEAT + 4)
     with pytest.raises(DataError, match=r"vision_encoder\.visn_fc\.weight.*shape \(32, 136\).*\(32, 140\)"):
@@ -106,8 +114,10 @@ def test_load_prevalent_style_weights(tmp_path):
 
 def test_wordpiece_tokenizer(tmp_path):
     vocab = tmp_path / "vocab.txt"
-    vocab.write_text("\n".join(["[PAD]", "[UNK]", "[CLS]", "[SEP]", "walk", "##ing", "stair", "##s", "the", ".",
-                                "cafe"]) + "\n")
+    vocab.write_text(
+        "\n".join(["[PAD]", "[UNK]", "[CLS]", "[SEP]", "walk", "##ing", "stair", "##s", "the", ".", "cafe"])
+        + "\n"
+    )
     tok = WordPieceTokenizer.from_file(vocab)
     enc = tok.encode(["walking", "the", "stairs", "xyz", "café", "."], max_len=32)
     assert enc.ids == [2, 4, 5, 8, 6, 7, 1, 10, 9, 3]
@@ -128,7 +138,9 @@ def test_word_tokenizer_uses_bos_eos_as_cls_sep():
 
 
 def _translator(hidden: int = 32) -> Translator:
-    return Translator(TranslatorConfig(hidden=hidden, embed=16), TranslatorShape(vocab_size=20, feature_dim=8))
+    return Translator(
+        TranslatorConfig(hidden=hidden, embed=16), TranslatorShape(vocab_size=20, feature_dim=8)
+    )
 
 
 def test_translator_is_in_the_loop():
@@ -153,3 +165,39 @@ def test_translator_is_in_the_loop():
     assert bridged.step(s, c, torch.zeros(2, 128), cand, cmask).translated.shape == (2, 6, 16)
     with pytest.raises(ValueError, match="translator reads 136-dimensional candidate views"):
         NavigationAgent(TINY, vocab_size=20, feature_dim=FEAT + 1, translator=_translator())
+
+
+def test_checkpoint_round_trip_and_mismatches(tmp_path):
+    from syfis.agent.checkpoint import build_agent, load_checkpoint, save_checkpoint
+
+    tok = WordTokenizer.build(["walk to the door"])
+    agent = NavigationAgent(TINY, vocab_size=len(tok), feature_dim=FEAT)
+    path = save_checkpoint(
+        tmp_path / "a.pt",
+        model=agent,
+        optimizer=None,
+        tokenizer=tok,
+        iteration=3,
+        features={"dim": 8, "file_dim": 8, "path": "f.h5"},
+        translator=None,
+    )
+    ckpt = load_checkpoint(path)
+    rebuilt, tok2, info = build_agent(ckpt)
+    assert info is None and tok2.tokens == tok.tokens
+    for key, value in agent.state_dict().items():
+        assert torch.equal(rebuilt.state_dict()[key], value), key
+    # a config that does not match the weights names the first tensor that differs
+    bad = dict(ckpt, config={**ckpt["config"], "intermediate": 48})
+    with pytest.raises(DataError, match=r"lalayer\.0\.intermediate\.dense\.weight.*\(64, 32\).*\(48, 32\)"):
+        build_agent(bad, "a.pt")
+    # a vocabulary that is not the one the weights were trained with
+    other = dict(ckpt, tokenizer={**ckpt["tokenizer"], "tokens": ckpt["tokenizer"]["tokens"] + ["extra"]})
+    with pytest.raises(DataError, match="vocabulary does not match its recorded digest"):
+        build_agent(other, "a.pt")
+    resized = WordTokenizer.build(["walk to the door", "and the window"])
+    other = dict(ckpt, tokenizer=resized.to_dict())
+    with pytest.raises(DataError, match=r"word_embeddings\.weight"):
+        build_agent(other, "a.pt")
+    with pytest.raises(DataError, match="not a syfis agent checkpoint"):
+        torch.save({"format": "other"}, tmp_path / "b.pt")
+        load_checkpoint(tmp_path / "b.pt")

@@ -25,8 +25,20 @@ from syfis.translator.tokenizer import Vocab
 
 torch.set_num_threads(1)
 
-TINY = dict(hidden=32, heads=4, intermediate=64, la_layers=1, vl_layers=1, max_positions=64, batch_size=2,
-            lr=1e-3, log_every=1, eval_every=2, checkpoint_every=2, iters=4)
+TINY = dict(
+    hidden=32,
+    heads=4,
+    intermediate=64,
+    la_layers=1,
+    vl_layers=1,
+    max_positions=64,
+    batch_size=2,
+    lr=1e-3,
+    log_every=1,
+    eval_every=2,
+    checkpoint_every=2,
+    iters=4,
+)
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +48,14 @@ def world(tmp_path_factory):
     vocab = Vocab.build(["walk forward past the sofa . turn right and stop at the lamp go up then back left"])
     torch.manual_seed(1)
     translator = Translator(TranslatorConfig(hidden=32, embed=16), TranslatorShape(len(vocab), feature_dim=8))
-    ckpt = save_translator(root / "translator.pt", model=translator, optimizer=None, vocab=vocab, step=7,
-                           features={"dim": 8, "file_dim": 8, "path": "tiny.h5"})
+    ckpt = save_translator(
+        root / "translator.pt",
+        model=translator,
+        optimizer=None,
+        vocab=vocab,
+        step=7,
+        features={"dim": 8, "file_dim": 8, "path": "tiny.h5"},
+    )
     return root, data, ckpt
 
 
@@ -47,13 +65,16 @@ def test_pretrained_translator_is_the_one_loaded(world):
     translator, info = load_pretrained_translator(ckpt_path)
     agent = NavigationAgent(AgentConfig(**{k: v for k, v in TINY.items()}), 20, 136, translator)
     agent_state = agent.state_dict()
-    assert {k[len("translator."):] for k in agent_state if k.startswith("translator.")} == set(reference)
+    assert {k[len("translator.") :] for k in agent_state if k.startswith("translator.")} == set(reference)
     for key, value in reference.items():
         assert torch.equal(agent_state["translator." + key], value), key
     # and it survives into the agent's training checkpoint unchanged when nothing is learned
     out = root / "lr0"
-    train(AgentConfig(**{**TINY, "iters": 1, "lr": 0.0, "eval_every": 0}),
-          TrainSetup(data.root, out, translator=ckpt_path), progress=False)
+    train(
+        AgentConfig(**{**TINY, "iters": 1, "lr": 0.0, "eval_every": 0}),
+        TrainSetup(data.root, out, translator=ckpt_path),
+        progress=False,
+    )
     saved = load_checkpoint(out / "latest.pt")["model"]
     for key, value in reference.items():
         assert torch.equal(saved["translator." + key], value), key
@@ -79,8 +100,11 @@ def test_training_logs_losses_and_resumes_exactly(world):
     assert first["ss_tokens"] > 0 and first["sig_tokens"] > 0  # FG-R2R alignment reaches the losses
     assert [r["eval"]["iter"] for r in logs if "eval" in r] == [2, 4]
     split = root / "split"
-    train(AgentConfig(**{**TINY, "iters": 2}), TrainSetup(data.root, split, translator=ckpt_path),
-          progress=False)
+    train(
+        AgentConfig(**{**TINY, "iters": 2}),
+        TrainSetup(data.root, split, translator=ckpt_path),
+        progress=False,
+    )
     with pytest.raises(Exception, match="already holds a run"):
         train(config, TrainSetup(data.root, split, translator=ckpt_path), progress=False)
     train(config, TrainSetup(data.root, split, translator=ckpt_path, resume=True), progress=False)
@@ -100,16 +124,32 @@ def test_cli_train_eval_and_score(world, tmp_path):
     assert result.exit_code == 0, result.output
     assert "SPL" in result.output and (out / "latest.pt").is_file() and (out / "best.pt").is_file()
     preds = tmp_path / "pred.json"
-    result = run_cli("eval-agent", out / "latest.pt", "--data-dir", data.root, "--out", preds,
-                     "--metrics-out", tmp_path / "m.json")
+    result = run_cli(
+        "eval-agent",
+        out / "latest.pt",
+        "--data-dir",
+        data.root,
+        "--out",
+        preds,
+        "--metrics-out",
+        tmp_path / "m.json",
+    )
     assert result.exit_code == 0, result.output
     records = json.loads(preds.read_text())
     assert sorted(r["instr_id"] for r in records) == ["4_0", "4_1"]
     assert all(r["trajectory"][0][0] == "a00" for r in records)
     metrics = json.loads((tmp_path / "m.json").read_text())
     # the file scores to the same numbers as the agent's own evaluation
-    result = run_cli("eval-agent", "--predictions", preds, "--data-dir", data.root, "--allow-missing",
-                     "--metrics-out", tmp_path / "m2.json")
+    result = run_cli(
+        "eval-agent",
+        "--predictions",
+        preds,
+        "--data-dir",
+        data.root,
+        "--allow-missing",
+        "--metrics-out",
+        tmp_path / "m2.json",
+    )
     assert result.exit_code == 0, result.output
     assert json.loads((tmp_path / "m2.json").read_text()) == metrics
     # without --allow-missing the instruction the agent could not run is named
@@ -123,7 +163,8 @@ def test_cli_train_eval_and_score(world, tmp_path):
 def test_ddp_two_gloo_processes(world, tmp_path):
     root, data, ckpt_path = world
     script = tmp_path / "ddp_train.py"
-    script.write_text(textwrap.dedent(f"""
+    script.write_text(
+        textwrap.dedent(f"""
         import os, torch
         torch.set_num_threads(1)
         from syfis.agent.config import AgentConfig
@@ -133,17 +174,59 @@ def test_ddp_two_gloo_processes(world, tmp_path):
                                          translator={str(ckpt_path)!r}), progress=False)
         total = sum(float(p.double().sum()) for p in summary["model"].parameters())
         open({str(tmp_path)!r} + f"/rank{{os.environ['RANK']}}.txt", "w").write(repr(total))
-    """))
+    """)
+    )
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(REPO))
     torchrun = Path(sys.executable).with_name("torchrun")
-    proc = subprocess.run([str(torchrun), "--standalone", "--nproc_per_node=2", str(script)], env=env,
-                          capture_output=True, text=True, timeout=240)
+    proc = subprocess.run(
+        [str(torchrun), "--standalone", "--nproc_per_node=2", str(script)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     # gradients were averaged: both ranks hold the same weights after training on different batches
     assert (tmp_path / "rank0.txt").read_text() == (tmp_path / "rank1.txt").read_text()
     ckpt = load_checkpoint(tmp_path / "run" / "latest.pt")
     assert ckpt["iteration"] == 2 and len(ckpt["rng"]) == 2  # one RNG state per rank, for exact resume
-    initial = sum(float(p.detach().double().sum()) for p in NavigationAgent(
-        AgentConfig(**TINY), len(ckpt["tokenizer"]["tokens"]), 136,
-        load_pretrained_translator(ckpt_path)[0]).parameters())
+    initial = sum(
+        float(p.detach().double().sum())
+        for p in NavigationAgent(
+            AgentConfig(**TINY),
+            len(ckpt["tokenizer"]["tokens"]),
+            136,
+            load_pretrained_translator(ckpt_path)[0],
+        ).parameters()
+    )
     assert float((tmp_path / "rank0.txt").read_text()) != initial
+
+
+def test_sub_instruction_targets(world):
+    from syfis.agent.rollout import EpisodeEncoder
+    from syfis.agent.tokenizer import WordTokenizer
+    from syfis.env import IGNORE, load_nav_episodes
+    from syfis.features import open_features
+    from syfis.translator.tokenizer import EOS_ID
+
+    root, data, ckpt_path = world
+    features = open_features(data.features_dir / "tiny.h5")
+    eps, _ = load_nav_episodes(data.r2r_file("train"), data.graphs(), features, data.fgr2r_file("train"))
+    tvocab = Vocab(torch.load(ckpt_path, weights_only=False)["vocab"])
+    tok = WordTokenizer.build([e.instruction for e in eps])
+    encoder = EpisodeEncoder(tok, 80, translator_vocab=tvocab)
+    text = encoder.batch(eps[:1], torch.device("cpu"))
+    span, valid, sig = encoder.sub_instruction_targets(eps[0], 0, text, path_index=0)
+    words = eps[0].words  # walk forward past the sofa . turn right and stop at the lamp .
+    n = len(words)
+    assert valid.tolist() == [True] * n + [False]  # [SEP] is not a token of the instruction
+    assert span.tolist() == [1.0] * 6 + [0.0] * (n - 6 + 1)
+    ids = [tvocab.index[w] for w in words[1:6]]
+    assert sig.tolist() == ids + [EOS_ID] + [IGNORE] * (n - 6 + 1)
+    # the goal viewpoint: the second sub-instruction
+    span, _, sig = encoder.sub_instruction_targets(eps[0], 0, text, path_index=3)
+    assert span.tolist() == [0.0] * 6 + [1.0] * (n - 6) + [0.0]
+    # blanked instructions and instructions without FG-R2R alignment have no targets
+    assert encoder.sub_instruction_targets(eps[2], 0, encoder.batch(eps[2:3], torch.device("cpu")), 0) is None
+    blank = EpisodeEncoder(tok, 80, blank=True, translator_vocab=tvocab)
+    assert blank.sub_instruction_targets(eps[0], 0, blank.batch(eps[:1], torch.device("cpu")), 0) is None

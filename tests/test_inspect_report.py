@@ -217,6 +217,12 @@ def test_viewpoint_panorama_marks_the_steps_views(tmp_path):
     assert {ix for ix, m in cells.items() if m.group("role") == "candidate"} == set(at["candidate_views"]) - {
         at["target_view"]
     }
+    # --where viewpoint=VP gives the same panorama, and the only card is the step at VP.
+    where_page = tmp_path / "w.html"
+    args = ("--split", "train", "--html", where_page, "--views", views, "--where", "viewpoint=vp3_1")
+    assert run_cli("inspect", dataset, *args).exit_code == 0
+    where_html = where_page.read_text()
+    assert where_html.count("<section class='card'>") == 1 and "Viewpoint vp3_1 · scan scanA" in where_html
     # Only the step's own views were written as fake images; each is the colour of its index.
     for ix, m in cells.items():
         assert bool(m.group("b64")) == (ix in set(at["candidate_views"]) | {at["agent_view"]})

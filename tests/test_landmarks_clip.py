@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 
 import numpy as np
 import pytest
@@ -278,3 +279,27 @@ def test_two_gloo_ranks_write_the_single_process_table(tiny_model, generated_vie
     for key in single.rows:
         assert merged.lookup(*key)[0] == single.lookup(*key)[0]
         assert merged.lookup(*key)[1] == pytest.approx(single.lookup(*key)[1], abs=1e-6)
+
+
+def test_cli_on_sample_world_images(tiny_model, sample_world_full, tmp_path):
+    from conftest import run_cli
+
+    vocab = tmp_path / "vocab.txt"
+    vocab.write_text("\n".join(VOCAB) + "\n")
+    table, emb = tmp_path / "clip.parquet", tmp_path / "emb.h5"
+    args = ["landmarks", "--data-dir", sample_world_full.root, "--split", "val_seen", "--detector", "clip",
+            "--clip-model", tiny_model[0], "--clip-pretrained", tiny_model[1], "--vocab", vocab,
+            "--table", table, "--write-embeddings", emb, "--workers", "0", "--device", "cpu", "--no-progress"]
+    result = run_cli(*args)
+    assert result.exit_code == 0, result.output
+    landmarks = LandmarkTable.read(table)
+    assert len(landmarks) > 0 and "computed now" in result.output and emb.is_file()
+    for labels, scores in landmarks.rows.values():
+        assert len(labels) == 5 and list(scores) == sorted(scores, reverse=True)
+    again = run_cli(*args)
+    assert again.exit_code == 0
+    assert re.search(rf"already cached\W+{len(landmarks)}\b", again.output)
+    assert re.search(r"computed now\W+0\b", again.output)
+
+    bad = run_cli(*args, "--clip-model", "ViT-B-33")  # the last value of an option wins
+    assert bad.exit_code == 1 and "unknown open_clip model 'ViT-B-33'" in bad.output

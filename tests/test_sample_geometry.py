@@ -116,4 +116,29 @@ def test_impossible_world_sizes_are_refused(tmp_path):
 
     with pytest.raises(SyfisError, match="at least one train"):
         build_sample_world(tmp_path / "w", num_train_houses=0)
+    with pytest.raises(SyfisError, match="feature_dim"):
+        build_sample_world(tmp_path / "w", features=True, feature_dim=0)
     assert not (tmp_path / "w").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(SyfisError, match="is a file"):
+        build_sample_world(tmp_path / "file")
+
+
+def test_files_are_laid_out_like_the_real_ones(sample_world, shared_data):
+    """Same JSON layout (indentation, separators) as the real files, not just the same schema."""
+    import re
+
+    def shape(text: str) -> str:
+        return re.sub(r'"[^"]*"|-?\d+(\.\d+)?(e-?\d+)?|true|false', "V", text[:400])[:60]
+
+    real_graph = sorted((shared_data / "connectivity").glob("*_connectivity.json"))[0]
+    ours_graph = sample_world.graphs().path_of(sample_world.graphs().scans()[0])
+    assert shape(ours_graph.read_text()) == shape(real_graph.read_text())
+    for split in ("train", "val_seen", "test"):
+        real = (shared_data / "r2r" / f"R2R_{split}.json").read_text()
+        assert shape(sample_world.r2r_file(split).read_text()) == shape(real)
+    real_fg = (shared_data / "fgr2r" / "FGR2R_val_seen.json").read_text()
+    assert shape(sample_world.fgr2r_file("val_seen").read_text()) == shape(real_fg)
+    real_bbox = sorted((shared_data / "reverie_bbox").glob("*.json"))[0].read_text()
+    ours_bbox = sorted(sample_world.annotations_dir.glob("*.json"))[0].read_text()
+    assert shape(ours_bbox)[:20] == shape(real_bbox)[:20]

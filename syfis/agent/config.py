@@ -88,7 +88,9 @@ class AgentConfig:
 PRESETS: dict[str, AgentConfig] = {
     # the paper's size: loads PREVALENT / Recurrent-VLN-BERT weights (with a BERT vocab.txt)
     "paper": AgentConfig(),
-    # trains in minutes on a CPU: tests, demos, the sample world (hidden matches the small translator)
+    # trains in minutes on a CPU: tests, demos, the sample world (hidden matches the small translator).
+    # Imitation only: from random weights A2C needs far more iterations than a CPU demo has, and its early
+    # noise drowns the teacher at λ = 0.2; set il_weight / rl_weight back for long runs.
     "small": AgentConfig(
         hidden=128,
         heads=4,
@@ -100,7 +102,9 @@ PRESETS: dict[str, AgentConfig] = {
         feat_dropout=0.2,
         lr=5e-4,
         batch_size=16,
-        iters=400,
+        iters=300,
+        il_weight=1.0,
+        rl_weight=0.0,
         log_every=20,
         eval_every=100,
         checkpoint_every=100,

@@ -171,20 +171,33 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
                 "No view images: pass --views DIR (or --data-dir with views/) to see each step's views."
             )
         panel = None
-        if request.viewpoint:
+        viewpoint = request.viewpoint or _where_viewpoint(request.where)
+        if viewpoint:
             from syfis.inspect.viewpoint import build_panel
 
-            panel = build_panel(table, dirs, request.viewpoint, info, request.out)
+            panel = build_panel(table, dirs, viewpoint, info, request.out)
             if panel is None:
-                notes.append(
-                    f"Viewpoint {request.viewpoint}: no step of the dataset and no view folder names it."
-                )
+                notes.append(f"Viewpoint {viewpoint}: no step of the dataset and no view folder names it.")
         inputs = ReportInputs(title, summary, rows, contexts, dirs, mentions, notes, panel)
         path = write_report(request.html, inputs)
         size = os.path.getsize(path)
         console.print(f"report written to {path} ({size / 1e6:.2f} MB, {len(rows)} step cards)")
     console.print(f"[dim]inspected {table.num_rows:,} rows in {time.perf_counter() - started:.1f} s[/]")
     return ok
+
+
+def _where_viewpoint(where: str | None) -> str | None:
+    """The viewpoint a ``--where viewpoint=VP`` names (one value), for the report's panorama."""
+    if not where:
+        return None
+    from syfis.inspect.where import parse_where
+
+    named = [
+        c.values[0]
+        for c in parse_where(where)
+        if c.column == "viewpoint" and c.op == "=" and len(c.values) == 1
+    ]
+    return named[0] if named else None
 
 
 def _summary_columns(request: InspectRequest) -> list[str]:

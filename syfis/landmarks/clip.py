@@ -49,7 +49,7 @@ class ClipDetector(Detector):
                  vocab: str | Path | Vocabulary | list[str] | None = None, prompt: str = DEFAULT_PROMPT,
                  tau: float = DEFAULT_TAU, top_k: int | None = DEFAULT_TOP_K, views: str | Path | None = None,
                  image_embeddings: str | Path | None = None, write_embeddings: str | Path | None = None,
-                 device: str = "auto", rank: int = 0, **unused) -> None:
+                 device: str = "auto", fast_decode: bool = False, rank: int = 0, **unused) -> None:
         if isinstance(vocab, Vocabulary):
             self.vocab = vocab
         elif isinstance(vocab, list):
@@ -81,6 +81,7 @@ class ClipDetector(Detector):
         self.embeddings_path = Path(image_embeddings) if image_embeddings is not None else None
         self.write_path = Path(write_embeddings) if write_embeddings is not None else None
         self.device_option = device
+        self.fast_decode = bool(fast_decode)
         self.rank = rank
         self._loaded = False
         self._writer = None
@@ -97,6 +98,8 @@ class ClipDetector(Detector):
             "prompt": self.prompt,
             "k": self.top_k,
             "tau": self.tau,
+            # Only recorded when on, so tables made with the standard decoding keep their id.
+            **({"decode": "jpeg-draft"} if self.fast_decode else {}),
         }
 
     # --- model and text side --------------------------------------------------------------------
@@ -194,8 +197,11 @@ class ClipDetector(Detector):
     def _run_images(self, views: list[ViewKey], batch_size: int, workers: int) -> Iterator[DetectionChunk]:
         from syfis.landmarks.images import image_loader
 
+        size = self.model.visual.image_size
+        draft = max(size) if isinstance(size, (tuple, list)) else int(size)
         loader = image_loader(self.views_dir, views, self.preprocess, batch_size=batch_size, workers=workers,
-                              pin_memory=self.device.startswith("cuda"))
+                              pin_memory=self.device.startswith("cuda"),
+                              draft_size=draft if self.fast_decode else None)
         writer = self.writer()
         pending: dict = {}
         try:

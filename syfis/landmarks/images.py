@@ -15,10 +15,12 @@ CORRUPT_IMAGE = "corrupt image"
 class ViewImages:
     """A map-style dataset over views: item i = (i, image tensor or None, problem, file name)."""
 
-    def __init__(self, views_dir: str | Path, views: list[ViewKey], preprocess) -> None:
+    def __init__(self, views_dir: str | Path, views: list[ViewKey], preprocess, draft_size: int | None = None
+                 ) -> None:
         self.views_dir = Path(views_dir)
         self.views = views
         self.preprocess = preprocess
+        self.draft_size = draft_size
 
     def __len__(self) -> int:
         return len(self.views)
@@ -32,6 +34,9 @@ class ViewImages:
             return i, None, MISSING_IMAGE, f"{self.views_dir}/{scan}/{vp}/{ix}.(jpg|png)"
         try:
             with Image.open(path) as img:
+                if self.draft_size:
+                    # JPEG only: decode at 1/2, 1/4 or 1/8 scale, still at least the model's input size.
+                    img.draft("RGB", (self.draft_size, self.draft_size))
                 img.load()
                 rgb = img.convert("RGB")
             return i, self.preprocess(rgb), "", str(path)
@@ -58,10 +63,11 @@ def _worker_init(_worker_id: int) -> None:
 
 
 def image_loader(views_dir: str | Path, views: list[ViewKey], preprocess, *, batch_size: int, workers: int,
-                 pin_memory: bool = False):
+                 pin_memory: bool = False, draft_size: int | None = None):
     from torch.utils.data import DataLoader
 
-    return DataLoader(ViewImages(views_dir, views, preprocess), batch_size=batch_size, shuffle=False,
-                      num_workers=workers, collate_fn=collate_views, pin_memory=pin_memory,
+    dataset = ViewImages(views_dir, views, preprocess, draft_size)
+    return DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers,
+                      collate_fn=collate_views, pin_memory=pin_memory,
                       worker_init_fn=_worker_init if workers > 0 else None,
                       prefetch_factor=4 if workers > 0 else None, persistent_workers=False)

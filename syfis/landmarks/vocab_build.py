@@ -40,6 +40,13 @@ def _usable(token, stop: set[str]) -> bool:
             and token.lemma_.lower() not in stop)
 
 
+def _modifier(token, stop: set[str]) -> bool:
+    """A noun (or -ing form: "sitting area") modifying the head, not a sentence-initial imperative."""
+    if token.dep_ not in ("compound", "amod") or token.is_sent_start:
+        return False
+    return (token.pos_ in ("NOUN", "PROPN") or token.tag_ == "VBG") and _usable(token, stop)
+
+
 def chunk_terms(chunk, stop: set[str], head_stop: frozenset[str] = frozenset()
                 ) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
     """(surface words, lemma words) of the landmark terms in one noun chunk: the head, its compound."""
@@ -49,15 +56,19 @@ def chunk_terms(chunk, stop: set[str], head_stop: frozenset[str] = frozenset()
     terms = [((root.text.lower(),), (root.lemma_.lower(),))]
     modifiers = []
     for token in reversed(list(chunk)[: root.i - chunk.start]):
-        if token.dep_ == "compound" and token.pos_ in ("NOUN", "PROPN") and _usable(token, stop):
+        if _modifier(token, stop):
             modifiers.insert(0, token)
-        else:
-            break
-    if modifiers:
-        words = [*modifiers[-(MAX_PHRASE_WORDS - 1):], root]
+            continue
+        if token.dep_ == "compound" or (modifiers and token.dep_ == "amod" and token.pos_ == "NOUN"):
+            # A rejected word inside the compound ("Exit bedroom", a sentence-initial imperative):
+            # the rest would be a truncated phrase, so keep only the head.
+            modifiers = []
+        break
+    if modifiers and len(modifiers) < MAX_PHRASE_WORDS:
+        words = [*modifiers, root]
         # Only the head is inflected ("dining tables"); keep modifiers as written.
         terms.append((tuple(t.text.lower() for t in words),
-                      tuple(t.text.lower() for t in words[:-1]) + (root.lemma_.lower(),)))
+                      tuple(t.text.lower() for t in modifiers) + (root.lemma_.lower(),)))
     return terms
 
 

@@ -35,6 +35,8 @@ class _HouseObjects:
         self.objects = house.objects
         self.footprints = np.array([o.footprint() for o in house.objects]).reshape(-1, 4)
         self.z = np.array([o.center[2] for o in house.objects])
+        self.bottom = np.array([o.center[2] - o.size[2] / 2 for o in house.objects])
+        self.top = np.array([o.center[2] + o.size[2] / 2 for o in house.objects])
         self.sight = np.array([_sight_points(o) for o in house.objects]).reshape(-1, 5, 2)
         kinds = [house.plan.region(o.region) for o in house.objects]
         self.in_stair_hall = np.array([r.kind in STAIR_KINDS for r in kinds], dtype=bool)
@@ -49,7 +51,16 @@ def viewpoint_annotations(house: House, vp: Viewpoint, table: _HouseObjects | No
     dx = np.maximum(np.maximum(fp[:, 0] - vp.x, 0.0), vp.x - fp[:, 2])
     dy = np.maximum(np.maximum(fp[:, 1] - vp.y, 0.0), vp.y - fp[:, 3])
     dist = np.hypot(dx, dy)
-    near = (dist <= RANGE) & (np.abs(t.z - vp.z) <= 4.0)
+    # an object around the camera (the door of a doorway sweep) is not something it sees
+    around = (
+        (fp[:, 0] - 0.15 <= vp.x)
+        & (vp.x <= fp[:, 2] + 0.15)
+        & (fp[:, 1] - 0.15 <= vp.y)
+        & (vp.y <= fp[:, 3] + 0.15)
+        & (t.bottom <= vp.z)
+        & (vp.z <= t.top)
+    )
+    near = (dist <= RANGE) & (np.abs(t.z - vp.z) <= 4.0) & ~around
     if vp.kind == "stair":
         near &= t.in_stair_hall
     listed = np.nonzero(near)[0]

@@ -304,18 +304,23 @@ def furnish_house(plan: FloorPlan, rng: random.Random) -> list[SceneObject]:
         if region.kind == "staircase":
             # the flight itself, the railing along its open side, and the area kept clear around it
             furnisher.keep_clear(region, (a - 0.9, y_lo - 0.3, a + STAIR_RUN + 1.3, y_hi + 0.3))
-            furnisher._add(
-                "stair",
-                region,
-                (a + STAIR_RUN / 2, plan.stair_y, FLOOR_HEIGHT / 2),
-                (STAIR_RUN, STAIR_WIDTH, FLOOR_HEIGHT),
-            )
-            furnisher._add(
-                "railing",
-                region,
-                (a + STAIR_RUN / 2, y_hi + 0.03, FLOOR_HEIGHT / 2 + 0.45),
-                (STAIR_RUN, 0.06, FLOOR_HEIGHT + 0.9),
-            )
+            # the flight as two boxes (lower and upper half), so cameras on the steps stand above them
+            for k in (0, 1):
+                furnisher._add(
+                    "stair",
+                    region,
+                    (a + STAIR_RUN * (k + 0.5) / 2, plan.stair_y, FLOOR_HEIGHT * (k + 0.5) / 2),
+                    (STAIR_RUN / 2, STAIR_WIDTH, FLOOR_HEIGHT / 2),
+                )
+            # the railing along the open side, 0.9 m above the steps, in the same two halves
+            for k in (0, 1):
+                low, high = FLOOR_HEIGHT * k / 2, FLOOR_HEIGHT * (k + 1) / 2 + 0.9
+                furnisher._add(
+                    "railing",
+                    region,
+                    (a + STAIR_RUN * (k + 0.5) / 2, y_hi + 0.03, (low + high) / 2),
+                    (STAIR_RUN / 2, 0.06, high - low),
+                )
             r = region.rect
             furnisher.furnish(region, STAIR_HALL_EXTRAS, (r.x0, r.y0, a - 0.2, r.y1))
         elif region.kind == "landing":

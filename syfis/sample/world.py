@@ -29,7 +29,7 @@ from syfis.sample.annotations import house_annotations, reverie_json
 from syfis.sample.episodes import connectivity_records, episode_record, house_graph, sample_paths
 from syfis.sample.house import generate_house
 
-SAMPLE_WORLD_VERSION = 2  # bump whenever the generated files change, so cached worlds are rebuilt
+SAMPLE_WORLD_VERSION = 3  # bump whenever the generated files change, so cached worlds are rebuilt
 MARKER = "sample_world.json"
 _OUTPUTS = ("connectivity", "r2r", "fgr2r", "reverie_bbox", "views", "features", "plans", MARKER)
 
@@ -105,6 +105,8 @@ def build_sample_world(
         raise SyfisError(
             "the sample world needs at least one train and one unseen house and one path per house"
         )
+    if features and feature_dim < 1:
+        raise SyfisError(f"feature_dim must be a positive number of dimensions, got {feature_dim}")
     root = Path(out_dir)
     _prepare(root)
     for sub in ("connectivity", "r2r", "fgr2r", "reverie_bbox"):
@@ -175,6 +177,8 @@ def build_sample_world(
 
 def _prepare(root: Path) -> None:
     """Refuse to write into a folder holding anything but an earlier sample world; clear that one."""
+    if root.exists() and not root.is_dir():
+        raise SyfisError(f"{root} is a file; give a folder for the sample world")
     if root.exists() and any(root.iterdir()):
         if not (root / MARKER).is_file():
             raise SyfisError(f"{root} is not empty and is not a sample world; give an empty or new folder")
