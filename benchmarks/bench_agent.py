@@ -125,7 +125,8 @@ def learning(args: argparse.Namespace) -> dict:
     torch.set_num_threads(args.threads or 1)
     data = sample_world(args.data_dir)
     runs = Path(args.runs)
-    results: dict = {"data": str(data.root), "split": "val_unseen", "iters": args.iters, "variants": {}}
+    results: dict = {"data": str(data.root), "split": "val_unseen", "iters": args.iters,
+                     "eval_episodes": args.eval_episodes, "variants": {}}
 
     graphs = data.graphs()
     features = open_features(default_features(data))
@@ -142,9 +143,11 @@ def learning(args: argparse.Namespace) -> dict:
                                                                                        blank_instructions=True)}
     if args.translator:
         variants["with translator"] = dict(use_translator=True)
+        # the translator's X~' / X'' in the text input, without its auxiliary losses (diagnostic)
+        variants["with translator, no SIG/SS"] = dict(use_translator=True, sig_weight=0.0, ss_weight=0.0)
     for name in args.only or list(variants):
         overrides = variants[name]
-        out = runs / name.replace(" ", "_")
+        out = runs / "".join(ch if ch.isalnum() else "_" for ch in name)
         extra = {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in args.set)}
         config = load_config("small", iters=args.iters, eval_every=args.eval_every,
                              eval_max_episodes=args.eval_episodes, checkpoint_every=args.iters,
@@ -183,7 +186,8 @@ def plot_learning(results: dict, path: Path) -> None:
         else:
             ax2.axhline(100 * v["final"]["SR"], color="grey", linestyle="--", label=name)
     ax1.set(xlabel="iteration", ylabel="imitation loss", title="training")
-    ax2.set(xlabel="iteration", ylabel="SR (%)", title=f"{results['split']} success rate")
+    shown = results.get("eval_episodes", 120)
+    ax2.set(xlabel="iteration", ylabel="SR (%)", title=f"{results['split']} SR (first {shown} instructions)")
     ax1.legend()
     ax2.legend()
     fig.tight_layout()

@@ -6,10 +6,12 @@ For each model (a tiny ViT and ViT-B-32, both with random weights: no download n
               preprocessing in DataLoader workers, the forward, scoring against the vocabulary, and
               writing the landmark table (model loading and text embedding are excluded: once per run),
               with the standard full-size decode and with ``--fast-decode`` (JPEG draft mode);
-at the same batch size, and writes views/s and their ratio to benchmarks/results/clip.json.
+at the same batch size, and writes views/s and their ratio to benchmarks/results/clip.json, with the
+CPU seconds per view of both (process + DataLoader workers): on a shared machine wall-clock ratios are
+as noisy as its load, while ``cpu_ratio`` = bare / pipeline CPU time shows the pipeline's own overhead.
 The target is pipeline ≥ 90 % of bare.
 
-    nice -n 10 python benchmarks/bench_clip.py [--views 96] [--batch-size 32] [--workers 2]
+    nice -n 10 python benchmarks/bench_clip.py [--views 64] [--batch-size 32] [--workers 0 2]
 """
 
 from __future__ import annotations
@@ -46,32 +48,42 @@ def make_views(root: Path, n: int) -> list[tuple[str, str, int]]:
     return keys
 
 
-def bare_forward(model, image_size: int, n: int, batch_size: int) -> float:
+def cpu_seconds() -> float:
+    """CPU time of this process and of its finished children (the DataLoader workers)."""
+    import resource
+
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
+def bare_forward(model, image_size: int, n: int, batch_size: int) -> tuple[float, float]:
+    """(views/s, CPU seconds per view)."""
     import torch
 
     x = torch.randn(batch_size, 3, image_size, image_size)
     with torch.inference_mode():
         model.encode_image(x[:2])  # warm-up
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), cpu_seconds()
         done = 0
         while done < n:
             b = min(batch_size, n - done)
             model.encode_image(x[:b])
             done += b
-    return n / (time.perf_counter() - start)
+    return n / (time.perf_counter() - start), (cpu_seconds() - cpu) / n
 
 
-def pipeline(detector, keys, batch_size: int, workers: int) -> float:
+def pipeline(detector, keys, batch_size: int, workers: int) -> tuple[float, float]:
+    """(views/s, CPU seconds per view) of a detect run over ``keys`` into a fresh table."""
     from syfis.landmarks import detect
 
     with tempfile.TemporaryDirectory() as tmp:
         detect(keys[:2], detector, Path(tmp) / "warm.parquet", batch_size=2, workers=0, progress=False)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), cpu_seconds()
         _, counts = detect(keys, detector, Path(tmp) / "t.parquet", batch_size=batch_size, workers=workers,
                            progress=False)
-        elapsed = time.perf_counter() - start
+        elapsed, used = time.perf_counter() - start, cpu_seconds() - cpu
     assert counts["computed"] == len(keys), dict(counts)
-    return len(keys) / elapsed
+    return len(keys) / elapsed, used / len(keys)
 
 
 def main() -> None:
@@ -82,9 +94,9 @@ def main() -> None:
     from syfis.landmarks.clip import default_vocabulary_path
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--views", type=int, default=96)
+    parser.add_argument("--views", type=int, default=64)
     parser.add_argument("--batch-size", type=int, default=32)
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--workers", type=int, nargs="+", default=[0, 2])
     parser.add_argument("--models", default="tiny,ViT-B-32")
     args = parser.parse_args()
 
@@ -102,16 +114,26 @@ def main() -> None:
             det.load()
             load_s = time.perf_counter() - t0
             n = args.views if name != "tiny" else args.views * 4
-            bare = bare_forward(det.model, det.model.visual.image_size[0], n, args.batch_size)
-            piped = pipeline(det, keys, args.batch_size, args.workers)
-            det.fast_decode = True
-            fast = pipeline(det, keys, args.batch_size, args.workers)
+            size = det.model.visual.image_size[0]
+            # Bare and pipeline runs alternate, so a change in the machine's load hits both alike.
+            bare_runs, piped = [], {}
+            for workers in args.workers:
+                for fast in (False, True):
+                    bare_runs.append(bare_forward(det.model, size, n, args.batch_size))
+                    det.fast_decode = fast
+                    piped[(workers, fast)] = pipeline(det, keys, args.batch_size, workers)
+            bare = float(np.median([r[0] for r in bare_runs]))
+            bare_cpu = float(np.median([r[1] for r in bare_runs]))
             rows.append({"model": name, "weights": "random (pretrained=None)", "batch_size": args.batch_size,
-                         "workers": args.workers, "views": len(keys), "vocabulary": len(det.vocab),
-                         "load_and_text_s": round(load_s, 2), "bare_encode_image_views_per_s": round(bare, 2),
-                         "pipeline_views_per_s": round(piped, 2), "ratio": round(piped / bare, 3),
-                         "pipeline_fast_decode_views_per_s": round(fast, 2),
-                         "ratio_fast_decode": round(fast / bare, 3)})
+                         "views": len(keys), "vocabulary": len(det.vocab),
+                         "load_and_text_s": round(load_s, 2),
+                         "bare_encode_image_views_per_s": round(bare, 2),
+                         "bare_runs_views_per_s": [round(r[0], 2) for r in bare_runs],
+                         "bare_cpu_s_per_view": round(bare_cpu, 4),
+                         "pipeline": [{"workers": w, "decode": "jpeg-draft" if fast else "full",
+                                       "views_per_s": round(v, 2), "ratio": round(v / bare, 3),
+                                       "cpu_s_per_view": round(c, 4), "cpu_ratio": round(bare_cpu / c, 3)}
+                                      for (w, fast), (v, c) in piped.items()]})
             print(json.dumps(rows[-1]))
     result = {"benchmark": "clip landmark detector: pipeline vs bare encode_image", "target_ratio": 0.9,
               "machine": {"cpu_count": os.cpu_count(), "torch_threads": torch.get_num_threads(),

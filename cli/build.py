@@ -14,8 +14,15 @@ from cli.common import console
 def _progress(description: str, total: int):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
 
-    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                  "trajectories", TimeElapsedColumn(), TimeRemainingColumn(), console=console) as bar:
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        "trajectories",
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=console,
+    ) as bar:
         task = bar.add_task(description, total=total)
         yield lambda n: bar.advance(task, n)
 
@@ -31,16 +38,23 @@ def _print_summary(entry: dict, split: str, out: Path) -> None:
     table.add_column("s", justify="right")
     for stage in entry["pipeline"]:
         dropped = ", ".join(f"{k}: {v:,}" for k, v in stage["dropped"].items()) or "-"
-        table.add_row(stage["name"], f"{stage['inputs']:,}", f"{stage['outputs']:,}", dropped,
-                      f"{stage['seconds']:.2f}")
+        table.add_row(
+            stage["name"], f"{stage['inputs']:,}", f"{stage['outputs']:,}", dropped, f"{stage['seconds']:.2f}"
+        )
     console.print(table)
     cats = ", ".join(f"{k} {v:,}" for k, v in entry["categories"].items())
-    console.print(f"rows {entry['rows']:,} of {entry['steps']:,} steps "
-                  f"({entry['trajectories_with_rows']:,} trajectories) — categories: {cats}")
-    console.print(f"distinctive positives {entry['distinctive_share_of_steps']:.1%} of steps, fallback rate "
-                  f"{entry['fallback_rate']:.1%} of rows, {entry['negatives_per_row']:.2f} negatives per row, "
-                  f"anchors missing {entry['anchor_missing']:,}")
-    state = "complete" if entry["complete"] else f"{len(entry['shards'])} of {entry['num_shards']} shards present"
+    console.print(
+        f"rows {entry['rows']:,} of {entry['steps']:,} steps "
+        f"({entry['trajectories_with_rows']:,} trajectories) — categories: {cats}"
+    )
+    console.print(
+        f"distinctive positives {entry['distinctive_share_of_steps']:.1%} of steps, fallback rate "
+        f"{entry['fallback_rate']:.1%} of rows, {entry['negatives_per_row']:.2f} negatives per row, "
+        f"anchors missing {entry['anchor_missing']:,}"
+    )
+    state = (
+        "complete" if entry["complete"] else f"{len(entry['shards'])} of {entry['num_shards']} shards present"
+    )
     console.print(f"wrote {out}/data/{split}-*.parquet ({state}), {out}/meta/info.json, {out}/README.md")
 
 
@@ -48,56 +62,114 @@ def register(app: typer.Typer) -> None:
     @app.command("build")
     def build(
         split: str = typer.Option(None, "--split", help="Split name (R2R: train, val_seen, val_unseen)."),
-        data_dir: Path = typer.Option(None, "--data-dir", help="Data dir (default: the built-in sample world)."),
-        trajectories: Path = typer.Option(None, "--trajectories",
-                                          help="Any R2R-format file instead of the split's R2R file."),
-        detector: str = typer.Option(None, "--detector", help="clip | annotations (default: annotations when "
-                                     "the data dir has reverie_bbox/, else clip)."),
-        annotations: Path = typer.Option(None, "--annotations", help="annotations detector: REVERIE BBox dir."),
-        mapping: Path = typer.Option(None, "--mapping", help="annotations detector: raw name → clean name file."),
-        views: Path = typer.Option(None, "--views", help="clip detector: <scan>/<viewpoint>/<ix>.jpg folder."),
-        image_embeddings: Path = typer.Option(None, "--image-embeddings", help="clip detector: HDF5 embeddings."),
+        data_dir: Path = typer.Option(
+            None, "--data-dir", help="Data dir (default: the built-in sample world)."
+        ),
+        trajectories: Path = typer.Option(
+            None, "--trajectories", help="Any R2R-format file instead of the split's R2R file."
+        ),
+        detector: str = typer.Option(
+            None,
+            "--detector",
+            help="clip | annotations (default: annotations when the data dir has reverie_bbox/, else clip).",
+        ),
+        annotations: Path = typer.Option(
+            None, "--annotations", help="annotations detector: REVERIE BBox dir."
+        ),
+        mapping: Path = typer.Option(
+            None, "--mapping", help="annotations detector: raw name → clean name file."
+        ),
+        views: Path = typer.Option(
+            None, "--views", help="clip detector: <scan>/<viewpoint>/<ix>.jpg folder."
+        ),
+        image_embeddings: Path = typer.Option(
+            None, "--image-embeddings", help="clip detector: HDF5 embeddings."
+        ),
         clip_model: str = typer.Option(None, "--clip-model", help="clip detector: open_clip model name."),
-        clip_pretrained: str = typer.Option(None, "--clip-pretrained", help="clip detector: tag or checkpoint."),
+        clip_pretrained: str = typer.Option(
+            None, "--clip-pretrained", help="clip detector: tag or checkpoint."
+        ),
         vocab: Path = typer.Option(None, "--vocab", help="clip detector: label list."),
         prompt: str = typer.Option(None, "--prompt", help="clip detector: prompt with {label}."),
         tau: float = typer.Option(None, "--tau", help="clip detector: softmax temperature."),
         top_k: int = typer.Option(None, "--top-k", help="Labels kept per view."),
         device: str = typer.Option(None, "--device", help="clip detector: cpu | cuda | auto."),
-        landmark_table: Path = typer.Option(None, "--landmark-table",
-                                            help="Landmark table (default OUT/landmarks/<detector>.parquet)."),
+        landmark_table: Path = typer.Option(
+            None, "--landmark-table", help="Landmark table (default OUT/landmarks/<detector>.parquet)."
+        ),
         out: Path = typer.Option(None, "--out", help="Output folder (default ./syfis-out)."),
         workers: int = typer.Option(None, "--workers", help="Processes writing shards."),
-        num_shards: int = typer.Option(None, "--num-shards", help="Shards (default: 1 per 50k trajectories)."),
+        num_shards: int = typer.Option(
+            None, "--num-shards", help="Shards (default: 1 per 50k trajectories)."
+        ),
         shard_index: int = typer.Option(None, "--shard-index", help="Build only this shard (0-based)."),
         seed: int = typer.Option(None, "--seed", help="Seed of all draws (default 0)."),
-        config: Path = typer.Option(None, "--config", help="YAML/JSON file of these options; CLI overrides it."),
+        config: Path = typer.Option(
+            None, "--config", help="YAML/JSON file of these options; CLI overrides it."
+        ),
         motion_rule: str = typer.Option(None, "--motion-rule", help="paper | reference | goal."),
         theta_h: float = typer.Option(None, "--theta-h", help="paper rule: heading threshold, degrees."),
         theta_e: float = typer.Option(None, "--theta-e", help="paper rule: elevation threshold, degrees."),
-        phrases: Path = typer.Option(None, "--phrases", help="Motion dictionary (default vocab/motion_verbs.json)."),
-        no_distinctive: str = typer.Option(None, "--no-distinctive",
-                                           help="When T∖O is empty: top1 (fallback=true) or skip."),
+        phrases: Path = typer.Option(
+            None, "--phrases", help="Motion dictionary (default vocab/motion_verbs.json)."
+        ),
+        no_distinctive: str = typer.Option(
+            None, "--no-distinctive", help="When T∖O is empty: top1 (fallback=true) or skip."
+        ),
         negatives: int = typer.Option(None, "--negatives", help="Negatives per row (default 3)."),
-        hard_negatives: int = typer.Option(None, "--hard-negatives",
-                                           help="How many negatives are hard (T∩O) when enough exist (default 1)."),
-        template: str = typer.Option(None, "--template", help='Sub-instruction template, default "{verb} {landmark}".'),
-        overwrite: bool = typer.Option(False, "--overwrite", help="Replace shards of this split from another build."),
+        hard_negatives: int = typer.Option(
+            None, "--hard-negatives", help="How many negatives are hard (T∩O) when enough exist (default 1)."
+        ),
+        template: str = typer.Option(
+            None, "--template", help='Sub-instruction template, default "{verb} {landmark}".'
+        ),
+        overwrite: bool = typer.Option(
+            False, "--overwrite", help="Replace shards of this split from another build."
+        ),
     ) -> None:
-        """Build SyFiS for a split: landmark sets, triplets, sharded Parquet + meta/info.json + dataset card."""
+        """Build SyFiS for a split: landmark sets, triplets, sharded Parquet, meta/info.json, card."""
         from syfis.build import read_config_file, resolve_config, run_build
 
-        detector_options = {k: str(v) if isinstance(v, Path) else v for k, v in {
-            "annotations": annotations, "mapping": mapping, "views": views, "image_embeddings": image_embeddings,
-            "model": clip_model, "pretrained": clip_pretrained, "vocab": vocab, "prompt": prompt, "tau": tau,
-            "top_k": top_k, "device": device}.items() if v is not None}
+        detector_options = {
+            k: str(v) if isinstance(v, Path) else v
+            for k, v in {
+                "annotations": annotations,
+                "mapping": mapping,
+                "views": views,
+                "image_embeddings": image_embeddings,
+                "model": clip_model,
+                "pretrained": clip_pretrained,
+                "vocab": vocab,
+                "prompt": prompt,
+                "tau": tau,
+                "top_k": top_k,
+                "device": device,
+            }.items()
+            if v is not None
+        }
         file_options = read_config_file(config) if config is not None else {}
-        cli = {"split": split, "data_dir": data_dir, "trajectories": trajectories, "detector": detector,
-               "landmark_table": landmark_table, "out": out, "workers": workers, "num_shards": num_shards,
-               "shard_index": shard_index, "seed": seed, "motion_rule": motion_rule, "theta_h_deg": theta_h,
-               "theta_e_deg": theta_e, "phrases": phrases, "no_distinctive": no_distinctive,
-               "negatives": negatives, "hard_negatives": hard_negatives, "template": template,
-               "overwrite": overwrite or None, "detector_options": detector_options}
+        cli = {
+            "split": split,
+            "data_dir": data_dir,
+            "trajectories": trajectories,
+            "detector": detector,
+            "landmark_table": landmark_table,
+            "out": out,
+            "workers": workers,
+            "num_shards": num_shards,
+            "shard_index": shard_index,
+            "seed": seed,
+            "motion_rule": motion_rule,
+            "theta_h_deg": theta_h,
+            "theta_e_deg": theta_e,
+            "phrases": phrases,
+            "no_distinctive": no_distinctive,
+            "negatives": negatives,
+            "hard_negatives": hard_negatives,
+            "template": template,
+            "overwrite": overwrite or None,
+            "detector_options": detector_options,
+        }
         cli = {k: str(v) if isinstance(v, Path) else v for k, v in cli.items()}
         resolved = resolve_config(file_options, cli)
         entry = run_build(resolved, say=console.print, progress_factory=_progress)

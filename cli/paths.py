@@ -15,7 +15,9 @@ def register(app: typer.Typer) -> None:
         num: int = typer.Option(..., "--num", help="How many trajectories to sample."),
         out: Path = typer.Option(..., "--out", help="R2R-format JSON file to write."),
         split: str = typer.Option("train", "--split", help="Whose scans to sample on (augmentation: train)."),
-        data_dir: Path = typer.Option(None, "--data-dir", help="Data dir (default: the built-in sample world)."),
+        data_dir: Path = typer.Option(
+            None, "--data-dir", help="Data dir (default: the built-in sample world)."
+        ),
         seed: int = typer.Option(0, "--seed", help="Seed of the draws."),
         min_moves: int = typer.Option(4, "--min-moves", help="Fewest moves of a path."),
         max_moves: int = typer.Option(7, "--max-moves", help="Most moves of a path."),
@@ -31,11 +33,15 @@ def register(app: typer.Typer) -> None:
             from syfis.sample import default_sample_world
 
             data = default_sample_world()
-            console.print(f"[yellow]No --data-dir given: sampling on the built-in sample world at {data.root}.[/]")
+            console.print(
+                f"[yellow]No --data-dir given: sampling on the built-in sample world at {data.root}.[/]"
+            )
         else:
             data = DataDir.open(data_dir)
         if split != "train":
-            raise SyfisError("augmentation paths are sampled on the train scans only (DESIGN §6): use --split train")
+            raise SyfisError(
+                "augmentation paths are sampled on the train scans only (DESIGN §6): use --split train"
+            )
         scans = train_scans(data)
         store = data.graphs()
         missing = [s for s in scans if s not in store]
@@ -43,8 +49,9 @@ def register(app: typer.Typer) -> None:
             raise SyfisError(f"{len(missing)} train scans have no connectivity file, e.g. {missing[0]}")
         with Progress(console=console) as bar:
             task = bar.add_task("shortest paths per scan", total=len(scans))
-            records = sample_paths(store, scans, num, seed, min_moves, max_moves,
-                                   on_scan=lambda: bar.advance(task))
+            records = sample_paths(
+                store, scans, num, seed, min_moves, max_moves, on_scan=lambda: bar.advance(task)
+            )
         write_r2r(records, out)
         steps = sum(len(r["path"]) for r in records)
         console.print(f"wrote {len(records):,} trajectories ({steps:,} steps) on {len(scans)} scans to {out}")

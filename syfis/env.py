@@ -196,12 +196,12 @@ def load_nav_episodes(
         missing = missing_cache[ep.scan]
         if missing:
             reach = graph.distances_from(ep.path[0])
-            unreachable_ok = [vp for vp in missing if np.isfinite(reach[graph.index[vp]])]
-            if unreachable_ok:
+            reachable_missing = [vp for vp in missing if np.isfinite(reach[graph.index[vp]])]
+            if reachable_missing:
                 for j in range(len(ep.instructions)):
                     skips.add(
                         f"a viewpoint reachable from the start has no features in {features.path.name}",
-                        f"{ep.instr_id(j)}: {ep.scan}_{sorted(unreachable_ok)[0]}",
+                        f"{file.name} {ep.instr_id(j)}: {ep.scan}_{sorted(reachable_missing)[0]}",
                     )
                 continue
         fg_ep = fg.get(ep.path_id)

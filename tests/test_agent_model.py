@@ -150,8 +150,11 @@ def test_translator_is_in_the_loop():
     state, ctx = agent.encode_language(ids, mask)
     out = agent.step(state, ctx, torch.zeros(2, 128), cand, cmask)
     # X~' is the translator's attention of the agent's own text states over the candidates
-    expected = agent.translator.attend(ctx.tokens, ctx.mask, cand, cmask)
+    # (only the real candidate views: the last valid entry of a row is STOP)
+    views = torch.tensor([[True, True, True, False], [True, False, False, False]])
+    expected = agent.translator.attend(ctx.tokens, ctx.mask, cand, views)
     torch.testing.assert_close(out.translated, expected)
+    assert not torch.allclose(out.translated, agent.translator.attend(ctx.tokens, ctx.mask, cand, cmask))
     with torch.no_grad():
         for p in agent.translator.view_lstm.parameters():
             p.add_(0.3)

@@ -82,13 +82,18 @@ def test_empty_category_gives_no_phrase():
     assert (v.positive == -1).all() and (v.anchor == -1).all() and (v.negatives == -1).all()
 
 
-@pytest.mark.parametrize("hard,easy,n,h,expect", [
-    (5, 5, 3, 1, (1, 2)), (5, 5, 3, 3, (3, 0)), (5, 5, 3, 0, (0, 3)),
-    (0, 5, 3, 1, (0, 3)),  # no hard ones: all easy
-    (5, 1, 3, 1, (2, 1)),  # easy pool short: topped up with hard
-    (1, 1, 3, 1, (1, 1)),  # fewer than N exist: keep what exists
-    (0, 0, 3, 1, (0, 0)),
-])
+@pytest.mark.parametrize(
+    "hard,easy,n,h,expect",
+    [
+        (5, 5, 3, 1, (1, 2)),
+        (5, 5, 3, 3, (3, 0)),
+        (5, 5, 3, 0, (0, 3)),
+        (0, 5, 3, 1, (0, 3)),  # no hard ones: all easy
+        (5, 1, 3, 1, (2, 1)),  # easy pool short: topped up with hard
+        (1, 1, 3, 1, (1, 1)),  # fewer than N exist: keep what exists
+        (0, 0, 3, 1, (0, 0)),
+    ],
+)
 def test_hard_easy_mix(hard, easy, n, h, expect):
     k_hard, k_easy = assembly.negative_counts(np.array([hard]), np.array([easy]), n, h)
     assert (int(k_hard[0]), int(k_easy[0])) == expect
@@ -100,24 +105,35 @@ def test_negative_landmarks_are_distinct_pool_members():
     hard_flat, easy_flat = np.arange(100, 104), np.arange(200, 206)
     hs = np.tile([0, 1, 4], rows)[:rows]
     es = np.tile([6, 0, 2, 1], rows)[:rows]
-    got = assembly.draw_negative_landmarks(streams, hard_flat, np.zeros(rows, int), hs, easy_flat,
-                                           np.zeros(rows, int), es, 3, 1)
+    got = assembly.draw_negative_landmarks(
+        streams, hard_flat, np.zeros(rows, int), hs, easy_flat, np.zeros(rows, int), es, 3, 1
+    )
     for r in range(rows):
         labels = [x for x in got.labels[r] if x >= 0]
         assert len(labels) == got.count[r] == len(set(labels)) == min(3, hs[r] + es[r])
         kinds = got.hard[r][: got.count[r]]
         assert all((x < 200) == k for x, k in zip(labels, kinds, strict=True))
-        assert sum(kinds) == int(assembly.negative_counts(hs[r:r + 1], es[r:r + 1], 3, 1)[0][0])
+        assert sum(kinds) == int(assembly.negative_counts(hs[r : r + 1], es[r : r + 1], 3, 1)[0][0])
     # every pool member gets drawn somewhere
     assert set(got.labels[got.labels >= 0].tolist()) == set(hard_flat) | set(easy_flat)
 
 
 def test_draws_do_not_depend_on_python_hash_seed():
-    code = ("import numpy as np; from syfis.build import draws; "
-            "k = draws.trajectory_keys(7, 'train', ['1', 'a', '99']); "
-            "print(draws.uniform(draws.step_streams(k, np.arange(3)), 4).tolist())")
-    outs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                           env={"PYTHONHASHSEED": seed, "PATH": ""}).stdout for seed in ("0", "1", "4242")}
+    code = (
+        "import numpy as np; from syfis.build import draws; "
+        "k = draws.trajectory_keys(7, 'train', ['1', 'a', '99']); "
+        "print(draws.uniform(draws.step_streams(k, np.arange(3)), 4).tolist())"
+    )
+    outs = {
+        subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={"PYTHONHASHSEED": seed, "PATH": ""},
+        ).stdout
+        for seed in ("0", "1", "4242")
+    }
     assert len(outs) == 1
     u = eval(outs.pop())
     assert all(0 <= x < 1 for x in u) and len(set(u)) == 3

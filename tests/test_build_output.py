@@ -84,8 +84,10 @@ def test_datasets_loads_each_split_by_name(sample_out, tmp_path, monkeypatch):
     import datasets
 
     info = json.loads((sample_out / "meta" / "info.json").read_text())
-    for loaded in (datasets.load_dataset("parquet", data_dir=str(sample_out)),
-                   datasets.load_dataset(str(sample_out))):
+    for loaded in (
+        datasets.load_dataset("parquet", data_dir=str(sample_out)),
+        datasets.load_dataset(str(sample_out)),
+    ):
         assert {k: len(v) for k, v in loaded.items()} == {s: e["rows"] for s, e in info["splits"].items()}
         assert set(loaded["val_unseen"]["split"]) == {"val_unseen"}
 
@@ -93,18 +95,47 @@ def test_datasets_loads_each_split_by_name(sample_out, tmp_path, monkeypatch):
 def test_workers_shards_and_hash_seed_give_identical_rows(sample_out, tmp_path):
     table = sample_out / "landmarks" / "annotations.parquet"
     reference = read_rows(sample_out, "train")
-    result = run_cli("build", "--split", "train", "--out", tmp_path / "a", "--landmark-table", table,
-                     "--workers", "2", "--num-shards", "3")
+    result = run_cli(
+        "build",
+        "--split",
+        "train",
+        "--out",
+        tmp_path / "a",
+        "--landmark-table",
+        table,
+        "--workers",
+        "2",
+        "--num-shards",
+        "3",
+    )
     assert result.exit_code == 0, result.output
     assert len(list((tmp_path / "a" / "data").glob("train-*-of-00003.parquet"))) == 3
     assert read_rows(tmp_path / "a", "train").equals(reference)
     env = {**os.environ, "PYTHONHASHSEED": "977"}
-    subprocess.run([sys.executable, "-m", "cli.app", "build", "--split", "train", "--out", str(tmp_path / "b"),
-                    "--landmark-table", str(table), "--num-shards", "2"], cwd=REPO, env=env, check=True,
-                   capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cli.app",
+            "build",
+            "--split",
+            "train",
+            "--out",
+            str(tmp_path / "b"),
+            "--landmark-table",
+            str(table),
+            "--num-shards",
+            "2",
+        ],
+        cwd=REPO,
+        env=env,
+        check=True,
+        capture_output=True,
+    )
     assert read_rows(tmp_path / "b", "train").equals(reference)
-    other_seed = run_cli("build", "--split", "train", "--out", tmp_path / "c", "--landmark-table", table,
-                         "--seed", "1")
+    other_seed = run_cli(
+        "build", "--split", "train", "--out", tmp_path / "c", "--landmark-table", table, "--seed", "1"
+    )
     assert other_seed.exit_code == 0
     assert read_rows(tmp_path / "c", "train").column("positive") != reference.column("positive")
 
@@ -126,12 +157,25 @@ def test_killed_build_resumes_to_the_same_rows(sample_out, tmp_path):
     records = json.loads(paths.read_text())
     assert len(records) == 12000 and all(5 <= len(r["path"]) <= 8 for r in records)
     table = sample_out / "landmarks" / "annotations.parquet"
-    args = ["build", "--split", "aug", "--trajectories", str(paths), "--landmark-table", str(table),
-            "--num-shards", "24"]
+    args = [
+        "build",
+        "--split",
+        "aug",
+        "--trajectories",
+        str(paths),
+        "--landmark-table",
+        str(table),
+        "--num-shards",
+        "24",
+    ]
     assert run_cli(*args, "--out", tmp_path / "whole").exit_code == 0
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "cli.app", *args, "--out", str(out)], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cli.app", *args, "--out", str(out)],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.time() + 120
     while time.time() < deadline and proc.poll() is None and not list((out / "data").glob("aug-*.parquet")):
         time.sleep(0.005)

@@ -7,18 +7,22 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+from conftest import run_cli
 
 from syfis.landmarks.table import LandmarkTable
-from conftest import run_cli
 
 # scanX: A at the origin; B north, C east, D south, E north-ish (same view as B), F north of B.
 POSITIONS = {"A": (0, 0), "B": (0, 2), "C": (2, 0), "D": (0, -2), "E": (0.2, 3), "F": (0, 4)}
 EDGES = [("A", "B"), ("A", "C"), ("A", "D"), ("A", "E"), ("B", "F")]
 # Views (scan, viewpoint, ix) -> labels; views 12 = north, 15 = east, 18 = south, 21 = west (level row).
 LABELS = {
-    ("A", 12): ("sofa", "lamp"), ("A", 15): ("lamp", "tv"), ("A", 18): ("sink",),
-    ("B", 12): ("door",), ("B", 18): ("sofa",),
-    ("F", 12): ("window", "plant"), ("F", 18): ("plant",),
+    ("A", 12): ("sofa", "lamp"),
+    ("A", 15): ("lamp", "tv"),
+    ("A", 18): ("sink",),
+    ("B", 12): ("door",),
+    ("B", 18): ("sofa",),
+    ("F", 12): ("window", "plant"),
+    ("F", 18): ("plant",),
 }
 
 
@@ -34,22 +38,53 @@ def write_world(root: Path) -> Path:
     for a in names:
         x, y = POSITIONS[a]
         linked = {b for e in EDGES for b in e if a in e and b != a}
-        records.append({"image_id": _vp(a), "pose": [1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, 1.5, 0, 0, 0, 1],
-                        "included": True, "visible": [b in linked for b in names],
-                        "unobstructed": [b in linked for b in names], "height": 1.5})
+        records.append(
+            {
+                "image_id": _vp(a),
+                "pose": [1, 0, 0, x, 0, 1, 0, y, 0, 0, 1, 1.5, 0, 0, 0, 1],
+                "included": True,
+                "visible": [b in linked for b in names],
+                "unobstructed": [b in linked for b in names],
+                "height": 1.5,
+            }
+        )
     (conn / "scanX_connectivity.json").write_text(json.dumps(records))
     (conn / "scans.txt").write_text("scanX\n")
     r2r = root / "r2r"
     r2r.mkdir()
     eps = [
-        {"scan": "scanX", "path_id": 7, "path": [_vp(v) for v in "ABF"], "heading": 0.0,
-         "instructions": ["Walk past the sofa to the window."], "distance": 4.0},
-        {"scan": "scanX", "path_id": 3, "path": [_vp(v) for v in "CAD"], "heading": 1.5707963,
-         "instructions": ["Go to the sink."], "distance": 4.0},
+        {
+            "scan": "scanX",
+            "path_id": 7,
+            "path": [_vp(v) for v in "ABF"],
+            "heading": 0.0,
+            "instructions": ["Walk past the sofa to the window."],
+            "distance": 4.0,
+        },
+        {
+            "scan": "scanX",
+            "path_id": 3,
+            "path": [_vp(v) for v in "CAD"],
+            "heading": 1.5707963,
+            "instructions": ["Go to the sink."],
+            "distance": 4.0,
+        },
         {"scan": "nope", "path_id": 100, "path": [_vp("A"), _vp("B")], "heading": 0.0, "instructions": ["x"]},
-        {"scan": "scanX", "path_id": 101, "path": [_vp("A"), "Z" * 32], "heading": 0.0, "instructions": ["x"]},
+        {
+            "scan": "scanX",
+            "path_id": 101,
+            "path": [_vp("A"), "Z" * 32],
+            "heading": 0.0,
+            "instructions": ["x"],
+        },
         {"scan": "scanX", "path_id": 102, "path": [_vp("A")], "heading": 0.0, "instructions": ["x"]},
-        {"scan": "scanX", "path_id": 103, "path": [_vp("C"), _vp("D")], "heading": 0.0, "instructions": ["x"]},
+        {
+            "scan": "scanX",
+            "path_id": 103,
+            "path": [_vp("C"), _vp("D")],
+            "heading": 0.0,
+            "instructions": ["x"],
+        },
         {"scan": "scanX", "path_id": 7, "path": [_vp("A"), _vp("C")], "heading": 0.0, "instructions": ["x"]},
     ]
     (r2r / "R2R_train.json").write_text(json.dumps(eps))
@@ -64,8 +99,17 @@ def write_world(root: Path) -> Path:
 def hand_build(tmp_path_factory):
     root = write_world(tmp_path_factory.mktemp("handworld"))
     out = root / "out"
-    result = run_cli("build", "--split", "train", "--data-dir", root, "--landmark-table", root / "table.parquet",
-                     "--out", out)
+    result = run_cli(
+        "build",
+        "--split",
+        "train",
+        "--data-dir",
+        root,
+        "--landmark-table",
+        root / "table.parquet",
+        "--out",
+        out,
+    )
     assert result.exit_code == 0, result.output
     rows = pq.read_table(out / "data" / "train-00000-of-00001.parquet").to_pylist()
     info = json.loads((out / "meta" / "info.json").read_text())
@@ -82,8 +126,11 @@ def test_hand_made_rows(hand_build):
     assert (a["distinctive"], a["hard"], a["easy"]) == (["sofa"], ["lamp"], ["sink", "tv"])
     assert a["landmark"] == "sofa" and a["positive"] == f"{a['verb']} sofa" and not a["fallback"]
     assert a["anchor"].endswith(" sofa") and a["anchor"] != a["positive"]
-    assert sorted((n["landmark"], n["kind"]) for n in a["negatives"]) == [("lamp", "hard"), ("sink", "easy"),
-                                                                          ("tv", "easy")]
+    assert sorted((n["landmark"], n["kind"]) for n in a["negatives"]) == [
+        ("lamp", "hard"),
+        ("sink", "easy"),
+        ("tv", "easy"),
+    ]
     assert a["num_negatives"] == 3
     assert a["candidates"] == [_vp(v) for v in "BCDE"] and a["candidate_views"] == [12, 15, 18, 12]
     assert a["next_viewpoint"] == _vp("B") and a["rel_heading_deg"] == pytest.approx(0.0, abs=1e-4)
@@ -103,9 +150,13 @@ def test_hand_made_rows(hand_build):
 def test_hand_made_skips_are_counted_and_reported(hand_build):
     _, info, output = hand_build
     split = info["splits"]["train"]
-    assert split["dropped_trajectories"] == {"duplicate_traj_id": 1, "path_of_length_1": 1,
-                                             "target_not_among_candidates": 1, "unknown_scan": 1,
-                                             "unknown_viewpoint": 1}
+    assert split["dropped_trajectories"] == {
+        "duplicate_traj_id": 1,
+        "path_of_length_1": 1,
+        "target_not_among_candidates": 1,
+        "unknown_scan": 1,
+        "unknown_viewpoint": 1,
+    }
     # C's view 21 and D's view 18 are not in the table: those two steps are skipped, by name.
     assert split["dropped_steps"] == {"target_view_not_detected": 2}
     assert split["steps"] == 6 and split["rows"] == 4
@@ -116,24 +167,133 @@ def test_malformed_trajectory_file_is_one_clear_error(tmp_path):
     root = write_world(tmp_path / "w")
     bad = tmp_path / "bad.json"
     bad.write_text('[{"scan": "scanX", "path_id": 1, "path": "AB", "heading": 0}]')
-    result = run_cli("build", "--split", "x", "--data-dir", root, "--trajectories", bad,
-                     "--landmark-table", root / "table.parquet", "--out", tmp_path / "o")
+    result = run_cli(
+        "build",
+        "--split",
+        "x",
+        "--data-dir",
+        root,
+        "--trajectories",
+        bad,
+        "--landmark-table",
+        root / "table.parquet",
+        "--out",
+        tmp_path / "o",
+    )
     assert result.exit_code == 1
     text = " ".join(result.output.split())
     assert "bad.json [record 0 (path_id 1)]" in text and "'path' must be" in text
     truncated = tmp_path / "cut.json"
     truncated.write_text((root / "r2r" / "R2R_train.json").read_text()[:150])
-    result = run_cli("build", "--split", "x", "--data-dir", root, "--trajectories", truncated,
-                     "--landmark-table", root / "table.parquet", "--out", tmp_path / "o")
+    result = run_cli(
+        "build",
+        "--split",
+        "x",
+        "--data-dir",
+        root,
+        "--trajectories",
+        truncated,
+        "--landmark-table",
+        root / "table.parquet",
+        "--out",
+        tmp_path / "o",
+    )
     text = " ".join(result.output.split())
     assert result.exit_code == 1 and "cut.json" in text and "malformed JSON" in text
 
 
 def test_bad_options_are_errors(tmp_path):
     root = write_world(tmp_path / "w")
-    common = ["build", "--data-dir", root, "--landmark-table", root / "table.parquet", "--out", tmp_path / "o"]
-    for extra, message in ((["--split", "train", "--hard-negatives", "5"], "--hard-negatives"),
-                           (["--split", "train", "--template", "{verb}"], "{landmark}"),
-                           (["--split", "val"], "no R2R file for split 'val'")):
+    common = [
+        "build",
+        "--data-dir",
+        root,
+        "--landmark-table",
+        root / "table.parquet",
+        "--out",
+        tmp_path / "o",
+    ]
+    for extra, message in (
+        (["--split", "train", "--hard-negatives", "5"], "--hard-negatives"),
+        (["--split", "train", "--template", "{verb}"], "{landmark}"),
+        (["--split", "val"], "no R2R file for split 'val'"),
+    ):
         result = run_cli(*common, *extra)
         assert result.exit_code == 1 and message in " ".join(result.output.split())
+
+
+def test_line_reader_and_record_reader_agree(tmp_path):
+    from syfis.build.augment import write_r2r
+    from syfis.build.trajectories import _read_line_records, _read_records
+
+    root = write_world(tmp_path / "w")
+    records = json.loads((root / "r2r" / "R2R_train.json").read_text())
+    records.append({"scan": "scanX", "path_id": 8, "path": [_vp("A")], "heading": -1.0})  # no instructions
+    write_r2r(records, tmp_path / "lines.json")
+    (tmp_path / "indented.json").write_text(json.dumps(records, indent=2))
+    (tmp_path / "one_line.json").write_text(json.dumps(records))
+    assert _read_line_records(tmp_path / "one_line.json") is None  # not one record per line
+    slow = _read_records(tmp_path / "one_line.json")
+    for file in ("lines.json", "indented.json"):
+        fast = _read_line_records(tmp_path / file)
+        assert fast is not None
+        for name in ("traj_id", "scan", "instructions"):
+            assert getattr(fast, name) == getattr(slow, name)
+        assert fast.heading.tolist() == slow.heading.tolist()
+        assert fast.path_offsets.tolist() == slow.path_offsets.tolist()
+        assert [fast.names[i] for i in fast.path] == [slow.names[i] for i in slow.path]
+    # A record the fast reader cannot take (a number in the path) goes to the precise reader.
+    records[0]["path"][1] = 5
+    write_r2r(records, tmp_path / "bad.json")
+    from syfis.build.trajectories import read_trajectories
+    from syfis.errors import DataError
+
+    with pytest.raises(DataError, match=r"record 0 \(path_id 7\)"):
+        read_trajectories(tmp_path / "bad.json")
+
+
+def test_sampled_paths_are_shortest_paths_on_train_scans():
+    from syfis.build.augment import sample_paths, train_scans
+    from syfis.sample import default_sample_world
+
+    data = default_sample_world()
+    store = data.graphs()
+    scans = train_scans(data)
+    records = sample_paths(store, scans, 300, seed=5)
+    assert records == sample_paths(store, scans, 300, seed=5)
+    assert records != sample_paths(store, scans, 300, seed=6)
+    for rec in records:
+        assert rec["scan"] in scans and 4 <= len(rec["path"]) - 1 <= 7
+        graph = store[rec["scan"]]
+        assert rec["path"] == graph.shortest_path(rec["path"][0], rec["path"][-1])
+        assert rec["distance"] == pytest.approx(graph.path_length(rec["path"]), abs=1e-3)
+        assert 0 <= rec["heading"] < 6.2832 and rec["instructions"] == []
+
+
+def test_config_file_cli_overrides_and_phrase_book(tmp_path):
+    root = write_world(tmp_path / "w")
+    phrases = tmp_path / "verbs.json"
+    phrases.write_text(json.dumps({"categories": {
+        "FORWARD": [{"phrase": "walk past", "verb": "walk"}, {"phrase": "go into", "verb": "go"}],
+        "STOP": ["stop at", "wait by"]}}))  # no LEFT phrase at all
+    config = tmp_path / "build.yaml"
+    config.write_text(f"seed: 3\nnegatives: 2\nhard-negatives: 0\ntemplate: '{{verb}} the {{landmark}}'\n"
+                      f"phrases: {phrases}\nlandmark_table: {root / 'table.parquet'}\n")
+    out = tmp_path / "o"
+    result = run_cli("build", "--split", "train", "--data-dir", root, "--config", config, "--seed", "4",
+                     "--out", out)
+    assert result.exit_code == 0, result.output
+    entry = json.loads((out / "meta" / "info.json").read_text())["splits"]["train"]
+    cfg = entry["config"]
+    assert (cfg["seed"], cfg["negatives"], cfg["hard_negatives"]) == (4, 2, 0)
+    # The LEFT move of path 3 has no phrase to describe it: a named skip, not a crash.
+    assert entry["dropped_steps"]["category_has_no_phrases"] == 1
+    rows = pq.read_table(out / "data" / "train-00000-of-00001.parquet").to_pylist()
+    first = next(r for r in rows if (r["traj_id"], r["step"]) == ("7", 0))
+    assert first["positive"] == f"{first['verb']} the sofa" and first["verb"] in ("walk past", "go into")
+    assert {first["verb"], first["anchor"].removesuffix(" the sofa")} == {"walk past", "go into"}
+    assert [n["kind"] for n in first["negatives"]] == ["easy", "easy"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("negatvies: 2\n")
+    result = run_cli("build", "--split", "train", "--data-dir", root, "--config", bad, "--out", out)
+    assert result.exit_code == 1 and "unknown build option" in result.output

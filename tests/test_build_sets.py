@@ -13,8 +13,11 @@ from syfis.graph import NavGraph
 
 
 def test_paper_sets_in_rank_order():
-    s = sets.landmark_sets(["kitchen", "room", "table", "door"], [0.5, 0.3, 0.15, 0.05],
-                           [["room", "bed frame"], ["door", "lamp"]])
+    s = sets.landmark_sets(
+        ["kitchen", "room", "table", "door"],
+        [0.5, 0.3, 0.15, 0.05],
+        [["room", "bed frame"], ["door", "lamp"]],
+    )
     assert s.distinctive == ("kitchen", "table")  # T ∖ O, T's rank order
     assert s.hard == ("room", "door")  # T ∩ O, T's rank order
     assert s.easy == ("bed frame", "lamp")  # O ∖ T, sorted
@@ -51,7 +54,10 @@ def test_empty_distinctive_top1_falls_back_and_skip_skips():
 
 
 def test_empty_target_view_and_undetected_views_are_named_reasons():
-    assert sets.choose_positive(sets.landmark_sets([], [], [["door"]]), "top1").reason == sets.REASON_NO_LANDMARKS
+    assert (
+        sets.choose_positive(sets.landmark_sets([], [], [["door"]]), "top1").reason
+        == sets.REASON_NO_LANDMARKS
+    )
     _, pos = sets.step_positive({15: (("lamp",), (1.0,))}.get, [12, 15], 12, "top1")
     assert pos.reason == sets.REASON_VIEW_NOT_DETECTED
     _, pos = sets.step_positive({12: (("lamp",), (1.0,))}.get, [12, 15], 12, "top1")
@@ -70,9 +76,11 @@ def test_keyed_sets_for_a_move_and_for_stop():
     graph = _star_graph()
     assert [c.point_id for c in graph.candidates("A")] == [12, 15, 18, 12]
     index = GraphIndex({"scanX": graph})
-    table = {("scanX", "A", 12): (("sofa", "lamp"), (0.6, 0.2)),
-             ("scanX", "A", 15): (("lamp", "tv"), (0.9, 0.1)),
-             ("scanX", "A", 18): (("sink",), (0.5,))}
+    table = {
+        ("scanX", "A", 12): (("sofa", "lamp"), (0.6, 0.2)),
+        ("scanX", "A", 15): (("lamp", "tv"), (0.9, 0.1)),
+        ("scanX", "A", 18): (("sink",), (0.5,)),
+    }
     a = index.gid("scanX", "A")
     move_key = a * NUM_VIEWS + 12  # A -> B: target view 12
     stop_key = a * NUM_VIEWS + 15  # STOP at A looking along view 15: T = labels(15), C = all candidates
@@ -83,5 +91,8 @@ def test_keyed_sets_for_a_move_and_for_stop():
     assert (d[1], h[1], e[1]) == (["tv"], ["lamp"], ["sink", "sofa"])
     assert [keyed.labels[i] for i in keyed.positive] == ["sofa", "tv"]
     assert keyed.reason == ["", ""]
-    assert views_of_keys(np.array([move_key]), index) == [("scanX", "A", 12), ("scanX", "A", 15),
-                                                          ("scanX", "A", 18)]
+    assert views_of_keys(np.array([move_key]), index) == [
+        ("scanX", "A", 12),
+        ("scanX", "A", 15),
+        ("scanX", "A", 18),
+    ]

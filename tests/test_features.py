@@ -121,3 +121,12 @@ def test_view_angle_feature_is_relative_to_the_agent():
     np.testing.assert_allclose(feat[4:8], expected, atol=1e-6)
     # wrap-around: view 0 (heading 0) seen from view 23 (330°) is 30° to the right
     np.testing.assert_allclose(view_angle_feature(0, 23)[:2], [0.5, math.cos(math.radians(30))], atol=1e-6)
+
+
+def test_view_angle_table_matches_the_function():
+    from syfis.features import view_angle_table
+
+    table = view_angle_table()
+    assert table.shape == (36, 36, 128) and not table.flags.writeable
+    for agent, view in [(0, 0), (14, 24), (23, 0), (35, 7)]:
+        np.testing.assert_array_equal(table[agent, view], view_angle_feature(view, agent))

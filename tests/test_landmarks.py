@@ -62,7 +62,7 @@ def test_table_from_another_detector_is_an_error(tmp_path):
     path = tmp_path / "t.parquet"
     write_part(path, {"detector": "a", "k": 5}, {("s", "v", 0): (("x",), (1.0,))})
     write_part(path, {"detector": "a", "k": 3}, {("s", "v", 1): (("y",), (1.0,))})
-    with pytest.raises(DataError, match=r"different detector: k 3 there, 5 here"):
+    with pytest.raises(DataError, match=r"different detector: k (3 there, 5|5 there, 3) here"):
         LandmarkTable.read(path)
 
 

@@ -60,8 +60,8 @@ def make_toy_rows(split: str, scans: list[str], rng: random.Random, vectors: np.
                 landmark = CLASSES[distinctive[0]]
                 pool = sorted(({CLASSES[c] for c in others} | set(rng.sample(CLASSES, 4))) - {landmark})
                 n_neg = 1 if made % short_negatives_every == 0 else 3
-                negs = [{"text": f"{rng.choice(VERBS[category])} {lm}", "landmark": lm, "kind": rng.choice(["easy", "hard"])}
-                        for lm in rng.sample(pool, n_neg)]
+                negs = [{"text": f"{rng.choice(VERBS[category])} {lm}", "landmark": lm,
+                         "kind": rng.choice(["easy", "hard"])} for lm in rng.sample(pool, n_neg)]
                 rows.append({
                     "split": split, "scan": scan, "path_id": v, "traj_id": f"{scan}_{v}_{made}",
                     "step": made, "num_steps": steps_per_vp, "viewpoint": vp,

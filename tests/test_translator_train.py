@@ -185,7 +185,12 @@ def test_ddp_two_cpu_processes(toy, tmp_path):
     cfg = tmp_path / "tiny.json"
     cfg.write_text(json.dumps({**TINY, "steps": 3}))
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517",
+    import socket
+
+    with socket.socket() as sock:  # a free port, so parallel test runs do not collide
+        sock.bind(("127.0.0.1", 0))
+        port = str(sock.getsockname()[1])
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", port,
            "-m", "syfis.translator.train", "--data", str(data), "--features", str(feats), "--out",
            str(tmp_path / "ddp"), "--preset", "small", "--config", str(cfg), "--no-curve"]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=180, cwd=REPO)
@@ -193,3 +198,27 @@ def test_ddp_two_cpu_processes(toy, tmp_path):
     ckpt = load_checkpoint(tmp_path / "ddp" / "checkpoint.pt")
     assert ckpt["step"] == 3 and len(ckpt["rng"]) == 2
     assert Path(tmp_path / "ddp" / "log.jsonl").read_text().count('"loss"') == 2
+
+
+def test_on_a_sample_world_build_features_are_found_via_info_json(tmp_path):
+    """The real pipeline: sample world with features -> `syfis build` -> the translator's examples."""
+    from syfis.sample import build_sample_world
+
+    world = build_sample_world(tmp_path / "world", features=True, num_train_houses=1, num_unseen_houses=1,
+                               num_test_houses=1, paths_per_house=4)
+    res = run_cli("build", "--split", "val_unseen", "--data-dir", world.root, "--out", tmp_path / "syfis")
+    assert res.exit_code == 0, res.output
+    from cli.train_translator import resolve_features
+
+    feats = resolve_features(tmp_path / "syfis", None, "val_unseen")
+    assert feats == world.features_dir / "sample_features.h5"
+    rows = read_rows(tmp_path / "syfis", "val_unseen")
+    store = open_features(feats)
+    examples, report = build_examples(rows, Vocab.build(r["positive"] for r in rows), store)
+    assert report.total() == 0 and len(examples) == len(rows) > 0
+    # every step is an example, the STOP step included, with the target view among its views
+    assert {r["step"] for r in rows} >= {0, 1}
+    for row, ex in zip(rows, examples, strict=True):
+        assert row["target_view"] in ex.views and ex.positive
+    with pytest.raises(DataError, match="no --features given"):
+        resolve_features(tmp_path / "syfis", None, "train")

@@ -63,7 +63,12 @@ def load_pretrained_translator(path: str | Path) -> tuple[torch.nn.Module, Trans
     """The pre-trained translator of a ``syfis train-translator`` checkpoint, with its weights loaded."""
     from syfis.translator.checkpoint import load_translator
 
-    model, vocab, ckpt = load_translator(path)
+    try:
+        model, vocab, ckpt = load_translator(path)
+    except RuntimeError as e:  # load_state_dict: the checkpoint predates / postdates the translator code
+        raise DataError(path, "model", f"the translator checkpoint does not fit the translator model: "
+                        f"{str(e).splitlines()[-1].strip()}",
+                        "re-train it with this version of `syfis train-translator`") from None
     model.train()
     info = TranslatorInfo(dict(ckpt["config"]), list(vocab.tokens), int(ckpt["features"]["dim"]), str(path))
     return model, info

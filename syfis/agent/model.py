@@ -287,7 +287,11 @@ class NavigationAgent(nn.Module):
         translated = translator_text = None
         if self.translator is not None:
             translator_text = self.text_to_translator(tokens)
-            translated = self.translator.attend(translator_text, tmask, cand_feats, cand_mask)
+            # the translator sees the real candidate views only (STOP is the last valid entry of a row),
+            # as in its pre-training
+            views_mask = cand_mask.clone()
+            views_mask[torch.arange(cand_mask.shape[0]), cand_mask.sum(dim=1) - 1] = False
+            translated = self.translator.attend(translator_text, tmask, cand_feats, views_mask)
             gated = self.translation_gate(translated) * tokens  # X'' = MLP(X~') ⊙ X
             tokens = torch.cat([tokens, self.translator_to_text(translated), gated], dim=1)
             tmask = torch.cat([tmask, tmask, tmask], dim=1)

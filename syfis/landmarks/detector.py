@@ -34,6 +34,7 @@ class Detector(ABC):
     """
 
     name: str = ""
+    rank: int = 0  # set by ``detect`` under torch.distributed, so per-rank outputs get distinct names
 
     @property
     @abstractmethod
@@ -42,6 +43,14 @@ class Detector(ABC):
     @abstractmethod
     def run(self, views: list[ViewKey], *, batch_size: int, workers: int) -> Iterator[DetectionChunk]:
         """Detect ``views`` in order, one chunk per batch; a skipped view is reported, not raised."""
+
+    def extra_views(self, views: list[ViewKey]) -> set[ViewKey]:
+        """Views to process although the table has them (e.g. to write their missing embeddings)."""
+        return set()
+
+    def finalize(self, is_main: bool) -> None:
+        """Called on every rank after all ranks finished and the table was merged."""
+        return None
 
 
 def top_k_sorted(pairs: list[tuple[str, float]], k: int | None) -> Detection:

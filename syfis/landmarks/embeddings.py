@@ -8,6 +8,7 @@ Writers append ``.npz`` parts beside the file and merge them (atomically) at the
 from __future__ import annotations
 
 import os
+import time
 import uuid
 from pathlib import Path
 
@@ -107,7 +108,7 @@ class EmbeddingWriter:
         pdir = parts_dir(self.path)
         pdir.mkdir(parents=True, exist_ok=True)
         keys = sorted(rows)
-        name = f"r{self.rank:04d}-{os.getpid()}-{uuid.uuid4().hex[:12]}"
+        name = f"r{self.rank:04d}-{time.time_ns():020d}-{uuid.uuid4().hex[:8]}"  # sorts by writing time
         tmp = pdir / f".{name}.tmp.npz"
         np.savez(tmp, scan=np.array([k[0] for k in keys]), viewpoint=np.array([k[1] for k in keys]),
                  ix=np.array([k[2] for k in keys], dtype=np.int16),

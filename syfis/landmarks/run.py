@@ -59,12 +59,11 @@ def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, 
     """
     table_path = Path(table_path)
     ctx = ctx or dist_context(getattr(detector, "device_option", "cpu"))
-    if hasattr(detector, "rank"):
-        detector.rank = ctx.rank
+    detector.rank = ctx.rank
     detector_id = detector.detector_id
     existing = read_table_if_present(table_path, expected_id=detector_id) or LandmarkTable(detector_id)
     wanted = sorted(set(views))
-    extra = detector.extra_views(wanted) if hasattr(detector, "extra_views") else set()
+    extra = detector.extra_views(wanted)
     todo = [v for v in wanted if v not in existing or v in extra]
     mine = rank_slice(todo, batch_size, ctx)
 
@@ -101,8 +100,7 @@ def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, 
     ctx.barrier()
     if ctx.is_main:
         compact(table_path, detector_id)
-        if hasattr(detector, "finalize"):
-            detector.finalize(True)
+    detector.finalize(ctx.is_main)
     ctx.barrier()
     table = read_table_if_present(table_path, expected_id=detector_id) or LandmarkTable(detector_id)
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import time
 import uuid
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -190,7 +191,8 @@ def _write_atomic(arrow_table, target: Path) -> None:
 def write_part(path: str | Path, detector_id: dict, rows: dict[ViewKey, Detection], rank: int = 0) -> Path:
     """Append one chunk of detections as a new part file (atomically)."""
     pdir = parts_dir(path)
-    name = f"r{rank:04d}-{os.getpid()}-{uuid.uuid4().hex[:12]}.parquet"
+    # Names sort by writing time within a rank, so merging (first copy of a view wins) is reproducible.
+    name = f"r{rank:04d}-{time.time_ns():020d}-{uuid.uuid4().hex[:8]}.parquet"
     part = pdir / name
     _write_atomic(LandmarkTable(detector_id, dict(rows)).to_arrow(), part)
     return part

@@ -23,6 +23,9 @@ class TranslatorConfig:
     # None: every value the feature file holds; an int keeps the first ``feature_dim`` (HAMT/DUET slicing)
     feature_dim: int | None = None
     angle_dim: int = 128
+    # LayerNorm over each view's visual feature before the view LSTM: features come at any scale
+    # (ResNet pool5 ~1, CLIP unit-norm, the sample world ~0.05) and would otherwise be swamped by the angles
+    visual_norm: bool = True
     # "attended" is the paper's X' = softmax(MLP(X~')); "attended+text" also feeds X~ to the MLP
     generator_input: str = "attended"
     blind_vision: bool = False  # zero the visual features (angle features kept): the language-only baseline
@@ -59,6 +62,9 @@ class TranslatorConfig:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> TranslatorConfig:
+        if "visual_norm" not in data:
+            # configs saved before visual_norm existed describe models without that LayerNorm
+            data = {**data, "visual_norm": False}
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -81,8 +87,10 @@ PRESETS: dict[str, TranslatorConfig] = {
     # the paper's values
     "paper": TranslatorConfig(),
     # a model that trains in minutes on a CPU: for tests, demos and the sample world
+    # (its generator also reads X~: a small model learns language much faster so; docs/translator.md)
     "small": TranslatorConfig(hidden=128, embed=64, dropout=0.1, lr=2e-3, steps=3000, eval_every=250,
-                              checkpoint_every=250, log_every=10, eval_max_examples=1000),
+                              checkpoint_every=250, log_every=10, eval_max_examples=1000,
+                              generator_input="attended+text"),
 }
 
 

@@ -38,6 +38,7 @@ class Translator(nn.Module):
         self.view_dim = shape.feature_dim + config.angle_dim
         self.embedding = nn.Embedding(shape.vocab_size, config.embed, padding_idx=PAD_ID)
         self.text_lstm = nn.LSTM(config.embed, h, batch_first=True)
+        self.visual_norm = nn.LayerNorm(shape.feature_dim) if config.visual_norm else nn.Identity()
         self.view_lstm = nn.LSTM(self.view_dim, h, batch_first=True)
         self.attention = nn.Linear(h, h, bias=False)  # the W of X~ W V~^T
         self.dropout = nn.Dropout(config.dropout)
@@ -61,9 +62,10 @@ class Translator(nn.Module):
             raise ValueError(f"candidate features have size {cand_feats.shape[-1]}, the translator "
                              f"expects {self.view_dim} ({self.shape.feature_dim} visual + "
                              f"{self.config.angle_dim} angle)")
+        visual, angles = cand_feats.split([self.shape.feature_dim, self.config.angle_dim], dim=-1)
         if self.config.blind_vision:
-            visual, angles = cand_feats.split([self.shape.feature_dim, self.config.angle_dim], dim=-1)
-            cand_feats = torch.cat([torch.zeros_like(visual), angles], dim=-1)
+            visual = torch.zeros_like(visual)
+        cand_feats = torch.cat([self.visual_norm(visual), angles], dim=-1)
         states, _ = self.view_lstm(self.dropout(cand_feats))
         return states
 

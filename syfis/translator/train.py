@@ -219,7 +219,8 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
         from torch.nn.parallel import DistributedDataParallel
 
         net = DistributedDataParallel(model, find_unused_parameters=True)
-    feature_info = {"dim": features.dim, "file_dim": features.file_dim, "path": str(features_path)}
+    feature_info = {"dim": features.dim, "file_dim": features.file_dim,
+                    "path": str(Path(features_path).resolve())}
 
     out_dir.mkdir(parents=True, exist_ok=True)
     log = _Log(out_dir / LOG_NAME if dist_info.main else None)

@@ -1,0 +1,254 @@
+"""Benchmark of `syfis build` at R2R and PREVALENT scale (issue #5). Not a test: run on demand, `nice`d.
+
+    python benchmarks/bench_build.py [--data-dir ../shared/data] [--work /tmp/syfis-bench-build]
+                                     [--num 1076818] [--workers 2]
+
+1. samples 1,076,818 augmentation trajectories with `syfis paths` (untimed; ~7 M steps);
+2. warms the landmark table with the `annotations` detector (REVERIE BBox) by building R2R train once;
+3. times, from that warm table, `syfis build` of R2R train and of the 1,076,818 trajectories;
+4. repeats the big build (with 1 and with --workers processes) from a *density-filled* copy of the
+   table — every view that REVERIE leaves empty gets the five largest objects seen from its
+   viewpoint — so that most steps become rows, closer to CLIP top-5 labels on every view. That table
+   is synthetic and only measures throughput, size and memory at higher density;
+5. profiles where the time goes: the pipeline's own per-stage seconds (meta/info.json) and a
+   cProfile of the shard stage on a slice of the trajectories.
+
+Each build runs in a subprocess; wall time, CPU time (user + sys of the process tree) and peak
+memory (RSS of the largest process; RSS and PSS summed over the process tree, sampled every 0.1 s —
+forked workers share pages with their parent, which the RSS sum counts once per process) are
+recorded. The machine is shared, so wall time on a loaded machine exceeds CPU time; both are reported.
+Results go to benchmarks/results/build.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import os
+import pstats
+import resource
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+# The authors' released script on equivalent input, on this machine (issue #5): indented JSON size.
+REFERENCE_JSON_BYTES = 2.3e9
+TARGETS = {"wall_s": 30.0, "peak_rss_bytes": 1 << 30, "disk_bytes": REFERENCE_JSON_BYTES / 4}
+
+
+def _tree_memory(root: int) -> tuple[int, int]:
+    """(sum of RSS, sum of PSS) over ``root`` and its descendants, bytes, from /proc.
+
+    RSS counts the pages forked workers share with their parent once per process; PSS splits each
+    shared page between its sharers, so the PSS sum is the memory the build really occupies.
+    """
+    children: dict[int, list[int]] = {}
+    rss: dict[int, int] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/status") as f:
+                status = f.read()
+        except OSError:
+            continue
+        fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+        pid, ppid = int(entry), int(fields.get("PPid", "0").strip())
+        children.setdefault(ppid, []).append(pid)
+        rss[pid] = int(fields.get("VmRSS", "0 kB").split()[0]) * 1024
+    total_rss, total_pss, todo = 0, 0, [root]
+    while todo:
+        pid = todo.pop()
+        total_rss += rss.get(pid, 0)
+        try:
+            with open(f"/proc/{pid}/smaps_rollup") as f:
+                total_pss += sum(int(line.split()[1]) * 1024 for line in f if line.startswith("Pss:"))
+        except OSError:
+            pass
+        todo.extend(children.get(pid, []))
+    return total_rss, total_pss
+
+
+def timed(cmd: list[str], log: Path) -> dict:
+    """Run ``cmd``; wall, CPU and peak memory of its process tree."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    start = time.perf_counter()
+    with log.open("w") as out:
+        proc = subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
+                                env={**os.environ, "COLUMNS": "120"})
+    peak = [0, 0]
+
+    def sample() -> None:
+        while proc.poll() is None:
+            rss, pss = _tree_memory(proc.pid)
+            peak[0], peak[1] = max(peak[0], rss), max(peak[1], pss)
+            time.sleep(0.1)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    rc = proc.wait()
+    wall = time.perf_counter() - start
+    sampler.join()
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if rc != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed (exit {rc}); see {log}")
+    return {"wall_s": round(wall, 2),
+            "cpu_s": round(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime, 2),
+            "peak_rss_largest_process_bytes": after.ru_maxrss * 1024,
+            "peak_rss_process_tree_bytes": peak[0], "peak_pss_process_tree_bytes": peak[1]}
+
+
+def syfis(*args: str) -> list[str]:
+    return ["nice", "-n", "10", sys.executable, "-m", "cli.app", *args]
+
+
+def split_summary(out: Path, split: str) -> dict:
+    info = json.loads((out / "meta" / "info.json").read_text())
+    entry = info["splits"][split]
+    disk = sum(p.stat().st_size for p in (out / "data").glob(f"{split}-*.parquet"))
+    return {"trajectories": entry["trajectories"], "steps": entry["steps"], "rows": entry["rows"],
+            "shards": entry["num_shards"], "disk_bytes": disk,
+            "bytes_per_row": round(disk / max(1, entry["rows"]), 1),
+            "dropped_steps": entry["dropped_steps"], "fallback_rate": round(entry["fallback_rate"], 4),
+            "negatives_per_row": round(entry["negatives_per_row"], 3), "categories": entry["categories"],
+            "stages": {s["name"]: {"seconds": round(s["seconds"], 2), "in": s["inputs"], "out": s["outputs"],
+                                   "peak_rss_mb": s["peak_rss_mb"]} for s in entry["pipeline"]}}
+
+
+def density_filled_table(source: Path, target: Path, annotations: Path) -> dict:
+    """A copy of a landmark table in which every empty view gets its viewpoint's objects.
+
+    REVERIE labels only objects near the camera, so most views are empty; here an empty view takes the
+    five largest objects seen anywhere from its viewpoint (score = largest box area / image area).
+    Synthetic: for measuring the build at CLIP-like density only.
+    """
+    import pyarrow.parquet as pq
+
+    from syfis.jsonio import read_json
+    from syfis.landmarks.annotations import AnnotationsDetector, view_areas
+    from syfis.landmarks.table import LandmarkTable
+
+    clean = AnnotationsDetector(annotations).clean
+    table = LandmarkTable.read(source)
+    filled = LandmarkTable({"detector": "benchmark-density-fill", "source": table.detector_id})
+    per_vp: dict[tuple[str, str], tuple] = {}
+    borrowed = 0
+    for (scan, vp, ix), det in sorted(table.rows.items()):
+        if not det[0]:
+            if (scan, vp) not in per_vp:
+                file = annotations / f"{scan}_{vp}.json"
+                best: dict[str, float] = {}
+                if file.is_file():
+                    for pairs in view_areas(read_json(file), vp, file).values():
+                        for raw, area in pairs:
+                            name = clean(raw)
+                            best[name] = max(best.get(name, 0.0), area / (640 * 480))
+                ranked = sorted(best.items(), key=lambda p: (-p[1], p[0]))[:5]
+                per_vp[(scan, vp)] = (tuple(n for n, _ in ranked), tuple(v for _, v in ranked))
+            det = per_vp[(scan, vp)]
+            borrowed += bool(det[0])
+        filled.rows[(scan, vp, ix)] = det
+    target.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(filled.to_arrow(), target, compression="zstd")
+    return {"views": len(filled), "filled_from_viewpoint": borrowed}
+
+
+def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Path, num: int) -> dict:
+    """cProfile of the shard stage (assembly + Parquet writing) over the first ``num`` trajectories."""
+    from collections import Counter
+
+    import pyarrow.parquet as pq
+
+    from syfis.build import pipeline, resolve_config
+
+    cfg = resolve_config({}, {"split": "aug", "data_dir": str(data_dir), "trajectories": str(trajectories),
+                              "landmark_table": str(table), "out": str(out)})
+    prepared = pipeline.prepare(cfg, say=lambda *a: None, progress=False)
+    stats: Counter = Counter()
+    profiler = cProfile.Profile()
+    schema = pipeline.SCHEMA
+    start = time.process_time()
+    profiler.enable()
+    with pq.ParquetWriter(out / "profile.parquet", schema, compression="zstd",
+                          use_dictionary=pipeline.DICTIONARY_COLUMNS,
+                          write_statistics=pipeline.STATISTICS_COLUMNS) as writer:
+        for lo in range(0, num, pipeline.CHUNK_TRAJECTORIES):
+            hi = min(num, lo + pipeline.CHUNK_TRAJECTORIES)
+            writer.write_table(pipeline.assemble_chunk(prepared, lo, hi, stats))
+    profiler.disable()
+    cpu = time.process_time() - start
+    text = io.StringIO()
+    pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(15)
+    top = [line.strip() for line in text.getvalue().splitlines() if "(" in line and "/" in line][:15]
+    return {"trajectories": num, "rows": stats["rows"], "cpu_s": round(cpu, 2),
+            "rows_per_cpu_s": round(stats["rows"] / cpu), "top_by_own_time": top}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data-dir", type=Path, default=REPO.parent / "shared" / "data")
+    ap.add_argument("--work", type=Path, default=Path("/tmp/syfis-bench-build"))
+    ap.add_argument("--num", type=int, default=1_076_818)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "build.json")
+    args = ap.parse_args()
+    work = args.work
+    work.mkdir(parents=True, exist_ok=True)
+    paths = work / f"aug_paths_{args.num}.json"
+    result: dict = {"machine": {"cpus": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
+                    "targets": TARGETS, "reference_json_bytes": REFERENCE_JSON_BYTES, "workers": args.workers}
+    data = ["--data-dir", str(args.data_dir)]
+    if not paths.is_file():
+        cmd = syfis("paths", "--num", str(args.num), *data, "--out", str(paths))
+        result["paths_generation"] = timed(cmd, work / "paths.log")
+    # Warm-up (untimed as a build): detect every view both builds need into one table.
+    table = work / "warm" / "landmarks" / "annotations.parquet"
+    result["table_warmup"] = {}
+    for split, extra in (() if table.is_file() else (("train", []), ("aug", ["--trajectories", str(paths)]))):
+        cmd = syfis("build", "--split", split, *data, "--detector", "annotations",
+                    "--out", str(work / "warm"), "--workers", str(args.workers), *extra)
+        result["table_warmup"][split] = timed(cmd, work / f"warm_{split}.log")
+    runs = {}
+    for name, split, extra, tab in (
+        ("r2r_train", "train", [], table),
+        (f"paths_{args.num}", "aug", ["--trajectories", str(paths)], table),
+    ):
+        out = work / name
+        shutil.rmtree(out, ignore_errors=True)
+        cmd = syfis("build", "--split", split, "--data-dir", str(args.data_dir), "--landmark-table", str(tab),
+                    "--out", str(out), "--workers", str(args.workers), *extra)
+        runs[name] = {**timed(cmd, work / f"{name}.log"), **split_summary(out, split)}
+    dense = work / "dense" / "table.parquet"
+    result["density_fill"] = density_filled_table(table, dense, args.data_dir / "reverie_bbox")
+    for workers in sorted({1, args.workers}):
+        out = work / f"paths_dense_w{workers}"
+        shutil.rmtree(out, ignore_errors=True)
+        cmd = syfis("build", "--split", "aug", *data, "--landmark-table", str(dense), "--out", str(out),
+                    "--workers", str(workers), "--trajectories", str(paths))
+        name = f"paths_{args.num}_density_filled_workers{workers}"
+        runs[name] = {**timed(cmd, work / f"{name}.log"), **split_summary(out, "aug"), "workers": workers}
+    for run in runs.values():
+        run["steps_per_wall_s"] = round(run["steps"] / run["wall_s"])
+        run["steps_per_cpu_s"] = round(run["steps"] / run["cpu_s"])
+        run["disk_vs_reference_json"] = round(run["disk_bytes"] / REFERENCE_JSON_BYTES, 4)
+    result["runs"] = runs
+    profile_out = work / "profile"
+    shutil.rmtree(profile_out, ignore_errors=True)
+    profile_out.mkdir(parents=True)
+    result["profile_shard_stage_density_filled"] = profile_shard_stage(
+        args.data_dir, paths, dense, profile_out, min(args.num, 100_000))
+    result["machine"]["load_avg_at_end"] = os.getloadavg()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps({k: {m: v[m] for m in ("wall_s", "cpu_s", "peak_pss_process_tree_bytes", "rows",
+                                               "disk_bytes")} for k, v in runs.items()}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,151 @@
+"""Vectorised, stable random draws for millions of steps at once (DESIGN §6).
+
+Every step owns a random stream keyed by ``blake2b(seed, split, traj_id)`` (``syfis.determinism.
+stable_seed``) and its step index, mixed with splitmix64. Draw number ``d`` of a step is a pure
+function of (seed, split, traj_id, step, d), so rows are identical for any number of workers or
+shards and under any ``PYTHONHASHSEED``. This is the counter-based form of ``determinism.step_rng``:
+seeding one ``random.Random`` per step costs ~5 µs, i.e. half a minute at PREVALENT scale, while
+these draws are numpy passes over whole columns.
+
+Choices are always indices into sorted (or rank-ordered) lists, never into sets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from syfis.determinism import stable_seed
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+_BIG = np.iinfo(np.int64).max
+
+
+def splitmix64(x: np.ndarray) -> np.ndarray:
+    """The splitmix64 finaliser of ``x + golden`` (uint64 arithmetic wraps, as intended)."""
+    with np.errstate(over="ignore"):
+        z = np.asarray(x, dtype=np.uint64) + _GOLDEN
+        z = (z ^ (z >> np.uint64(30))) * _MIX1
+        z = (z ^ (z >> np.uint64(27))) * _MIX2
+    return z ^ (z >> np.uint64(31))
+
+
+def trajectory_keys(seed: int, split: str, traj_ids: list[str]) -> np.ndarray:
+    """One uint64 key per trajectory, a pure function of (seed, split, traj_id).
+
+    When every id of the list is a plain decimal integer (R2R, PREVALENT and ``syfis paths`` ids), the
+    key is splitmix64(blake2b(seed, split) ^ splitmix64(id)) — one vectorised pass instead of a million
+    blake2b calls; otherwise each id gets blake2b(seed, split, traj_id). A build reads one file, so all
+    ids of a split take the same branch.
+    """
+    from syfis.build.trajectories import numeric_ids
+
+    ints = numeric_ids(traj_ids)
+    if ints is None:
+        return np.fromiter(
+            (stable_seed(seed, split, t) for t in traj_ids), dtype=np.uint64, count=len(traj_ids)
+        )
+    base = np.uint64(stable_seed(seed, split, "syfis.trajectory"))
+    return splitmix64(base ^ splitmix64(ints.astype(np.uint64)))
+
+
+def step_streams(traj_keys: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """The stream of each step from its trajectory's key and its step index."""
+    return splitmix64(np.asarray(traj_keys, dtype=np.uint64) ^ splitmix64(np.asarray(steps, dtype=np.uint64)))
+
+
+def uniform(streams: np.ndarray, draw: int) -> np.ndarray:
+    """Draw number ``draw`` of every stream as a float in [0, 1) (53 random bits)."""
+    with np.errstate(over="ignore"):
+        bits = splitmix64(streams + np.uint64(draw + 1) * _GOLDEN)
+    return (bits >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
+
+
+def randint(streams: np.ndarray, draw: int, n: np.ndarray) -> np.ndarray:
+    """A uniform integer in [0, n) per stream; 0 where n ≤ 0 (callers mask those rows)."""
+    n = np.asarray(n, dtype=np.int64)
+    out = np.floor(uniform(streams, draw) * np.maximum(n, 1)).astype(np.int64)
+    return np.minimum(out, np.maximum(n - 1, 0))
+
+
+def nth_unused(u: np.ndarray, excluded: np.ndarray) -> np.ndarray:
+    """The ``u``-th (0-based) integer that is not in its row of ``excluded``.
+
+    ``excluded`` is (rows, k) of distinct non-negative values per row, −1 meaning "no value".
+    Walking the excluded values in ascending order and stepping past each one that is ≤ the
+    running answer maps a draw from the unused values back to the full range.
+    """
+    u = np.asarray(u, dtype=np.int64).copy()
+    if excluded.size == 0:
+        return u
+    ex = np.where(excluded < 0, _BIG, excluded).astype(np.int64)
+    ex.sort(axis=1)
+    for col in range(ex.shape[1]):
+        u += u >= ex[:, col]
+    return u
+
+
+def draw_without_repeats(
+    group: np.ndarray, order: np.ndarray, n: np.ndarray, streams: np.ndarray, draw: int
+) -> np.ndarray:
+    """Per row an index in [0, n), with no repeat inside a group while unused values remain.
+
+    Rows of one ``group`` (e.g. one trajectory and category) are visited in ``order`` (the step);
+    the j-th visit draws uniformly among the values the current cycle has not used yet, and a new
+    cycle starts once all ``n`` are used — reuse instead of a crash on an exhausted list.
+    Rows with n = 0 get −1.
+    """
+    rows = len(group)
+    picks = np.full(rows, -1, dtype=np.int64)
+    if rows == 0:
+        return picks
+    perm = np.lexsort((order, group))
+    g = group[perm]
+    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    run = np.diff(np.r_[starts, rows])
+    occ = np.arange(rows) - np.repeat(starts, run)
+    n_sorted = np.asarray(n, dtype=np.int64)[perm]
+    picked_sorted = np.full(rows, -1, dtype=np.int64)
+    for j in range(int(occ.max()) + 1):
+        at = np.flatnonzero((occ == j) & (n_sorted > 0))
+        if at.size == 0:
+            continue
+        nj = n_sorted[at]
+        used = j % nj  # values already used in the current cycle
+        prior = np.full((at.size, j), -1, dtype=np.int64)
+        for t in range(j):
+            prior[:, t] = np.where(t < used, picked_sorted[at - 1 - t], -1)
+        u = randint(streams[perm[at]], draw, nj - used)
+        picked_sorted[at] = nth_unused(u, prior)
+    picks[perm] = picked_sorted
+    return picks
+
+
+def draw_distinct(
+    streams: np.ndarray,
+    first_draw: int,
+    n: np.ndarray,
+    k: np.ndarray,
+    excluded: np.ndarray | None = None,
+    width: int | None = None,
+) -> np.ndarray:
+    """Per row ``k`` distinct indices in [0, n) avoiding ``excluded``; (rows, width), −1 padded.
+
+    ``k`` must not exceed n minus the row's excluded values; draw ``first_draw + i`` picks the i-th.
+    """
+    rows = len(n)
+    k = np.asarray(k, dtype=np.int64)
+    width = int(k.max(initial=0)) if width is None else width
+    ex = np.zeros((rows, 0), dtype=np.int64) if excluded is None else np.asarray(excluded, dtype=np.int64)
+    n_ex = (ex >= 0).sum(axis=1)
+    out = np.full((rows, width), -1, dtype=np.int64)
+    for i in range(width):
+        active = k > i
+        if not active.any():
+            break
+        avail = np.asarray(n, dtype=np.int64) - n_ex - i
+        u = randint(streams, first_draw + i, avail)
+        pick = nth_unused(u, np.concatenate([ex, out[:, :i]], axis=1))
+        out[:, i] = np.where(active, pick, -1)
+    return out

@@ -1,0 +1,609 @@
+"""`syfis build` as a pipeline of small named stages with counted drop reasons.
+
+    read_trajectories → resolve (graphs) → steps → categories → landmarks → sets → assemble+write
+
+The first stages run once per build on compact arrays; per-key work (categories, landmark sets)
+runs once per distinct key; the last stage runs per shard — contiguous blocks of the trajectories
+sorted by id — in ``--workers`` processes, chunk by chunk, so memory stays flat. Because every
+random draw is keyed by (seed, split, traj_id, step) the rows do not depend on workers or shards.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+import platform
+import time
+from collections import Counter
+from contextlib import nullcontext
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from syfis import __version__
+from syfis.build import assembly, draws
+from syfis.build.columns import SCHEMA, SCHEMA_VERSION, Dictionaries, Template, chunk_table
+from syfis.build.config import BuildConfig
+from syfis.build.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
+from syfis.build.output import INFO_FORMAT, OutputDir, file_sha256, write_card, write_json_atomic
+from syfis.build.steps import expand
+from syfis.build.trajectories import Resolved, read_trajectories, resolve
+from syfis.build.verbs import PhraseIndex
+from syfis.errors import DataError, SyfisError
+from syfis.geometry import NUM_VIEWS
+
+CHUNK_TRAJECTORIES = 16_384
+# Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded.
+DICTIONARY_COLUMNS = [
+    "split",
+    "scan",
+    "viewpoint",
+    "next_viewpoint",
+    "category",
+    "verb",
+    "landmark",
+    "positive",
+    "anchor",
+    "negatives.list.element.text",
+    "negatives.list.element.landmark",
+    "negatives.list.element.kind",
+    "distinctive.list.element",
+    "hard.list.element",
+    "easy.list.element",
+    "target_labels.list.element",
+    "candidates.list.element",
+    "instructions.list.element",
+]
+STATISTICS_COLUMNS = [
+    "split",
+    "scan",
+    "path_id",
+    "traj_id",
+    "step",
+    "num_steps",
+    "category",
+    "fallback",
+    "num_negatives",
+]
+REASON_NO_PHRASES = "category_has_no_phrases"
+
+
+@dataclass
+class StageReport:
+    """What one stage took in, passed on, and dropped (by reason)."""
+
+    name: str
+    inputs: int = 0
+    outputs: int = 0
+    dropped: dict[str, int] = field(default_factory=dict)
+    seconds: float = 0.0
+    examples: dict[str, str] = field(default_factory=dict)
+    peak_rss_mb: float = 0.0  # of this process, when the stage ended
+
+
+@dataclass
+class Prepared:
+    """Everything the shard stage needs; built once in the parent, inherited by forked workers."""
+
+    config: BuildConfig
+    out: OutputDir
+    resolved: Resolved
+    phrases: PhraseIndex
+    move_keys: np.ndarray
+    move_category: np.ndarray
+    keyed: KeyedSets
+    reason_names: list[str]
+    reason_code: np.ndarray  # per keyed row
+    dicts: Dictionaries
+    template: Template
+    num_shards: int
+    fingerprint: str
+    inputs: dict
+    detector_id: dict
+    resolved_config: dict
+    reports: list[StageReport]
+    sample_world: bool
+    landmark_counts: dict
+
+
+def _stage(reports: list[StageReport], name: str):
+    report = StageReport(name)
+    reports.append(report)
+    report.seconds = -time.perf_counter()
+    return report
+
+
+def _end(report: StageReport) -> None:
+    import resource
+
+    report.seconds += time.perf_counter()
+    report.peak_rss_mb = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+
+
+def _digest(obj: object) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def resolve_inputs(config: BuildConfig, say) -> tuple[object | None, Path, bool]:
+    """The data dir (or the sample world), the trajectory file, and whether it is the sample world."""
+    from syfis.datadir import DataDir
+
+    sample = False
+    if config.data_dir is not None:
+        data = DataDir.open(config.data_dir)
+    else:
+        from syfis.sample import default_sample_world
+
+        data = default_sample_world()
+        sample = True
+        say(
+            f"[yellow]No --data-dir given: building the built-in sample world at {data.root} "
+            "(synthetic houses, not R2R).[/]"
+        )
+    if config.trajectories is not None:
+        traj_file = Path(config.trajectories)
+    else:
+        traj_file = data.r2r_file(config.split)
+        if not traj_file.is_file():
+            have = ", ".join(data.splits()) or "none"
+            raise DataError(
+                traj_file,
+                "",
+                f"no R2R file for split {config.split!r} (splits here: {have})",
+                "pass --trajectories FILE for other R2R-format files, e.g. an augmentation set",
+            )
+    return data, traj_file, sample
+
+
+def _phrase_index(config: BuildConfig) -> tuple[PhraseIndex, dict]:
+    from syfis.motion import CATEGORIES, PhraseBook
+    from syfis.motion.phrasebook import SUPPLEMENT_FILE, VERBS_FILE, default_vocab_dir
+
+    book = PhraseBook.load(config.phrases)
+    main = Path(config.phrases) if config.phrases else default_vocab_dir() / VERBS_FILE
+    files = {main.name: file_sha256(main)}
+    if (main.parent / SUPPLEMENT_FILE).is_file():
+        files[SUPPLEMENT_FILE] = file_sha256(main.parent / SUPPLEMENT_FILE)
+    return PhraseIndex.build(CATEGORIES, book.phrases, book.verb_of), files
+
+
+def _detector(config: BuildConfig, data, out: OutputDir):
+    """The landmark source: (lookup, detector id, counts). Runs detection for views not in the table."""
+    from syfis.landmarks import LandmarkTable, make_detector
+
+    table_path = Path(config.landmark_table) if config.landmark_table else None
+    if (
+        config.detector is None
+        and table_path is not None
+        and (table_path.is_file() or table_path.with_name(table_path.name + ".parts").is_dir())
+    ):
+        table = LandmarkTable.read(table_path)
+        return table, None, table_path
+    name = config.detector
+    if name is None:
+        name = "annotations" if data is not None and data.annotations_dir.is_dir() else "clip"
+    options = dict(config.detector_options)
+    if name == "annotations" and "annotations" not in options:
+        if data is None or not data.annotations_dir.is_dir():
+            raise SyfisError("the annotations detector needs --annotations DIR (REVERIE BBox files)")
+        options["annotations"] = str(data.annotations_dir)
+    if name == "clip" and "views" not in options and "image_embeddings" not in options and data is not None:
+        dirs = data.views_dirs()
+        if dirs:
+            options["views"] = str(dirs[0])
+    detector = make_detector(name, **options)
+    table_path = table_path or out.root / "landmarks" / f"{name}.parquet"
+    return None, detector, table_path
+
+
+def prepare(config: BuildConfig, say=print, progress: bool = True) -> Prepared:
+    """Run the once-per-build stages."""
+    from syfis.graph import GraphStore
+    from syfis.landmarks import detect
+    from syfis.motion import MotionRule
+    from syfis.motion.rules import DEFAULT_THETA_E_DEG, DEFAULT_THETA_H_DEG
+
+    reports: list[StageReport] = []
+    out = OutputDir(config.out)
+    template = Template.parse(config.template)
+    rule = MotionRule(
+        config.motion_rule,
+        DEFAULT_THETA_H_DEG if config.theta_h_deg is None else config.theta_h_deg,
+        DEFAULT_THETA_E_DEG if config.theta_e_deg is None else config.theta_e_deg,
+    )
+    data, traj_file, sample = resolve_inputs(config, say)
+
+    r = _stage(reports, "read_trajectories")
+    raw = read_trajectories(traj_file)
+    r.inputs = r.outputs = len(raw)
+    _end(r)
+    if len(raw) == 0:
+        raise DataError(traj_file, "", "the trajectory file holds no trajectories")
+
+    r = _stage(reports, "resolve_against_graphs")
+    store = GraphStore(data.connectivity_dir)
+    resolved = resolve(raw, store)
+    del raw
+    r.inputs, r.outputs = reports[0].outputs, len(resolved.trajectories)
+    r.dropped, r.examples = dict(sorted(resolved.skipped.items())), resolved.examples
+    _end(r)
+    trajs, index = resolved.trajectories, resolved.index
+    if len(trajs) == 0:
+        raise SyfisError(
+            f"no trajectory of {traj_file} fits the graphs: "
+            + ", ".join(f"{k}: {v}" for k, v in resolved.skipped.items())
+        )
+
+    r = _stage(reports, "steps")
+    # Distinct keys as marks over the dense key spaces (np.unique over 7 M steps costs seconds).
+    seen_sets = np.zeros(index.num_vps * NUM_VIEWS, dtype=bool)
+    seen_moves = np.zeros(max(1, len(index.edge_src)) * NUM_VIEWS * 2 + 1, dtype=bool)
+    for lo in range(0, len(trajs), CHUNK_TRAJECTORIES):
+        steps = expand(trajs.subset(np.arange(lo, min(len(trajs), lo + CHUNK_TRAJECTORIES))), index)
+        seen_sets[steps.set_key] = True
+        seen_moves[steps.move_key + 1] = True
+        r.outputs += len(steps)
+    set_key_all = np.flatnonzero(seen_sets)
+    move_key_all = np.flatnonzero(seen_moves) - 1
+    del seen_sets, seen_moves
+    r.inputs = len(trajs)
+    _end(r)
+
+    r = _stage(reports, "categories")
+    phrases, phrase_files = _phrase_index(config)
+    move_cat = move_categories(move_key_all, index, rule, phrases.categories)
+    r.inputs = r.outputs = len(move_key_all)
+    _end(r)
+
+    r = _stage(reports, "landmarks")
+    table, detector, table_path = _detector(config, data, out)
+    views = views_of_keys(set_key_all, index)
+    landmark_counts: dict = {"needed": len(views)}
+    if detector is not None:
+        say(f"landmarks: {len(views):,} views needed, detector {detector.name}, table {table_path}")
+        table, counts = detect(views, detector, table_path, progress=progress)
+        landmark_counts = {**dict(counts), "examples": counts.examples}
+    detector_id = dict(table.detector_id)
+    r.inputs, r.outputs = len(views), sum(1 for v in views if table.lookup(*v) is not None)
+    if r.inputs != r.outputs:
+        r.dropped = {"view_not_in_table": r.inputs - r.outputs}
+    _end(r)
+
+    r = _stage(reports, "landmark_sets")
+    keyed = keyed_sets(set_key_all, index, table.lookup, config.no_distinctive)
+    del table
+    reason_names = [OK] + sorted(set(keyed.reason) - {OK}) + [REASON_NO_PHRASES]
+    code_of = {name: i for i, name in enumerate(reason_names)}
+    reason_code = np.array([code_of[x] for x in keyed.reason], dtype=np.int64)
+    r.inputs = len(keyed.keys)
+    r.outputs = int((reason_code == 0).sum())
+    r.dropped = dict(sorted(Counter(x for x in keyed.reason if x != OK).items()))
+    _end(r)
+
+    n_shards = config.num_shards or max(1, math.ceil(len(trajs) / config.trajectories_per_shard))
+    connectivity = {scan: file_sha256(store.path_of(scan)) for scan in index.scans}
+    inputs = {
+        "trajectories": {
+            "file": str(traj_file),
+            "sha256": file_sha256(traj_file),
+            "records": reports[0].inputs,
+        },
+        "connectivity": {"scans": len(connectivity), "sha256": _digest(connectivity)},
+        "motion_phrases": phrase_files,
+        "landmark_table": {"file": str(table_path), "lookups_sha256": keyed.digest},
+        "data_dir": str(data.root),
+        "sample_world": sample,
+    }
+    resolved_config = {
+        **config.rows_config(),
+        "theta_h_deg": rule.theta_h_deg,
+        "theta_e_deg": rule.theta_e_deg,
+        "num_shards": n_shards,
+        "data_dir": str(data.root),
+        "trajectories": str(traj_file),
+        "landmark_table": str(table_path),
+        "detector": detector_id.get("detector"),
+        "workers": config.workers,
+        "out": str(out.root),
+    }
+    fingerprint = _digest(
+        {
+            "schema": SCHEMA_VERSION,
+            "syfis": __version__,
+            "config": config.rows_config(),
+            "num_shards": n_shards,
+            "rule": asdict(rule),
+            "inputs": {k: inputs[k] for k in ("connectivity", "motion_phrases", "landmark_table")},
+            "trajectories": inputs["trajectories"]["sha256"],
+            "detector": detector_id,
+        }
+    )
+    return Prepared(
+        config,
+        out,
+        resolved,
+        phrases,
+        move_key_all,
+        move_cat,
+        keyed,
+        reason_names,
+        reason_code,
+        Dictionaries(index, phrases, keyed.labels),
+        template,
+        n_shards,
+        fingerprint,
+        inputs,
+        detector_id,
+        resolved_config,
+        reports,
+        sample,
+        landmark_counts,
+    )
+
+
+# --- the shard stage -------------------------------------------------------------------------------
+
+
+def shard_bounds(n: int, num_shards: int, i: int) -> tuple[int, int]:
+    """Trajectories [lo, hi) of shard i: contiguous blocks of the sorted trajectories."""
+    return i * n // num_shards, (i + 1) * n // num_shards
+
+
+def category_of(p: Prepared, move_keys: np.ndarray) -> np.ndarray:
+    """Category id per step from its move key (−1 = STOP), through a dense table over the key space."""
+    lut = p.__dict__.get("_move_lut")
+    if lut is None:
+        moves = p.move_keys >= 0
+        lut = np.full(int(p.move_keys.max(initial=0)) + 2, -1, dtype=np.int8)
+        lut[p.move_keys[moves] + 1] = p.move_category[moves]
+        lut[0] = p.phrases.category_id("STOP")
+        p.__dict__["_move_lut"] = lut
+    return lut[move_keys + 1].astype(np.int64)
+
+
+def assemble_chunk(p: Prepared, lo: int, hi: int, stats: Counter):
+    """The table of trajectories [lo, hi) (sorted order), updating ``stats``."""
+    cfg = p.config
+    trajs = p.resolved.trajectories.subset(np.arange(lo, hi))
+    index = p.resolved.index
+    steps = expand(trajs, index)
+    category = category_of(p, steps.move_key)
+    key_rows = p.keyed.rows_of(steps.set_key)
+    code = p.reason_code[key_rows]
+    code = np.where((code == 0) & (p.phrases.count[category] == 0), len(p.reason_names) - 1, code)
+    keep = np.flatnonzero(code == 0)
+    for c, count in enumerate(np.bincount(code, minlength=len(p.reason_names)).tolist()):
+        if c and count:
+            stats[f"drop:{p.reason_names[c]}"] += count
+    # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
+    traj_keys = draws.trajectory_keys(cfg.seed, cfg.split, trajs.traj_id)
+    streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
+    kept_verbs = assembly.draw_verbs(
+        p.phrases, category[keep], steps.traj[keep], steps.step[keep], streams, cfg.negatives
+    )
+    kr = key_rows[keep]
+    k = p.keyed
+    negatives = assembly.draw_negative_landmarks(
+        streams,
+        k.hard_flat,
+        k.hard_start[kr],
+        k.hard_size[kr],
+        k.easy_flat,
+        k.easy_start[kr],
+        k.easy_size[kr],
+        cfg.negatives,
+        cfg.hard_negatives,
+    )
+    kept = steps.take(keep)
+    table = chunk_table(
+        cfg.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, p.dicts, p.template
+    )
+    stats["steps"] += len(steps)
+    stats["rows"] += len(keep)
+    stats["trajectories"] += len(trajs)
+    stats["trajectories_with_rows"] += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
+    stats["fallback"] += int(k.fallback[kr].sum())
+    stats["anchor_missing"] += int((kept_verbs.anchor < 0).sum())
+    stats["hard_negatives"] += int(negatives.hard.sum())
+    stats["easy_negatives"] += int((negatives.labels >= 0).sum() - negatives.hard.sum())
+    for c, count in enumerate(np.bincount(category[keep], minlength=len(p.phrases.categories)).tolist()):
+        if count:
+            stats[f"category:{p.phrases.categories[c]}"] += count
+    for c, count in enumerate(np.bincount(negatives.count, minlength=cfg.negatives + 1).tolist()):
+        if count:
+            stats[f"negatives:{c}"] += count
+    return table
+
+
+def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
+    """Write shard i (temp name → completion record → final name) and return its record."""
+    import pyarrow.parquet as pq
+
+    split, n = p.config.split, p.num_shards
+    lo, hi = shard_bounds(len(p.resolved.trajectories), n, i)
+    tmp, final, record_path = (
+        p.out.temp_path(split, i, n),
+        p.out.shard_path(split, i, n),
+        p.out.record_path(split, i, n),
+    )
+    stats: Counter = Counter()
+    schema = SCHEMA.with_metadata(
+        {b"syfis.fingerprint": p.fingerprint.encode(), b"syfis.schema_version": SCHEMA_VERSION.encode()}
+    )
+    with pq.ParquetWriter(
+        tmp,
+        schema,
+        compression="zstd",
+        use_dictionary=DICTIONARY_COLUMNS,
+        write_statistics=STATISTICS_COLUMNS,
+    ) as writer:
+        for start in range(lo, hi, CHUNK_TRAJECTORIES):
+            end = min(hi, start + CHUNK_TRAJECTORIES)
+            writer.write_table(assemble_chunk(p, start, end, stats).cast(schema), row_group_size=1 << 17)
+            if on_chunk is not None:
+                on_chunk(end - start)
+    record = {
+        "file": final.name,
+        "index": i,
+        "num_shards": n,
+        "fingerprint": p.fingerprint,
+        "rows": stats["rows"],
+        "bytes": tmp.stat().st_size,
+        "sha256": file_sha256(tmp),
+        "trajectories": [lo, hi],
+        "counts": dict(sorted(stats.items())),
+    }
+    write_json_atomic(record_path, record)
+    os.replace(tmp, final)
+    return record
+
+
+_PREPARED: Prepared | None = None
+
+
+def _build_in_worker(i: int) -> dict:
+    assert _PREPARED is not None
+    return build_shard(_PREPARED, i)
+
+
+def build_shards(p: Prepared, todo: list[int], progress_factory=None, total: int = 0) -> list[dict]:
+    """Build the shards ``todo`` in ``config.workers`` processes (forked, sharing the prepared state).
+
+    The pool is forked before the progress display starts its refresh thread.
+    """
+    global _PREPARED
+    records = []
+    show = progress_factory(f"build {p.config.split}", total) if progress_factory else nullcontext()
+    workers = min(p.config.workers, len(todo))
+    if workers <= 1:
+        with show as advance:
+            for i in todo:
+                records.append(build_shard(p, i, on_chunk=advance))
+        return records
+    _PREPARED = p
+    try:
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(workers) as pool, show as advance:
+            for record in pool.imap_unordered(_build_in_worker, todo):
+                records.append(record)
+                if advance is not None:
+                    lo, hi = record["trajectories"]
+                    advance(hi - lo)
+    finally:
+        _PREPARED = None
+    return records
+
+
+# --- the whole build ------------------------------------------------------------------------------
+
+
+def package_versions() -> dict:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for dist in ("syfis", "numpy", "pyarrow"):
+        try:
+            out[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def summarise(counts: Counter) -> dict:
+    """The per-split counts info.json reports, from the summed shard counts."""
+    rows, steps = counts["rows"], counts["steps"]
+    negatives = {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("negatives:")}
+    neg_total = sum(int(k) * v for k, v in negatives.items())
+    return {
+        "steps": steps,
+        "rows": rows,
+        "categories": {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("category:")},
+        "dropped_steps": {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("drop:")},
+        "fallback_rows": counts["fallback"],
+        "fallback_rate": counts["fallback"] / rows if rows else 0.0,
+        "distinctive_share_of_steps": (rows - counts["fallback"]) / steps if steps else 0.0,
+        "anchor_missing": counts["anchor_missing"],
+        "rows_by_num_negatives": negatives,
+        "negatives_per_row": neg_total / rows if rows else 0.0,
+        "hard_negatives": counts["hard_negatives"],
+        "easy_negatives": counts["easy_negatives"],
+    }
+
+
+def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
+    """Build (or resume) one split into ``config.out``; returns the split's entry of info.json."""
+    started = time.perf_counter()
+    p = prepare(config, say, progress=progress_factory is not None)
+    out, split, n = p.out, config.split, p.num_shards
+    out.prepare()
+    foreign = out.foreign_shards(split, n, p.fingerprint)
+    if foreign:
+        if not config.overwrite:
+            raise SyfisError(
+                f"{out.data} already holds shards of split {split!r} from a different build "
+                f"({', '.join(foreign[:3])}{' …' if len(foreign) > 3 else ''}): use --overwrite to "
+                "replace them, or another --out"
+            )
+        out.remove_split(split)
+    wanted = [config.shard_index] if config.shard_index is not None else list(range(n))
+    done = {i: out.complete_record(split, i, n, p.fingerprint) for i in wanted}
+    todo = [i for i in wanted if done[i] is None]
+    for i in todo:
+        p.out.temp_path(split, i, n).unlink(missing_ok=True)
+    if len(todo) < len(wanted):
+        say(f"resuming: {len(wanted) - len(todo)} of {len(wanted)} shards of {split} are already complete")
+    total = sum(
+        shard_bounds(len(p.resolved.trajectories), n, i)[1]
+        - shard_bounds(len(p.resolved.trajectories), n, i)[0]
+        for i in todo
+    )
+    r = _stage(p.reports, "assemble_and_write")
+    records = build_shards(p, todo, progress_factory if todo else None, total)
+    _end(r)
+    for rec in records:
+        done[rec["index"]] = rec
+    all_records = {i: out.complete_record(split, i, n, p.fingerprint) for i in range(n)}
+    all_records.update({i: rec for i, rec in done.items() if rec is not None})
+    present = [all_records[i] for i in range(n) if all_records[i] is not None]
+    counts: Counter = Counter()
+    for rec in present:
+        counts.update(rec["counts"])
+    r.inputs, r.outputs = counts["steps"], counts["rows"]
+    r.dropped = {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("drop:")}
+    entry = {
+        "complete": len(present) == n,
+        "num_shards": n,
+        "fingerprint": p.fingerprint,
+        "trajectories_in_file": p.reports[0].inputs,
+        "trajectories": len(p.resolved.trajectories),
+        "trajectories_with_rows": counts["trajectories_with_rows"],
+        "dropped_trajectories": dict(sorted(p.resolved.skipped.items())),
+        "drop_examples": p.resolved.examples,
+        **summarise(counts),
+        "config": p.resolved_config,
+        "detector_id": p.detector_id,
+        "inputs": p.inputs,
+        "landmark_detection": p.landmark_counts,
+        "pipeline": [asdict(s) for s in p.reports],
+        "shards": [{k: rec[k] for k in ("file", "rows", "bytes", "sha256")} for rec in present],
+        "seconds": round(time.perf_counter() - started, 3),
+    }
+    with out.locked():
+        info = out.read_info()
+        info.update(
+            {
+                "format": INFO_FORMAT,
+                "schema_version": SCHEMA_VERSION,
+                "columns": {f.name: str(f.type) for f in SCHEMA},
+                "packages": package_versions(),
+            }
+        )
+        info.setdefault("splits", {})[split] = entry
+        info["rows"] = {s: e.get("rows", 0) for s, e in info["splits"].items()}
+        out.write_info(info)
+        write_card(out, info)
+    return entry
