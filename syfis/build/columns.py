@@ -105,30 +105,131 @@ class Template:
         return pc.binary_join_element_wise(*pieces, "")
 
 
-class Dictionaries:
-    """Arrow arrays that row columns are ``take``n from, built once per build."""
+def _dictionary_type(t: pa.DataType) -> pa.DataType:
+    """``t`` with every string (also inside lists and structs) as dictionary<int32, string>."""
+    if pa.types.is_string(t):
+        return pa.dictionary(pa.int32(), pa.string())
+    if pa.types.is_list(t):
+        return pa.list_(_dictionary_type(t.value_type))
+    if pa.types.is_struct(t):
+        return pa.struct([pa.field(f.name, _dictionary_type(f.type)) for f in t])
+    return t
 
-    def __init__(self, index: GraphIndex, phrases: PhraseIndex, labels: list[str]) -> None:
+
+# What the writer is given: the same columns, strings as dictionary arrays. Parquet has no dictionary
+# *type* (only dictionary *encoding*), and the files are written without the Arrow schema, so readers
+# get :data:`SCHEMA` back — while the writer stores our codes directly instead of hashing millions of
+# strings, and no string is materialised per row.
+WRITE_SCHEMA = pa.schema([pa.field(f.name, _dictionary_type(f.type)) for f in SCHEMA])
+
+
+def dictionary_array(codes: np.ndarray, dictionary: pa.Array, null: np.ndarray | None = None) -> pa.Array:
+    """A DictionaryArray of ``codes`` (−1 or ``null`` = null) over the entries it uses.
+
+    Unused entries are dropped (order kept) so that each row group's dictionary page holds only
+    what the chunk needs — a chunk of a small split must not carry all 10 k viewpoint names.
+    """
+    codes = np.asarray(codes, dtype=np.int64)
+    missing = codes < 0 if null is None else (codes < 0) | null
+    used = np.zeros(len(dictionary) + 1, dtype=bool)
+    used[np.where(missing, len(dictionary), codes)] = True
+    used = used[:-1]
+    remap = np.cumsum(used, dtype=np.int32) - 1
+    compact = remap[np.maximum(codes, 0)]
+    indices = pa.array(compact, pa.int32(), mask=missing if missing.any() else None)
+    return pa.DictionaryArray.from_arrays(indices, dictionary.take(pa.array(np.flatnonzero(used))))
+
+
+def gather_lists(
+    key_start: np.ndarray, key_length: np.ndarray, rows: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """For per-key lists (``key_start``/``key_length`` into flat value arrays): the offsets of the
+    rows' lists and the flat positions of their elements — a list column by indexing flat arrays."""
+    rows = np.asarray(rows, dtype=np.int64)
+    starts = key_start[rows]
+    lengths = key_length[rows]
+    out = np.zeros(len(rows) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=out[1:])
+    flat = np.repeat(starts - out[:-1], lengths) + np.arange(out[-1], dtype=np.int64)
+    return out, flat
+
+
+def _list_array(offsets: np.ndarray, values: pa.Array, null: np.ndarray | None = None) -> pa.Array:
+    mask = pa.array(null) if null is not None and null.any() else None
+    return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32)), values, mask=mask)
+
+
+class KeyedList:
+    """A per-key list column (e.g. ``hard`` per set key) as offsets + flat codes into a dictionary.
+
+    Built once per build; a chunk's column is then a numpy gather, not an Arrow ``take`` of strings.
+    """
+
+    def __init__(self, column: pa.Array) -> None:
+        column = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+        self.null = np.asarray(column.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+        offsets = np.asarray(column.offsets.to_numpy(), dtype=np.int64)
+        self.start = offsets[:-1] - offsets[0]
+        self.length = np.diff(offsets)
+        values = column.flatten()
+        if pa.types.is_string(values.type):
+            encoded = values.dictionary_encode()
+            self.dictionary: pa.Array | None = encoded.dictionary
+            self.codes = encoded.indices.to_numpy(zero_copy_only=False).astype(np.int64)
+        else:
+            self.dictionary = None
+            self.codes = values.to_numpy(zero_copy_only=False)
+
+    def take(self, rows: np.ndarray) -> pa.Array:
+        offsets, flat = gather_lists(self.start, self.length, rows)
+        if self.dictionary is None:
+            values = pa.array(self.codes[flat])
+        else:
+            values = dictionary_array(self.codes[flat], self.dictionary)
+        return _list_array(offsets, values, self.null[rows])
+
+
+class Dictionaries:
+    """What row columns are built from: small Arrow dictionaries and per-key flat arrays, once per build."""
+
+    def __init__(self, index: GraphIndex, phrases: PhraseIndex, labels: list[str], keyed: KeyedSets) -> None:
         self.vp_names = pa.array(index.vp_names, pa.string())
-        offsets = np.zeros(index.num_vps + 1, dtype=np.int32)
-        np.cumsum(index.cand_count, out=offsets[1:])
-        self.candidates = pa.ListArray.from_arrays(
-            pa.array(offsets), self.vp_names.take(pa.array(index.edge_dst))
-        )
-        self.candidate_views = pa.ListArray.from_arrays(
-            pa.array(offsets), pa.array(index.edge_view, pa.int8())
-        )
+        self.scans = pa.array(index.scans, pa.string())
+        self.vp_scan = index.vp_scan
+        self.cand_start, self.cand_count = index.cand_start, index.cand_count
+        self.cand_dst = index.edge_dst
+        self.cand_view = index.edge_view.astype(np.int8)
         self.phrases = pa.array(phrases.phrases, pa.string())
         self.verbs = pa.array(phrases.verbs, pa.string())
         self.categories = pa.array(phrases.categories, pa.string())
         self.labels = pa.array(labels, pa.string())
         self.kinds = pa.array(["easy", "hard"], pa.string())
+        self.keyed = {name: KeyedList(keyed.columns[name]) for name in KEYED_LIST_COLUMNS}
 
 
-def _take(values: pa.Array, idx: np.ndarray) -> pa.Array:
-    """``values.take`` with −1 meaning null."""
-    idx = np.asarray(idx, dtype=np.int64)
-    return values.take(pa.array(np.maximum(idx, 0), mask=idx < 0))
+KEYED_LIST_COLUMNS = ("distinctive", "hard", "easy", "target_labels", "target_scores")
+
+
+def render_pairs(
+    template: Template, verb: np.ndarray, label: np.ndarray, phrases: pa.Array, labels: pa.Array
+) -> pa.Array:
+    """template(phrases[verb], labels[label]) per row as a DictionaryArray; null where a used field is −1.
+
+    Only the distinct (verb, label) pairs are rendered (a few thousand per chunk, not one per row).
+    """
+    uses_verb = any(kind == "field" and v == "verb" for kind, v in template.parts)
+    verb = np.asarray(verb, dtype=np.int64)
+    label = np.asarray(label, dtype=np.int64)
+    null = (label < 0) | ((verb < 0) & uses_verb)
+    pair = np.where(null, -1, np.maximum(verb, 0) * max(1, len(labels)) + np.maximum(label, 0))
+    distinct, codes = np.unique(pair, return_inverse=True)
+    codes = codes.reshape(-1)
+    real = distinct >= 0
+    v, lab = np.divmod(distinct[real], max(1, len(labels)))
+    rendered = template.render(phrases.take(pa.array(v)), labels.take(pa.array(lab)))
+    if not real.all():  # the −1 pair sorts first: shift codes onto the rendered entries
+        codes = codes - 1
+    return dictionary_array(np.where(null, -1, codes), rendered)
 
 
 def chunk_table(
@@ -144,58 +245,53 @@ def chunk_table(
     dicts: Dictionaries,
     template: Template,
 ) -> pa.Table:
-    """The rows of ``steps`` (all kept) as a table with :data:`SCHEMA`."""
+    """The rows of ``steps`` (all kept) as a table with :data:`WRITE_SCHEMA` (strings dictionary-coded)."""
     n = len(steps)
-    traj = pa.array(steps.traj)
-    traj_ids = pa.array(trajs.traj_id, pa.string()).take(traj)
-    landmark = _take(dicts.labels, keyed.positive[key_rows])
-    verb_text = _take(dicts.phrases, verbs.positive)
-    anchor_text = _take(dicts.phrases, verbs.anchor)
+    traj_ids = dictionary_array(steps.traj, pa.array(trajs.traj_id, pa.string()))
+    label = keyed.positive[key_rows]
 
     valid = negatives.labels >= 0
-    neg_labels = dicts.labels.take(pa.array(negatives.labels[valid]))
-    neg_verbs = _take(dicts.phrases, verbs.negatives[valid]) if valid.any() else pa.array([], pa.string())
+    neg_labels = negatives.labels[valid]
     neg_struct = pa.StructArray.from_arrays(
         [
-            template.render(neg_verbs, neg_labels),
-            neg_labels,
-            dicts.kinds.take(pa.array(negatives.hard[valid].astype(np.int64))),
+            render_pairs(template, verbs.negatives[valid], neg_labels, dicts.phrases, dicts.labels),
+            dictionary_array(neg_labels, dicts.labels),
+            dictionary_array(negatives.hard[valid].astype(np.int64), dicts.kinds),
         ],
-        fields=list(NEGATIVE_TYPE),
+        fields=list(WRITE_SCHEMA.field("negatives").type.value_type),
     )
-    neg_offsets = np.zeros(n + 1, dtype=np.int32)
+    neg_offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(valid.sum(axis=1), out=neg_offsets[1:])
 
+    cand_offsets, cand_flat = gather_lists(dicts.cand_start, dicts.cand_count, steps.viewpoint)
+    instructions = pa.array(trajs.instructions, pa.list_(pa.string()))
+    instr = KeyedList(instructions)
     rel = rel_heading_deg(steps, index)
     elev = elevation_deg(steps, index)
     columns = {
-        "split": pa.array([split], pa.string()).take(pa.array(np.zeros(n, dtype=np.int64))),
-        "scan": pa.array(trajs.scan, pa.string()).take(traj),
+        "split": dictionary_array(np.zeros(n, dtype=np.int64), pa.array([split], pa.string())),
+        "scan": dictionary_array(dicts.vp_scan[steps.viewpoint], dicts.scans),
         "path_id": traj_ids,
         "traj_id": traj_ids,
         "step": pa.array(steps.step.astype(np.int16)),
         "num_steps": pa.array(steps.num_steps.astype(np.int16)),
-        "viewpoint": dicts.vp_names.take(pa.array(steps.viewpoint)),
-        "next_viewpoint": _take(dicts.vp_names, steps.next_viewpoint),
+        "viewpoint": dictionary_array(steps.viewpoint, dicts.vp_names),
+        "next_viewpoint": dictionary_array(steps.next_viewpoint, dicts.vp_names),
         "agent_view": pa.array(steps.agent_view.astype(np.int8)),
         "target_view": pa.array(steps.target_view.astype(np.int8)),
         "rel_heading_deg": pa.array(rel.astype(np.float32), mask=np.isnan(rel)),
         "elevation_deg": pa.array(elev.astype(np.float32), mask=np.isnan(elev)),
-        "category": dicts.categories.take(pa.array(category)),
-        "verb": verb_text,
-        "landmark": landmark,
-        "positive": template.render(verb_text, landmark),
-        "anchor": template.render(anchor_text, landmark),
-        "negatives": pa.ListArray.from_arrays(pa.array(neg_offsets), neg_struct),
+        "category": dictionary_array(category, dicts.categories),
+        "verb": dictionary_array(verbs.positive, dicts.phrases),
+        "landmark": dictionary_array(label, dicts.labels),
+        "positive": render_pairs(template, verbs.positive, label, dicts.phrases, dicts.labels),
+        "anchor": render_pairs(template, verbs.anchor, label, dicts.phrases, dicts.labels),
+        "negatives": _list_array(neg_offsets, neg_struct),
         "num_negatives": pa.array(negatives.count.astype(np.int8)),
-        "distinctive": keyed.columns["distinctive"].take(pa.array(key_rows)),
-        "hard": keyed.columns["hard"].take(pa.array(key_rows)),
-        "easy": keyed.columns["easy"].take(pa.array(key_rows)),
-        "target_labels": keyed.columns["target_labels"].take(pa.array(key_rows)),
-        "target_scores": keyed.columns["target_scores"].take(pa.array(key_rows)),
+        **{name: dicts.keyed[name].take(key_rows) for name in KEYED_LIST_COLUMNS},
         "fallback": pa.array(keyed.fallback[key_rows]),
-        "candidates": dicts.candidates.take(pa.array(steps.viewpoint)),
-        "candidate_views": dicts.candidate_views.take(pa.array(steps.viewpoint)),
-        "instructions": pa.array(trajs.instructions, pa.list_(pa.string())).take(traj),
+        "candidates": _list_array(cand_offsets, dictionary_array(dicts.cand_dst[cand_flat], dicts.vp_names)),
+        "candidate_views": _list_array(cand_offsets, pa.array(dicts.cand_view[cand_flat])),
+        "instructions": instr.take(steps.traj),
     }
-    return pa.Table.from_arrays([columns[f.name] for f in SCHEMA], schema=SCHEMA)
+    return pa.Table.from_arrays([columns[f.name] for f in WRITE_SCHEMA], schema=WRITE_SCHEMA)

@@ -26,7 +26,7 @@ import numpy as np
 
 from syfis import __version__
 from syfis.build import assembly, draws
-from syfis.build.columns import SCHEMA, SCHEMA_VERSION, Dictionaries, Template, chunk_table
+from syfis.build.columns import SCHEMA, SCHEMA_VERSION, WRITE_SCHEMA, Dictionaries, Template, chunk_table
 from syfis.build.config import BuildConfig
 from syfis.build.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
 from syfis.build.output import INFO_FORMAT, OutputDir, file_sha256, write_card, write_json_atomic
@@ -37,10 +37,13 @@ from syfis.errors import DataError, SyfisError
 from syfis.geometry import NUM_VIEWS
 
 CHUNK_TRAJECTORIES = 16_384
-# Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded.
+# Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded;
+# they reach the writer as dictionary arrays (columns.WRITE_SCHEMA), so it stores our codes as they are.
 DICTIONARY_COLUMNS = [
     "split",
     "scan",
+    "path_id",
+    "traj_id",
     "viewpoint",
     "next_viewpoint",
     "category",
@@ -332,7 +335,7 @@ def prepare(config: BuildConfig, say=print, progress: bool = True) -> Prepared:
         keyed,
         reason_names,
         reason_code,
-        Dictionaries(index, phrases, keyed.labels),
+        Dictionaries(index, phrases, keyed.labels, keyed),
         template,
         n_shards,
         fingerprint,
@@ -419,10 +422,42 @@ def assemble_chunk(p: Prepared, lo: int, hi: int, stats: Counter):
     return table
 
 
-def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
-    """Write shard i (temp name → completion record → final name) and return its record."""
+# zstd level 1 (Arrow's default) and 1 MiB pages: higher levels cost more CPU than they save in bytes.
+PAGE_BYTES = 1 << 20
+
+
+def open_writer(path: Path, fingerprint: str):
+    """A Parquet writer for shards: dictionary arrays in, plain :data:`SCHEMA` types for readers.
+
+    The Arrow schema is not stored (it would make readers return dictionary columns); Parquet's own
+    logical types give back exactly :data:`SCHEMA`. Fingerprint and schema version go into the
+    file's key-value metadata.
+    """
     import pyarrow.parquet as pq
 
+    writer = pq.ParquetWriter(
+        path,
+        WRITE_SCHEMA,
+        compression="zstd",
+        compression_level=1,
+        use_dictionary=DICTIONARY_COLUMNS,
+        write_statistics=STATISTICS_COLUMNS,
+        data_page_size=PAGE_BYTES,
+        store_schema=False,
+    )
+    writer.add_key_value_metadata(
+        {"syfis.fingerprint": fingerprint, "syfis.schema_version": SCHEMA_VERSION}
+    )
+    return writer
+
+
+def write_chunk(writer, table) -> None:
+    """One chunk = one row group, so each column chunk has exactly one dictionary (the chunk's)."""
+    writer.write_table(table, row_group_size=max(1, table.num_rows))
+
+
+def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
+    """Write shard i (temp name → completion record → final name) and return its record."""
     split, n = p.config.split, p.num_shards
     lo, hi = shard_bounds(len(p.resolved.trajectories), n, i)
     tmp, final, record_path = (
@@ -431,19 +466,10 @@ def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
         p.out.record_path(split, i, n),
     )
     stats: Counter = Counter()
-    schema = SCHEMA.with_metadata(
-        {b"syfis.fingerprint": p.fingerprint.encode(), b"syfis.schema_version": SCHEMA_VERSION.encode()}
-    )
-    with pq.ParquetWriter(
-        tmp,
-        schema,
-        compression="zstd",
-        use_dictionary=DICTIONARY_COLUMNS,
-        write_statistics=STATISTICS_COLUMNS,
-    ) as writer:
+    with open_writer(tmp, p.fingerprint) as writer:
         for start in range(lo, hi, CHUNK_TRAJECTORIES):
             end = min(hi, start + CHUNK_TRAJECTORIES)
-            writer.write_table(assemble_chunk(p, start, end, stats).cast(schema), row_group_size=1 << 17)
+            write_chunk(writer, assemble_chunk(p, start, end, stats))
             if on_chunk is not None:
                 on_chunk(end - start)
     record = {
