@@ -10,14 +10,17 @@
    table — every view that REVERIE leaves empty gets the five largest objects seen from its
    viewpoint — so that most steps become rows, closer to CLIP top-5 labels on every view. That table
    is synthetic and only measures throughput, size and memory at higher density;
-5. profiles where the time goes: the pipeline's own per-stage seconds (meta/info.json) and a
-   cProfile of the shard stage on a slice of the trajectories.
+5. profiles where the time goes: the pipeline's own per-stage wall and CPU seconds (meta/info.json)
+   and a cProfile (CPU-time clock) of the shard stage on a slice of the trajectories, grouped into
+   Parquet encoding, draws, column construction and the rest.
 
 Each build runs in a subprocess; wall time, CPU time (user + sys of the process tree) and peak
 memory (RSS of the largest process; RSS and PSS summed over the process tree, sampled every 0.1 s —
 forked workers share pages with their parent, which the RSS sum counts once per process) are
-recorded. The machine is shared, so wall time on a loaded machine exceeds CPU time; both are reported.
-Results go to benchmarks/results/build.json.
+recorded. The machine is shared, so wall time on a loaded machine exceeds CPU time; both are reported,
+with the load average around each run and an *unloaded wall estimate*: the CPU seconds of the serial
+part (everything but the shard stage) plus the shard stage's CPU seconds divided by the workers —
+what the build takes when it has its cores to itself. Results go to benchmarks/results/build.json.
 """
 
 from __future__ import annotations
@@ -28,7 +31,6 @@ import io
 import json
 import os
 import pstats
-import resource
 import shutil
 import subprocess
 import sys
@@ -42,8 +44,8 @@ REFERENCE_JSON_BYTES = 2.3e9
 TARGETS = {"wall_s": 30.0, "peak_rss_bytes": 1 << 30, "disk_bytes": REFERENCE_JSON_BYTES / 4}
 
 
-def _tree_memory(root: int) -> tuple[int, int]:
-    """(sum of RSS, sum of PSS) over ``root`` and its descendants, bytes, from /proc.
+def _tree_memory(root: int) -> tuple[int, int, int]:
+    """(sum of RSS, sum of PSS, largest single RSS) over ``root`` and its descendants, bytes, from /proc.
 
     RSS counts the pages forked workers share with their parent once per process; PSS splits each
     shared page between its sharers, so the PSS sum is the memory the build really occupies.
@@ -62,46 +64,52 @@ def _tree_memory(root: int) -> tuple[int, int]:
         pid, ppid = int(entry), int(fields.get("PPid", "0").strip())
         children.setdefault(ppid, []).append(pid)
         rss[pid] = int(fields.get("VmRSS", "0 kB").split()[0]) * 1024
-    total_rss, total_pss, todo = 0, 0, [root]
+    total_rss, total_pss, largest, todo = 0, 0, 0, [root]
     while todo:
         pid = todo.pop()
         total_rss += rss.get(pid, 0)
+        largest = max(largest, rss.get(pid, 0))
         try:
             with open(f"/proc/{pid}/smaps_rollup") as f:
                 total_pss += sum(int(line.split()[1]) * 1024 for line in f if line.startswith("Pss:"))
         except OSError:
             pass
         todo.extend(children.get(pid, []))
-    return total_rss, total_pss
+    return total_rss, total_pss, largest
 
 
 def timed(cmd: list[str], log: Path) -> dict:
-    """Run ``cmd``; wall, CPU and peak memory of its process tree."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    """Run ``cmd``; wall, CPU and peak memory of its process tree.
+
+    ``os.wait4`` gives this run's own rusage (the process and the workers it reaped): CPU = user + sys,
+    and ``ru_maxrss`` = the largest single process of the run (``RUSAGE_CHILDREN`` of this script would
+    be the maximum over earlier runs too). RSS/PSS sums over the tree are sampled every 0.1 s.
+    """
     start = time.perf_counter()
     with log.open("w") as out:
         proc = subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
                                 env={**os.environ, "COLUMNS": "120"})
     peak = [0, 0]
+    done = threading.Event()
 
     def sample() -> None:
-        while proc.poll() is None:
-            rss, pss = _tree_memory(proc.pid)
+        while not done.is_set():
+            rss, pss, _largest = _tree_memory(proc.pid)
             peak[0], peak[1] = max(peak[0], rss), max(peak[1], pss)
             time.sleep(0.1)
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
-    rc = proc.wait()
+    _pid, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - start
+    done.set()
     sampler.join()
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    proc.returncode = rc = os.waitstatus_to_exitcode(status)
     if rc != 0:
         raise SystemExit(f"{' '.join(cmd)} failed (exit {rc}); see {log}")
-    return {"wall_s": round(wall, 2),
-            "cpu_s": round(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime, 2),
-            "peak_rss_largest_process_bytes": after.ru_maxrss * 1024,
-            "peak_rss_process_tree_bytes": peak[0], "peak_pss_process_tree_bytes": peak[1]}
+    return {"wall_s": round(wall, 2), "cpu_s": round(usage.ru_utime + usage.ru_stime, 2),
+            "peak_rss_largest_process_bytes": usage.ru_maxrss * 1024, "peak_rss_process_tree_bytes": peak[0],
+            "peak_pss_process_tree_bytes": peak[1]}
 
 
 def syfis(*args: str) -> list[str]:
@@ -117,8 +125,25 @@ def split_summary(out: Path, split: str) -> dict:
             "bytes_per_row": round(disk / max(1, entry["rows"]), 1),
             "dropped_steps": entry["dropped_steps"], "fallback_rate": round(entry["fallback_rate"], 4),
             "negatives_per_row": round(entry["negatives_per_row"], 3), "categories": entry["categories"],
-            "stages": {s["name"]: {"seconds": round(s["seconds"], 2), "in": s["inputs"], "out": s["outputs"],
-                                   "peak_rss_mb": s["peak_rss_mb"]} for s in entry["pipeline"]}}
+            "stages": {s["name"]: {"seconds": round(s["seconds"], 2), "cpu_seconds": s.get("cpu_seconds"),
+                                   "in": s["inputs"], "out": s["outputs"], "peak_rss_mb": s["peak_rss_mb"]}
+                       for s in entry["pipeline"]}}
+
+
+def unloaded_wall_estimate(run: dict, workers: int) -> float:
+    """Serial CPU (start-up and the once-per-build stages) + shard-stage CPU spread over the workers."""
+    shard_cpu = run["stages"]["assemble_and_write"]["cpu_seconds"] or 0.0
+    used = max(1, min(workers, os.cpu_count() or 1, run["shards"]))
+    return round(run["cpu_s"] - shard_cpu + shard_cpu / used, 2)
+
+
+def measured(cmd: list[str], log: Path, out: Path, split: str, workers: int) -> dict:
+    """``timed`` + the split's summary + load averages around the run + the unloaded estimate."""
+    load_before = os.getloadavg()
+    run = {**timed(cmd, log), **split_summary(out, split), "workers": workers}
+    run["load_avg_before"], run["load_avg_after"] = load_before, os.getloadavg()
+    run["unloaded_wall_estimate_s"] = unloaded_wall_estimate(run, workers)
+    return run
 
 
 def density_filled_table(source: Path, target: Path, annotations: Path) -> dict:
@@ -159,11 +184,18 @@ def density_filled_table(source: Path, target: Path, annotations: Path) -> dict:
     return {"views": len(filled), "filled_from_viewpoint": borrowed}
 
 
-def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Path, num: int) -> dict:
-    """cProfile of the shard stage (assembly + Parquet writing) over the first ``num`` trajectories."""
-    from collections import Counter
+# How the shard stage's own CPU time is grouped in the profile (first match of the function's file/name).
+PROFILE_GROUPS = (
+    ("parquet_encoding", ("write_table",)),
+    ("draws", ("syfis/build/draws.py", "syfis/build/assembly.py")),
+    ("columns", ("syfis/build/columns.py", "pyarrow/compute.py", "pyarrow/array", "from_arrays")),
+    ("steps_and_slicing", ("syfis/build/steps.py", "syfis/build/trajectories.py")),
+)
 
-    import pyarrow.parquet as pq
+
+def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Path, num: int) -> dict:
+    """cProfile (CPU clock) of the shard stage — assembly + Parquet writing — over ``num`` trajectories."""
+    from collections import Counter
 
     from syfis.build import pipeline, resolve_config
 
@@ -171,23 +203,36 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
                               "landmark_table": str(table), "out": str(out)})
     prepared = pipeline.prepare(cfg, say=lambda *a: None, progress=False)
     stats: Counter = Counter()
-    profiler = cProfile.Profile()
-    schema = pipeline.SCHEMA
+    profiler = cProfile.Profile(time.process_time)
     start = time.process_time()
     profiler.enable()
-    with pq.ParquetWriter(out / "profile.parquet", schema, compression="zstd",
-                          use_dictionary=pipeline.DICTIONARY_COLUMNS,
-                          write_statistics=pipeline.STATISTICS_COLUMNS) as writer:
+    with pipeline.open_writer(out / "profile.parquet", prepared.fingerprint) as writer:
         for lo in range(0, num, pipeline.CHUNK_TRAJECTORIES):
             hi = min(num, lo + pipeline.CHUNK_TRAJECTORIES)
-            writer.write_table(pipeline.assemble_chunk(prepared, lo, hi, stats))
+            pipeline.write_chunk(writer, pipeline.assemble_chunk(prepared, lo, hi, stats))
     profiler.disable()
     cpu = time.process_time() - start
+    ps = pstats.Stats(profiler)
+    def group_of(func: tuple) -> str:
+        where = f"{func[0]}:{func[2]}"
+        return next((g for g, keys in PROFILE_GROUPS if any(k in where for k in keys)), "other")
+
+    groups: Counter = Counter()
+    for func, (_cc, _nc, own, _cum, callers) in ps.stats.items():
+        group = group_of(func)
+        if group == "other" and callers:  # a numpy/builtin call: charge it to its callers' groups
+            total = sum(c[3] for c in callers.values()) or 1.0
+            for caller, c in callers.items():
+                groups[group_of(caller)] += own * c[3] / total
+        else:
+            groups[group] += own
     text = io.StringIO()
     pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(15)
     top = [line.strip() for line in text.getvalue().splitlines() if "(" in line and "/" in line][:15]
     return {"trajectories": num, "rows": stats["rows"], "cpu_s": round(cpu, 2),
-            "rows_per_cpu_s": round(stats["rows"] / cpu), "top_by_own_time": top}
+            "rows_per_cpu_s": round(stats["rows"] / cpu),
+            "own_cpu_s_by_group": {g: round(v, 3) for g, v in groups.most_common()},
+            "top_by_own_time": top}
 
 
 def main() -> None:
@@ -223,16 +268,17 @@ def main() -> None:
         shutil.rmtree(out, ignore_errors=True)
         cmd = syfis("build", "--split", split, "--data-dir", str(args.data_dir), "--landmark-table", str(tab),
                     "--out", str(out), "--workers", str(args.workers), *extra)
-        runs[name] = {**timed(cmd, work / f"{name}.log"), **split_summary(out, split)}
+        runs[name] = measured(cmd, work / f"{name}.log", out, split, args.workers)
     dense = work / "dense" / "table.parquet"
-    result["density_fill"] = density_filled_table(table, dense, args.data_dir / "reverie_bbox")
+    if not dense.is_file():  # deterministic from the warm table: cached like the paths file
+        result["density_fill"] = density_filled_table(table, dense, args.data_dir / "reverie_bbox")
     for workers in sorted({1, args.workers}):
         out = work / f"paths_dense_w{workers}"
         shutil.rmtree(out, ignore_errors=True)
         cmd = syfis("build", "--split", "aug", *data, "--landmark-table", str(dense), "--out", str(out),
                     "--workers", str(workers), "--trajectories", str(paths))
         name = f"paths_{args.num}_density_filled_workers{workers}"
-        runs[name] = {**timed(cmd, work / f"{name}.log"), **split_summary(out, "aug"), "workers": workers}
+        runs[name] = measured(cmd, work / f"{name}.log", out, "aug", workers)
     for run in runs.values():
         run["steps_per_wall_s"] = round(run["steps"] / run["wall_s"])
         run["steps_per_cpu_s"] = round(run["steps"] / run["cpu_s"])
@@ -246,8 +292,9 @@ def main() -> None:
     result["machine"]["load_avg_at_end"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: {m: v[m] for m in ("wall_s", "cpu_s", "peak_pss_process_tree_bytes", "rows",
-                                               "disk_bytes")} for k, v in runs.items()}, indent=2))
+    shown = ("wall_s", "cpu_s", "unloaded_wall_estimate_s", "load_avg_before",
+             "peak_rss_largest_process_bytes", "peak_pss_process_tree_bytes", "rows", "disk_bytes")
+    print(json.dumps({k: {m: v[m] for m in shown} for k, v in runs.items()}, indent=2))
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
-"""Shared pieces of the command line: consoles, error reporting, verbs that have not landed."""
+"""Shared pieces of the command line: consoles, error reporting, the data dir or the sample world."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import click
 import typer
@@ -26,14 +28,14 @@ class SyfisGroup(TyperGroup):
             raise typer.Exit(1) from None  # typer vendors its own click: its Exit, not click's
 
 
-def not_landed(verb: str, issue: int, help_text: str):
-    """A ``register`` for a verb whose stage has not landed: it says so in one line and exits 2."""
+def open_data_dir(data_dir: Path | None, *, features: bool = False):
+    """The ``DataDir`` at ``--data-dir``; without one, the built-in sample world (built once, cached),
+    with per-view features when ``features``."""
+    from syfis.datadir import DataDir
 
-    def register(app: typer.Typer) -> None:
-        @app.command(verb, help=f"{help_text} [not available yet: issue #{issue}]",
-                     context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
-        def command(ctx: typer.Context) -> None:
-            err_console.print(f"syfis {verb}: not available yet — this stage lands with issue #{issue}.")
-            raise typer.Exit(2)
+    if data_dir is not None:
+        return DataDir.open(data_dir)
+    from syfis.sample import default_sample_world
 
-    return register
+    return default_sample_world(features=features)
+

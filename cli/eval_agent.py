@@ -6,17 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console
-
-
-def data_dir_or_sample(data_dir: Path | None):
-    from syfis.datadir import DataDir
-
-    if data_dir is not None:
-        return DataDir.open(data_dir)
-    from syfis.sample import default_sample_world
-
-    return default_sample_world(features=True)
+from cli.common import console, err_console, open_data_dir
 
 
 def print_metrics(title: str, metrics: dict[str, float]) -> None:
@@ -68,7 +58,7 @@ def register(app: typer.Typer) -> None:
 
         if (checkpoint is None) == (predictions is None):
             raise SyfisError("give an agent CHECKPOINT or --predictions FILE (exactly one)")
-        data = data_dir_or_sample(data_dir)
+        data = open_data_dir(data_dir, features=True)
         if predictions is not None:
             from syfis.episodes import read_episodes
             from syfis.metrics import score_predictions_file

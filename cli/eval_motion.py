@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console
+from cli.common import console, err_console, open_data_dir
 
 
 def register(app: typer.Typer) -> None:
@@ -30,17 +30,11 @@ def register(app: typer.Typer) -> None:
 
         from rich.progress import Progress
 
-        from syfis.datadir import DataDir
         from syfis.errors import DataError
         from syfis.motion import MotionRule
         from syfis.motion.agreement import evaluate_fgr2r_file
 
-        if data_dir is None:
-            from syfis.sample import default_sample_world
-
-            data = default_sample_world()
-        else:
-            data = DataDir.open(data_dir)
+        data = open_data_dir(data_dir)
         path = fgr2r if fgr2r is not None else data.fgr2r_file(split)
         if not path.is_file():
             raise DataError(path, "", "FG-R2R file not found",
@@ -61,7 +55,7 @@ def register(app: typer.Typer) -> None:
         if len(result.skipped) > 10:
             err_console.print(f"... and {len(result.skipped) - 10} more skipped", highlight=False)
         if json_out is not None:
-            from syfis.motion.vocab import write_text_atomic
+            from syfis.atomicfile import write_text_atomic
 
             write_text_atomic(json.dumps(report, indent=1) + "\n", json_out)
             console.print(f"wrote {json_out}")

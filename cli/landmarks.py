@@ -11,20 +11,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console
+from cli.common import console, open_data_dir
 from syfis.errors import SyfisError
-
-
-def _data_dir(data_dir: Path | None):
-    from syfis.datadir import DataDir
-
-    if data_dir is not None:
-        return DataDir.open(data_dir)
-    try:
-        from syfis.sample import default_sample_world
-    except ImportError:
-        raise SyfisError("no --data-dir given and the built-in sample world is not available") from None
-    return default_sample_world()
 
 
 def _views(data, split: str | None, trajectories: Path | None, all_views: bool) -> tuple[list, str]:
@@ -102,7 +90,7 @@ def register(app: typer.Typer) -> None:
         from syfis.landmarks.clip import default_vocabulary_path
         from syfis.landmarks.distributed import dist_context
 
-        data = _data_dir(data_dir)
+        data = open_data_dir(data_dir)
         wanted, what = _views(data, split, trajectories, all_views)
         if detector == "annotations":
             options = {"annotations": annotations or data.annotations_dir, "mapping": mapping, "top_k": top_k}

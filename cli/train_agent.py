@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console
+from cli.common import console, err_console, open_data_dir
 
 
 def register(app: typer.Typer) -> None:
@@ -47,13 +47,13 @@ def register(app: typer.Typer) -> None:
         """
         import torch
 
-        from cli.eval_agent import data_dir_or_sample, print_metrics
+        from cli.eval_agent import print_metrics
         from syfis.agent.config import load_config
         from syfis.agent.train import TrainSetup, train
 
         if threads:
             torch.set_num_threads(threads)
-        data = data_dir_or_sample(data_dir)
+        data = open_data_dir(data_dir, features=True)
         config = load_config(
             preset,
             config_file,

@@ -29,6 +29,7 @@ def register(vocab_app: typer.Typer) -> None:
         spacy_model: str = typer.Option(None, "--spacy-model", help="spaCy pipeline to use."),
     ) -> None:
         """Derive the CLIP landmark vocabulary from the nouns and noun phrases of R2R train instructions."""
+        from syfis.atomicfile import write_text_atomic
         from syfis.landmarks import vocab_build
         from syfis.nlp import DEFAULT_SPACY_MODEL, load_spacy
 
@@ -52,10 +53,7 @@ def register(vocab_app: typer.Typer) -> None:
         header = [f"syfis landmark vocabulary ({len(entries)} landmarks): nouns and noun compounds of "
                   f"{instructions.name} with at least {min_count} occurrences.",
                   "Made by `syfis vocab landmarks`; one landmark per line, synonyms after commas."]
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_text(vocab_build.format_vocabulary(entries, header), encoding="utf-8")
-        tmp.replace(out)
+        write_text_atomic(vocab_build.format_vocabulary(entries, header), out)
         console.print(f"wrote {out}: {len(entries)} landmarks from {len(texts)} instructions "
                       f"(min count {min_count})", highlight=False)
         if reference is not None:

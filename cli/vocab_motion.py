@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console
+from cli.common import console, err_console, open_data_dir
 from syfis.nlp import DEFAULT_SPACY_MODEL
 
 # A step's positive, anchor and three negatives each take a different verb (DESIGN §6).
@@ -65,15 +65,9 @@ def register(app: typer.Typer) -> None:
 
 
 def _split_file(data_dir: Path | None, split: str) -> Path:
-    from syfis.datadir import DataDir
     from syfis.errors import DataError
 
-    if data_dir is None:
-        from syfis.sample import default_sample_world
-
-        data = default_sample_world()
-    else:
-        data = DataDir.open(data_dir)
+    data = open_data_dir(data_dir)
     path = data.r2r_file(split)
     if not path.is_file():
         raise DataError(path, "", f"no R2R file for split {split!r}",

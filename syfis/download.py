@@ -9,7 +9,6 @@ is not fetched again.
 
 from __future__ import annotations
 
-import hashlib
 import http.client
 import json
 import os
@@ -19,9 +18,11 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
+from syfis.atomicfile import write_text_atomic
 from syfis.datadir import R2R_SPLITS
 from syfis.download_manifest import MANIFEST_TSV
 from syfis.errors import SyfisError
+from syfis.hashing import sha256_file
 
 DEFAULT_BASE_URL = "https://raw.githubusercontent.com"
 DATASETS = ("r2r", "fgr2r")
@@ -81,14 +82,6 @@ def select(files: Iterable[RemoteFile], datasets: Iterable[str]) -> list[RemoteF
     return [f for f in files if f.dataset in wanted]
 
 
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 class _Interrupted(Exception):
     """The connection ended before the file was complete; the .part file keeps what arrived."""
 
@@ -142,7 +135,7 @@ def fetch(file: RemoteFile, root: Path, base_url: str = DEFAULT_BASE_URL, retrie
     """
     final = root / file.dest
     part = final.with_name(final.name + PART_SUFFIX)
-    if final.is_file() and final.stat().st_size == file.size and sha256_of(final) == file.sha256:
+    if final.is_file() and final.stat().st_size == file.size and sha256_file(final) == file.sha256:
         part.unlink(missing_ok=True)  # left over from an older interrupted run
         if on_bytes:
             on_bytes(file.size)
@@ -166,7 +159,7 @@ def fetch(file: RemoteFile, root: Path, base_url: str = DEFAULT_BASE_URL, retrie
                                     "run the same command again to resume") from None
             resumed = True
     got_size = part.stat().st_size if part.exists() else 0
-    got_sha = sha256_of(part) if part.exists() else "none"
+    got_sha = sha256_file(part) if part.exists() else "none"
     if got_size != file.size or got_sha != file.sha256:
         part.unlink(missing_ok=True)
         raise DownloadError(
@@ -225,8 +218,5 @@ def write_split_scans(root: Path) -> bool:
     scans = split_scans(root)
     if scans is None:
         return False
-    target = root / "r2r" / "split_scans.json"
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(json.dumps(scans, indent=1), encoding="utf-8")
-    os.replace(tmp, target)
+    write_text_atomic(json.dumps(scans, indent=1), root / "r2r" / "split_scans.json")
     return True

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from syfis import geometry
+from syfis.atomicfile import write_text_atomic
 from syfis.datadir import DataDir
 from syfis.episodes import (
     Episode,
@@ -81,11 +81,7 @@ class ValidationReport:
 
     def write_json(self, path: str | Path) -> None:
         """Write the report atomically (temp name, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
+        write_text_atomic(json.dumps(self.to_dict(), indent=2) + "\n", path)
 
 
 class _Counter:

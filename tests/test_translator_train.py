@@ -222,3 +222,23 @@ def test_on_a_sample_world_build_features_are_found_via_info_json(tmp_path):
         assert row["target_view"] in ex.views and ex.positive
     with pytest.raises(DataError, match="no --features given"):
         resolve_features(tmp_path / "syfis", None, "train")
+
+
+def test_checkpoint_whose_weights_do_not_fit_its_config_names_the_tensor(tmp_path):
+    from syfis.translator.checkpoint import save_checkpoint
+    from syfis.translator.config import TranslatorConfig
+    from syfis.translator.model import Translator, TranslatorShape
+
+    vocab = Vocab.build(["walk past the sofa"])
+    shape = TranslatorShape(vocab_size=len(vocab), feature_dim=8)
+    small = Translator(TranslatorConfig(hidden=16, embed=8), shape)
+    path = save_checkpoint(tmp_path / "t.pt", model=small, optimizer=None, vocab=vocab, step=0,
+                           features={"dim": 8, "file_dim": 8, "path": "f.h5"})
+    ckpt = torch.load(path, weights_only=False)
+    ckpt["config"] = {**ckpt["config"], "hidden": 24}
+    torch.save(ckpt, path)
+    wider = Translator(TranslatorConfig(hidden=24, embed=8), shape).state_dict()
+    first = next(k for k, v in small.state_dict().items() if v.shape != wider[k].shape)
+    with pytest.raises(DataError, match=r"tensor has shape \(\d+.*but the model's is") as err:
+        load_translator(path)
+    assert err.value.problem.file == str(path) and err.value.problem.record == first

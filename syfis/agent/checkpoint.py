@@ -7,31 +7,19 @@ data position and RNG states; it is written to a temporary name and renamed.
 
 from __future__ import annotations
 
-import os
-import random
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
 from syfis.agent.tokenizer import AgentTokenizer, tokenizer_from_dict
+from syfis.checkpointing import load_checkpoint_file, load_state_checked, save_checkpoint_file, training_state
 from syfis.errors import DataError
 
 FORMAT = "syfis-agent"
 VERSION = 1
-
-
-def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
-
-
-def set_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
 
 
 @dataclass
@@ -63,12 +51,7 @@ def load_pretrained_translator(path: str | Path) -> tuple[torch.nn.Module, Trans
     """The pre-trained translator of a ``syfis train-translator`` checkpoint, with its weights loaded."""
     from syfis.translator.checkpoint import load_translator
 
-    try:
-        model, vocab, ckpt = load_translator(path)
-    except RuntimeError as e:  # load_state_dict: the checkpoint predates / postdates the translator code
-        raise DataError(path, "model", f"the translator checkpoint does not fit the translator model: "
-                        f"{str(e).splitlines()[-1].strip()}",
-                        "re-train it with this version of `syfis train-translator`") from None
+    model, vocab, ckpt = load_translator(path)  # weights that do not fit are a DataError naming the tensor
     model.train()
     info = TranslatorInfo(dict(ckpt["config"]), list(vocab.tokens), int(ckpt["features"]["dim"]), str(path))
     return model, info
@@ -86,8 +69,6 @@ def save_checkpoint(
     rng: list[dict] | None = None,
     extra: dict | None = None,
 ) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     ckpt = {
         "format": FORMAT,
         "version": VERSION,
@@ -96,28 +77,13 @@ def save_checkpoint(
         "features": dict(features),
         "translator": translator.to_dict() if translator is not None else None,
         "iteration": int(iteration),
-        "model": model.state_dict(),
-        "optimizer": optimizer.state_dict() if optimizer is not None else None,
-        "rng": rng if rng is not None else [rng_state()],
-        "extra": extra or {},
+        **training_state(model, optimizer, rng, extra),
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(ckpt, tmp)
-    os.replace(tmp, path)
-    return path
+    return save_checkpoint_file(path, ckpt)
 
 
 def load_checkpoint(path: str | Path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "", "checkpoint not found")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many types for a damaged file
-        raise DataError(path, "", f"cannot read checkpoint: {e}") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
-        raise DataError(path, "", "not a syfis agent checkpoint", "train one with `syfis train-agent`")
-    return ckpt
+    return load_checkpoint_file(path, FORMAT, "agent", "train one with `syfis train-agent`")
 
 
 def build_agent(
@@ -133,31 +99,6 @@ def build_agent(
     )
     load_state_checked(model, ckpt["model"], source, strict=True)
     return model, tokenizer, info
-
-
-def load_state_checked(model: torch.nn.Module, state: dict, source: str, strict: bool) -> tuple[list, list]:
-    """Load ``state`` after checking every shared tensor's shape; a mismatch names the tensor.
-
-    Returns (keys of the model not in ``state``, keys of ``state`` not in the model); with ``strict``
-    both must be empty.
-    """
-    own = model.state_dict()
-    for key, value in state.items():
-        if key in own and tuple(own[key].shape) != tuple(value.shape):
-            raise DataError(
-                source,
-                key,
-                f"tensor has shape {tuple(value.shape)} but the model's is {tuple(own[key].shape)}",
-                "the checkpoint was made with another config (hidden size, layers, vocabulary "
-                "or feature dimension)",
-            )
-    missing = sorted(set(own) - set(state))
-    unexpected = sorted(set(state) - set(own))
-    if strict and (missing or unexpected):
-        what = f"missing {missing[:3]}" if missing else f"unexpected {unexpected[:3]}"
-        raise DataError(source, "", f"checkpoint tensors do not match the model: {what}")
-    model.load_state_dict(state, strict=False)
-    return missing, unexpected
 
 
 def _unwrap_state_dict(obj: object, path: Path) -> dict:

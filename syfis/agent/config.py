@@ -5,15 +5,17 @@ Presets live in ``PRESETS``; a YAML/JSON file or keyword overrides refine a pres
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
-from syfis.errors import DataError
+from syfis.configfile import DataclassConfig, load_preset_config
 
 
 @dataclass(frozen=True)
-class AgentConfig:
+class AgentConfig(DataclassConfig):
+    KIND: ClassVar[str] = "agent"
+
     # model: Recurrent VLN-BERT (PREVALENT: BERT-base, 9 language layers, 4 cross-modal layers)
     hidden: int = 768
     heads: int = 12
@@ -58,32 +60,6 @@ class AgentConfig:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict, source: str = "config") -> AgentConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise DataError(
-                source,
-                "",
-                f"unknown agent config keys: {', '.join(unknown)}",
-                f"known keys: {', '.join(sorted(known))}",
-            )
-        try:
-            return cls(**data)
-        except (TypeError, ValueError) as e:
-            raise DataError(source, "", f"invalid agent config: {e}") from None
-
-    def override(self, **changes) -> AgentConfig:
-        changes = {k: v for k, v in changes.items() if v is not None}
-        try:
-            return replace(self, **changes)
-        except (TypeError, ValueError) as e:
-            raise DataError("config", "", f"invalid agent config: {e}") from None
-
 
 PRESETS: dict[str, AgentConfig] = {
     # the paper's size: loads PREVALENT / Recurrent-VLN-BERT weights (with a BERT vocab.txt)
@@ -114,22 +90,4 @@ PRESETS: dict[str, AgentConfig] = {
 
 def load_config(preset: str = "small", path: str | Path | None = None, **overrides) -> AgentConfig:
     """A preset, refined by a YAML/JSON file, refined by keyword overrides (None values ignored)."""
-    if preset not in PRESETS:
-        raise DataError("--preset", preset, "unknown preset", f"choose one of {', '.join(PRESETS)}")
-    config = PRESETS[preset]
-    if path is not None:
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as e:
-            raise DataError(path, "", f"cannot read config: {e}") from None
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            import yaml
-
-            data = yaml.safe_load(text) or {}
-        if not isinstance(data, dict):
-            raise DataError(path, "", "a config file must hold a mapping of config keys to values")
-        config = AgentConfig.from_dict({**config.to_dict(), **data}, source=str(path))
-    return config.override(**overrides)
+    return load_preset_config(PRESETS, preset, path, **overrides)

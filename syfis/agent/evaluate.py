@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import torch
@@ -11,6 +10,7 @@ import torch
 from syfis.agent.checkpoint import build_agent, load_checkpoint
 from syfis.agent.rollout import EpisodeEncoder
 from syfis.agent.train import default_features, evaluate, load_split
+from syfis.atomicfile import write_text_atomic
 from syfis.datadir import DataDir
 from syfis.env import NavEnv, SkipReport
 from syfis.errors import DataError
@@ -19,12 +19,7 @@ from syfis.features import open_features
 
 def write_predictions(path: str | Path, predictions: list[dict]) -> Path:
     """The standard submission file, written to a temporary name and renamed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(predictions), encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(json.dumps(predictions), path)
 
 
 def evaluate_checkpoint(

@@ -17,7 +17,6 @@ Each rank takes a disjoint slice of every global batch; rank 0 evaluates, logs a
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,16 +31,16 @@ from syfis.agent.checkpoint import (
     load_checkpoint,
     load_pretrained_translator,
     load_pretrained_weights,
-    rng_state,
     save_checkpoint,
-    set_rng_state,
 )
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, greedy_rollout, sample_rollout, teacher_rollout
 from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer
+from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
+from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
 from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
 from syfis.errors import DataError, SyfisError
 from syfis.features import FeatureStore, open_features
@@ -76,28 +75,7 @@ def default_features(data: DataDir) -> Path:
     return found[0]
 
 
-# --- distributed ------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Dist:
-    rank: int = 0
-    world: int = 1
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-
-def init_distributed() -> Dist:
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return Dist()
-    import torch.distributed as tdist
-
-    if not tdist.is_initialized():
-        tdist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    return Dist(tdist.get_rank(), tdist.get_world_size())
+# --- data order -------------------------------------------------------------------------------------
 
 
 def batch_indices(n: int, iteration: int, batch: int, dist: Dist, seed: int) -> list[int]:
@@ -316,13 +294,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
     features_meta = {"dim": features.dim, "file_dim": features.file_dim, "path": str(feature_path)}
 
     def checkpoint(path: Path, iteration: int, gather: bool = True) -> None:
-        rng = [rng_state()]
-        if gather and dist.world > 1:
-            import torch.distributed as tdist
-
-            gathered: list = [None] * dist.world
-            tdist.all_gather_object(gathered, rng[0])
-            rng = gathered
+        rng = gather_rng_states(dist) if gather else [rng_state()]
         if dist.main:
             save_checkpoint(
                 path,
@@ -385,10 +357,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                 )
             if done % config.checkpoint_every == 0 or done == config.iters:
                 checkpoint(out_dir / LATEST, done)
-    if dist.world > 1:
-        import torch.distributed as tdist
-
-        tdist.barrier()
+    barrier(dist)
     return {
         "iterations": config.iters,
         "train_episodes": len(train_eps),

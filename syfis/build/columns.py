@@ -215,21 +215,30 @@ def render_pairs(
 ) -> pa.Array:
     """template(phrases[verb], labels[label]) per row as a DictionaryArray; null where a used field is −1.
 
-    Only the distinct (verb, label) pairs are rendered (a few thousand per chunk, not one per row).
+    Only the distinct (verb, label) pairs are rendered (a few thousand per chunk, not one per row);
+    pairs are numbered over the dense phrase × label space, so finding them is a marking pass.
     """
     uses_verb = any(kind == "field" and v == "verb" for kind, v in template.parts)
     verb = np.asarray(verb, dtype=np.int64)
     label = np.asarray(label, dtype=np.int64)
     null = (label < 0) | ((verb < 0) & uses_verb)
-    pair = np.where(null, -1, np.maximum(verb, 0) * max(1, len(labels)) + np.maximum(label, 0))
-    distinct, codes = np.unique(pair, return_inverse=True)
-    codes = codes.reshape(-1)
-    real = distinct >= 0
-    v, lab = np.divmod(distinct[real], max(1, len(labels)))
+    width = max(1, len(labels))
+    pair = np.where(null, -1, np.maximum(verb, 0) * width + np.maximum(label, 0))
+    space = max(1, len(phrases)) * width
+    if space <= 1 << 24:
+        used = np.zeros(space, dtype=bool)
+        used[pair[~null]] = True
+        distinct = np.flatnonzero(used)
+        remap = np.cumsum(used, dtype=np.int64) - 1
+        codes = np.where(null, -1, remap[np.maximum(pair, 0)])
+    else:  # a huge vocabulary: sort instead of a mark table
+        distinct, inverse = np.unique(pair[~null], return_inverse=True)
+        codes = np.full(len(pair), -1, dtype=np.int64)
+        codes[~null] = inverse.reshape(-1)
+    v, lab = np.divmod(distinct, width)
     rendered = template.render(phrases.take(pa.array(v)), labels.take(pa.array(lab)))
-    if not real.all():  # the −1 pair sorts first: shift codes onto the rendered entries
-        codes = codes - 1
-    return dictionary_array(np.where(null, -1, codes), rendered)
+    indices = pa.array(codes.astype(np.int32), mask=null if null.any() else None)
+    return pa.DictionaryArray.from_arrays(indices, rendered)
 
 
 def chunk_table(

@@ -31,17 +31,19 @@ def splitmix64(x: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
-def trajectory_keys(seed: int, split: str, traj_ids: list[str]) -> np.ndarray:
+def trajectory_keys(
+    seed: int, split: str, traj_ids: list[str], numbers: np.ndarray | None = None
+) -> np.ndarray:
     """One uint64 key per trajectory, a pure function of (seed, split, traj_id).
 
     When every id of the list is a plain decimal integer (R2R, PREVALENT and ``syfis paths`` ids), the
     key is splitmix64(blake2b(seed, split) ^ splitmix64(id)) — one vectorised pass instead of a million
     blake2b calls; otherwise each id gets blake2b(seed, split, traj_id). A build reads one file, so all
-    ids of a split take the same branch.
+    ids of a split take the same branch. ``numbers`` is ``numeric_ids(traj_ids)`` when the caller has it.
     """
     from syfis.build.trajectories import numeric_ids
 
-    ints = numeric_ids(traj_ids)
+    ints = numeric_ids(traj_ids) if numbers is None else numbers
     if ints is None:
         return np.fromiter(
             (stable_seed(seed, split, t) for t in traj_ids), dtype=np.uint64, count=len(traj_ids)

@@ -18,6 +18,7 @@ import os
 import platform
 import time
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -86,6 +87,9 @@ class StageReport:
     seconds: float = 0.0
     examples: dict[str, str] = field(default_factory=dict)
     peak_rss_mb: float = 0.0  # of this process, when the stage ended
+    # CPU seconds (user + sys, all threads; for the shard stage summed over the worker processes):
+    # on a shared machine wall seconds depend on the load, CPU seconds much less.
+    cpu_seconds: float = 0.0
 
 
 @dataclass
@@ -117,6 +121,7 @@ def _stage(reports: list[StageReport], name: str):
     report = StageReport(name)
     reports.append(report)
     report.seconds = -time.perf_counter()
+    report.cpu_seconds = -time.process_time()
     return report
 
 
@@ -124,6 +129,7 @@ def _end(report: StageReport) -> None:
     import resource
 
     report.seconds += time.perf_counter()
+    report.cpu_seconds = round(report.cpu_seconds + time.process_time(), 3)
     report.peak_rss_mb = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
 
 
@@ -219,6 +225,10 @@ def prepare(config: BuildConfig, say=print, progress: bool = True) -> Prepared:
         DEFAULT_THETA_E_DEG if config.theta_e_deg is None else config.theta_e_deg,
     )
     data, traj_file, sample = resolve_inputs(config, say)
+    # The input checksum (a few hundred MB at PREVALENT scale) is hashed in a thread while the
+    # file is parsed: hashlib and file reads release the GIL. It is joined before any fork.
+    hasher = ThreadPoolExecutor(1)
+    traj_sha256 = hasher.submit(file_sha256, traj_file) if traj_file.is_file() else None
 
     r = _stage(reports, "read_trajectories")
     raw = read_trajectories(traj_file)
@@ -288,11 +298,13 @@ def prepare(config: BuildConfig, say=print, progress: bool = True) -> Prepared:
     _end(r)
 
     n_shards = config.num_shards or max(1, math.ceil(len(trajs) / config.trajectories_per_shard))
+    traj_digest = traj_sha256.result() if traj_sha256 is not None else file_sha256(traj_file)
+    hasher.shutdown()
     connectivity = {scan: file_sha256(store.path_of(scan)) for scan in index.scans}
     inputs = {
         "trajectories": {
             "file": str(traj_file),
-            "sha256": file_sha256(traj_file),
+            "sha256": traj_digest,
             "records": reports[0].inputs,
         },
         "connectivity": {"scans": len(connectivity), "sha256": _digest(connectivity)},
@@ -383,7 +395,7 @@ def assemble_chunk(p: Prepared, lo: int, hi: int, stats: Counter):
         if c and count:
             stats[f"drop:{p.reason_names[c]}"] += count
     # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
-    traj_keys = draws.trajectory_keys(cfg.seed, cfg.split, trajs.traj_id)
+    traj_keys = draws.trajectory_keys(cfg.seed, cfg.split, trajs.traj_id, trajs.numbers())
     streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
     kept_verbs = assembly.draw_verbs(
         p.phrases, category[keep], steps.traj[keep], steps.step[keep], streams, cfg.negatives
@@ -466,6 +478,7 @@ def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
         p.out.record_path(split, i, n),
     )
     stats: Counter = Counter()
+    cpu = time.process_time()
     with open_writer(tmp, p.fingerprint) as writer:
         for start in range(lo, hi, CHUNK_TRAJECTORIES):
             end = min(hi, start + CHUNK_TRAJECTORIES)
@@ -482,6 +495,7 @@ def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
         "sha256": file_sha256(tmp),
         "trajectories": [lo, hi],
         "counts": dict(sorted(stats.items())),
+        "cpu_seconds": round(time.process_time() - cpu, 3),
     }
     write_json_atomic(record_path, record)
     os.replace(tmp, final)
@@ -590,6 +604,8 @@ def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
     r = _stage(p.reports, "assemble_and_write")
     records = build_shards(p, todo, progress_factory if todo else None, total)
     _end(r)
+    if config.workers > 1 and len(todo) > 1:  # the work ran in the workers, not in this process
+        r.cpu_seconds = round(sum(rec["cpu_seconds"] for rec in records), 3)
     for rec in records:
         done[rec["index"]] = rec
     all_records = {i: out.complete_record(split, i, n, p.fingerprint) for i in range(n)}

@@ -125,12 +125,19 @@ class Trajectories:
     edges: np.ndarray | None = (
         None  # once resolved: edge id of the move leaving each path position, −1 at the end
     )
+    # The ids as int64 when the file stored them as plain non-negative integers (R2R, PREVALENT,
+    # `syfis paths`): saves re-parsing a million id strings. None = not known, see ``numbers``.
+    int_ids: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.traj_id)
 
     def lengths(self) -> np.ndarray:
         return np.diff(self.path_offsets)
+
+    def numbers(self) -> np.ndarray | None:
+        """:func:`numeric_ids` of ``traj_id`` (from ``int_ids`` when the reader kept them)."""
+        return self.int_ids if self.int_ids is not None else numeric_ids(self.traj_id)
 
     def subset(self, order: np.ndarray) -> Trajectories:
         """The trajectories at ``order``, in that order."""
@@ -150,6 +157,7 @@ class Trajectories:
             [self.instructions[i] for i in order],
             self.names,
             None if self.edges is None else self.edges[flat],
+            None if self.int_ids is None else self.int_ids[order],
         )
 
 
@@ -178,20 +186,14 @@ def read_trajectories(path: str | Path) -> Trajectories:
 _FAST_BLOCK = 1 << 24
 
 
-def _drop_record_commas(chunk: bytes) -> bytearray:
-    """Blank the comma of every ``},<newline>`` so the lines become NDJSON (in place, numpy speed).
+def _drop_record_commas(chunk: bytes) -> bytes:
+    """Blank the comma of every ``},<newline>`` so the lines become NDJSON (``bytes.replace``: C speed).
 
     A JSON string cannot hold a raw newline, so ``},`` before one is always between records or,
     in another layout, inside a record — which then fails to parse and takes the slow path.
     """
-    buf = bytearray(chunk)
-    a = np.frombuffer(buf, dtype=np.uint8)
-    if len(a) >= 3:
-        hits = np.flatnonzero(
-            (a[:-2] == ord("}")) & (a[1:-1] == ord(",")) & ((a[2:] == ord("\n")) | (a[2:] == ord("\r")))
-        )
-        a[hits + 1] = ord(" ")
-    return buf
+    chunk = chunk.replace(b"},\n", b"} \n")
+    return chunk.replace(b"},\r", b"} \r") if b"\r" in chunk else chunk
 
 
 def _line_blocks(path: Path) -> Iterator[bytes] | None:
@@ -226,6 +228,20 @@ def _line_blocks(path: Path) -> Iterator[bytes] | None:
     return blocks()
 
 
+def _intern(names, known):
+    """Ids of a block's distinct viewpoint ``names`` in the ``known`` names, appending new ones
+    (first-seen order, as a dict's ``setdefault`` would) — one hash lookup per name, in Arrow."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    ids = pc.index_in(names, value_set=known).fill_null(-1).to_numpy(zero_copy_only=False).astype(np.int32)
+    new = np.flatnonzero(ids < 0)
+    ids[new] = len(known) + np.arange(len(new), dtype=np.int32)
+    if len(new):
+        known = pa.concat_arrays([known, names.take(pa.array(new))])
+    return ids, known
+
+
 def _read_line_records(path: Path) -> Trajectories | None:
     import pyarrow as pa
     import pyarrow.compute as pc
@@ -245,15 +261,15 @@ def _read_line_records(path: Path) -> Trajectories | None:
         ]
     )
     options = pj.ParseOptions(explicit_schema=schema, unexpected_field_behavior="infer")
-    intern: dict[str, int] = {}
+    known = pa.array([], pa.string())  # interned viewpoint names, id = position
     scan_names: dict[str, str] = {}
     traj_ids: list[str] = []
     scans: list[str] = []
-    headings, lengths, flat = [], [], []
+    headings, lengths, flat, int_ids = [], [], [], []
     instructions: list[list[str]] = []
     try:
         for block in blocks:
-            if not block.strip():
+            if not block or block.isspace():  # isspace stops at the first record; strip() would copy
                 continue
             t = pj.read_json(
                 pa.py_buffer(block),
@@ -273,16 +289,19 @@ def _read_line_records(path: Path) -> Trajectories | None:
             values = pc.list_flatten(vps).combine_chunks().dictionary_encode()
             if values.null_count:
                 return None
-            lut = np.array(
-                [intern.setdefault(v, len(intern)) for v in values.dictionary.to_pylist()], dtype=np.int32
-            )
+            lut, known = _intern(values.dictionary, known)
             flat.append(lut[values.indices.to_numpy()])
             lengths.append(n_vps)
             headings.append(h)
             traj_ids.extend(pc.cast(ids, pa.string()).to_pylist())
+            if int_ids is not None and pa.types.is_integer(ids.type):
+                int_ids.append(ids.to_numpy().astype(np.int64))
+            else:
+                int_ids = None
             codes = scan.combine_chunks().dictionary_encode()
             names = [scan_names.setdefault(x, x) for x in codes.dictionary.to_pylist()]
-            scans.extend(names[c] for c in codes.indices.to_numpy())
+            names = np.array(names, dtype=object)
+            scans.extend(names[codes.indices.to_numpy()].tolist())
             instr = t.column("instructions")
             counts = pc.list_value_length(instr).to_numpy(zero_copy_only=False)
             if (counts > 0).any():
@@ -298,6 +317,12 @@ def _read_line_records(path: Path) -> Trajectories | None:
     all_lengths = np.concatenate(lengths)
     offsets = np.zeros(len(all_lengths) + 1, dtype=np.int64)
     np.cumsum(all_lengths, out=offsets[1:])
+    numbers = None
+    if int_ids is not None:
+        numbers = np.concatenate(int_ids)
+        # Only ids whose decimal text is plain (what numeric_ids accepts) may skip the text.
+        if not ((numbers >= 0) & (numbers < 10**18)).all():
+            numbers = None
     return Trajectories(
         str(path),
         traj_ids,
@@ -306,7 +331,8 @@ def _read_line_records(path: Path) -> Trajectories | None:
         offsets,
         np.concatenate(flat),
         instructions,
-        list(intern),
+        known.to_pylist(),
+        int_ids=numbers,
     )
 
 
@@ -414,7 +440,7 @@ def resolve(trajs: Trajectories, store: GraphStore) -> Resolved:
         skipped[reason] += 1
         examples.setdefault(reason, f"path_id {trajs.traj_id[i]}: {detail}")
 
-    ints = numeric_ids(trajs.traj_id)
+    ints = trajs.numbers()
     if ints is not None:
         by_id = np.argsort(ints, kind="stable")
         repeat = np.flatnonzero(ints[by_id][1:] == ints[by_id][:-1]) + 1
@@ -487,6 +513,7 @@ def resolve(trajs: Trajectories, store: GraphStore) -> Resolved:
         gid_path,
         trajs.instructions,
         edges=edge_at,
+        int_ids=ints,
     )
     kept = np.flatnonzero(keep)
     if ints is not None:

@@ -13,6 +13,7 @@ from html import escape
 from pathlib import Path
 from typing import Any
 
+from syfis.atomicfile import write_text_atomic
 from syfis.inspect import charts
 from syfis.inspect.context import StepContext, mention_pattern
 from syfis.inspect.viewpoint import ViewpointPanel
@@ -343,11 +344,4 @@ def render_report(inputs: ReportInputs) -> str:
 
 def write_report(path: str | Path, inputs: ReportInputs) -> Path:
     """Render and write atomically (temp name, then rename)."""
-    import os
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(render_report(inputs), encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(render_report(inputs), path)

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from syfis.atomicfile import write_text_atomic
 from syfis.errors import SyfisError
 from syfis.inspect.context import InstructionIndex, StepContext
 from syfis.inspect.dataset import BuiltDataset, DatasetInfo
@@ -207,7 +208,4 @@ def _summary_columns(request: InspectRequest) -> list[str]:
 def _write_json(path: Path | None, result: dict[str, Any]) -> None:
     if path is None:
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=2, ensure_ascii=False), encoding="utf-8")
-    os.replace(tmp, path)
+    write_text_atomic(json.dumps(result, indent=2, ensure_ascii=False), path)

@@ -14,7 +14,6 @@ A problem found on many rows is listed for the first few rows, then counted.
 
 from __future__ import annotations
 
-import hashlib
 import re
 from collections import Counter
 from collections.abc import Iterable
@@ -22,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from syfis.errors import Problem
+from syfis.hashing import sha256_file
 from syfis.inspect.dataset import BuiltDataset, DatasetInfo, ShardFile, ShardRecord, SplitInfo
 from syfis.inspect.schema import schema_problems
 from syfis.inspect.stats import CATEGORIES, NEGATIVE_KINDS
@@ -44,14 +44,6 @@ class Report:
     @property
     def ok(self) -> bool:
         return not self.problems
-
-
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def validate_dataset(dataset: BuiltDataset, max_rows_per_problem: int = 5) -> Report:
@@ -336,7 +328,7 @@ def _check_shard(
 
     file = str(shard.path)
     report.shards_checked += 1
-    if record is not None and record.sha256 and sha256_of(shard.path) != record.sha256:
+    if record is not None and record.sha256 and sha256_file(shard.path) != record.sha256:
         report.problems.append(
             Problem(
                 file,

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
+from syfis.hashing import sha256_file
 
 RANDOM_WEIGHTS = "none"
 
@@ -34,11 +35,7 @@ class ClipSpec:
 
 
 def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return "sha256:" + h.hexdigest()
+    return "sha256:" + sha256_file(path)
 
 
 def _looks_like_path(value: str) -> bool:

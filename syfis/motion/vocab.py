@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
 from collections.abc import Callable
 from pathlib import Path
 
+from syfis.atomicfile import write_text_atomic
 from syfis.episodes import read_episodes
 from syfis.errors import DataError
+from syfis.hashing import sha256_file
 from syfis.motion.extract import extract_phrases, load_motion_pipeline
 from syfis.motion.phrasebook import SCHEMA
 from syfis.motion.rules import CATEGORIES
@@ -17,14 +17,6 @@ from syfis.motion.rules import CATEGORIES
 # Category sizes of the paper's dictionary (VLN-Trans, §3.2), for comparison.
 PAPER_SIZES = {"FORWARD": 131, "LEFT": 28, "RIGHT": 23, "UP": 11, "DOWN": 11, "STOP": 26}
 DEFAULT_MIN_COUNT = 5
-
-
-def file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def read_instructions(path: str | Path) -> list[str]:
@@ -60,7 +52,7 @@ def build_motion_vocab(instruction_file: str | Path, model: str, min_count: int 
         "schema": SCHEMA,
         "source": {
             "file": path.name,
-            "sha256": file_sha256(path),
+            "sha256": sha256_file(path),
             "instructions": extraction.texts,
             "spacy_model": f"{nlp.meta.get('lang', 'xx')}_{nlp.meta.get('name', model)}",
             "spacy_model_version": nlp.meta.get("version", "unknown"),
@@ -92,16 +84,6 @@ def dumps_vocab(doc: dict) -> str:
     lines.append("  }")
     lines.append("}")
     return "\n".join(lines) + "\n"
-
-
-def write_text_atomic(text: str, out: str | Path) -> Path:
-    """Write via a temporary file and ``os.replace``, so a reader never sees a half-written file."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, out)
-    return out
 
 
 def write_json_atomic(doc: dict, out: str | Path) -> Path:

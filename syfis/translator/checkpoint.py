@@ -5,13 +5,11 @@ Written to a temporary name and renamed, so a partial file is never mistaken for
 
 from __future__ import annotations
 
-import os
-import random
 from pathlib import Path
 
-import numpy as np
 import torch
 
+from syfis.checkpointing import load_checkpoint_file, load_state_checked, save_checkpoint_file, training_state
 from syfis.errors import DataError
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.model import Translator, TranslatorShape
@@ -21,22 +19,10 @@ FORMAT = "syfis-translator"
 VERSION = 1
 
 
-def rng_state() -> dict:
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
-
-
-def set_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
-
-
 def save_checkpoint(path: str | Path, *, model: Translator, optimizer: torch.optim.Optimizer | None,
                     vocab: Vocab, step: int, features: dict, rng: list[dict] | None = None,
                     extra: dict | None = None) -> Path:
     """``features`` records the visual input: ``{"dim", "file_dim", "path"}``; ``rng`` one state per rank."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     ckpt = {
         "format": FORMAT,
         "version": VERSION,
@@ -45,29 +31,15 @@ def save_checkpoint(path: str | Path, *, model: Translator, optimizer: torch.opt
         "vocab_digest": vocab.digest(),
         "features": dict(features),
         "step": int(step),
-        "model": model.state_dict(),
-        "optimizer": optimizer.state_dict() if optimizer is not None else None,
-        "rng": rng if rng is not None else [rng_state()],
-        "extra": extra or {},
+        **training_state(model, optimizer, rng, extra),
     }
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(ckpt, tmp)
-    os.replace(tmp, path)
-    return path
+    return save_checkpoint_file(path, ckpt)
 
 
 def load_checkpoint(path: str | Path) -> dict:
     """The checkpoint dict, checked to be a translator checkpoint whose vocabulary fits its weights."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "", "checkpoint not found")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many types for a damaged file
-        raise DataError(path, "", f"cannot read checkpoint: {e}") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
-        raise DataError(path, "", "not a syfis translator checkpoint",
-                        "train one with `syfis train-translator`")
+    ckpt = load_checkpoint_file(path, FORMAT, "translator", "train one with `syfis train-translator`")
     vocab = Vocab(ckpt["vocab"])
     if vocab.digest() != ckpt["vocab_digest"]:
         raise DataError(path, "vocab", "the stored vocabulary does not match its recorded digest")
@@ -80,12 +52,13 @@ def load_checkpoint(path: str | Path) -> dict:
     return ckpt
 
 
-def build_model(ckpt: dict) -> tuple[Translator, Vocab]:
-    config = TranslatorConfig.from_dict(ckpt["config"], source="checkpoint config")
+def build_model(ckpt: dict, source: str = "checkpoint") -> tuple[Translator, Vocab]:
+    """The translator of a checkpoint dict (weights loaded, shapes checked tensor by tensor)."""
+    config = TranslatorConfig.from_dict(ckpt["config"], source=f"{source} config")
     vocab = Vocab(ckpt["vocab"])
     shape = TranslatorShape(vocab_size=len(vocab), feature_dim=int(ckpt["features"]["dim"]))
     model = Translator(config, shape)
-    model.load_state_dict(ckpt["model"])
+    load_state_checked(model, ckpt["model"], source, strict=True)
     return model, vocab
 
 
@@ -95,7 +68,7 @@ def load_translator(path: str | Path, vocab: Vocab | None = None) -> tuple[Trans
     Pass ``vocab`` to require that the caller's token ids mean the same words as the checkpoint's.
     """
     ckpt = load_checkpoint(path)
-    model, ckpt_vocab = build_model(ckpt)
+    model, ckpt_vocab = build_model(ckpt, str(path))
     if vocab is not None and vocab.digest() != ckpt_vocab.digest():
         raise DataError(path, "vocab", f"the checkpoint's vocabulary ({len(ckpt_vocab)} tokens, digest "
                         f"{ckpt_vocab.digest()}) differs from the one given ({len(vocab)} tokens, digest "

@@ -5,17 +5,19 @@ Presets live in a registry (``PRESETS``); a YAML/JSON config file or keyword ove
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
-from syfis.errors import DataError
+from syfis.configfile import DataclassConfig, load_preset_config
 
 GENERATOR_INPUTS = ("attended", "attended+text")
 
 
 @dataclass(frozen=True)
-class TranslatorConfig:
+class TranslatorConfig(DataclassConfig):
+    KIND: ClassVar[str] = "translator"
+
     # model
     hidden: int = 768
     embed: int = 300
@@ -57,30 +59,12 @@ class TranslatorConfig:
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> TranslatorConfig:
         if "visual_norm" not in data:
             # configs saved before visual_norm existed describe models without that LayerNorm
             data = {**data, "visual_norm": False}
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise DataError(source, "", f"unknown translator config keys: {', '.join(unknown)}",
-                            f"known keys: {', '.join(sorted(known))}")
-        try:
-            return cls(**data)
-        except (TypeError, ValueError) as e:
-            raise DataError(source, "", f"invalid translator config: {e}") from None
-
-    def override(self, **changes) -> TranslatorConfig:
-        changes = {k: v for k, v in changes.items() if v is not None}
-        try:
-            return replace(self, **changes)
-        except (TypeError, ValueError) as e:
-            raise DataError("config", "", f"invalid translator config: {e}") from None
+        return super().from_dict(data, source)
 
 
 PRESETS: dict[str, TranslatorConfig] = {
@@ -96,22 +80,4 @@ PRESETS: dict[str, TranslatorConfig] = {
 
 def load_config(preset: str = "paper", path: str | Path | None = None, **overrides) -> TranslatorConfig:
     """A preset, refined by a YAML/JSON file, refined by keyword overrides (None values ignored)."""
-    if preset not in PRESETS:
-        raise DataError("--preset", preset, "unknown preset", f"choose one of {', '.join(PRESETS)}")
-    config = PRESETS[preset]
-    if path is not None:
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as e:
-            raise DataError(path, "", f"cannot read config: {e}") from None
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            import yaml
-
-            data = yaml.safe_load(text) or {}
-        if not isinstance(data, dict):
-            raise DataError(path, "", "a config file must hold a mapping of config keys to values")
-        config = TranslatorConfig.from_dict({**config.to_dict(), **data}, source=str(path))
-    return config.override(**overrides)
+    return load_preset_config(PRESETS, preset, path, **overrides)

@@ -27,7 +27,7 @@ def evaluate_checkpoint(ckpt_path: str | Path, data_dir: str | Path, split: str,
                         features: str | Path | None = None, max_examples: int = 0,
                         batch_size: int = 64) -> tuple[dict, SkipReport]:
     ckpt = load_checkpoint(ckpt_path)
-    model, vocab = build_model(ckpt)
+    model, vocab = build_model(ckpt, str(ckpt_path))
     store = open_checkpoint_features(ckpt, ckpt_path, features)
     rows = read_rows(data_dir, split)
     examples, report = build_examples(rows, vocab, store, model.config.max_len)

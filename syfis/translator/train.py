@@ -13,16 +13,17 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from syfis.checkpointing import load_state_checked, set_rng_state
 from syfis.determinism import stable_seed
+from syfis.distributed import barrier, cleanup, gather_rng_states, init_distributed
 from syfis.errors import DataError, SyfisError
 from syfis.features import open_features
-from syfis.translator.checkpoint import load_checkpoint, rng_state, save_checkpoint, set_rng_state
+from syfis.translator.checkpoint import load_checkpoint, save_checkpoint
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.data import (
     SkipReport,
@@ -70,40 +71,6 @@ class StepBatches:
         while True:
             yield self.batch_at(step)
             step += 1
-
-
-@dataclass
-class Distributed:
-    rank: int = 0
-    world: int = 1
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-
-def setup_distributed() -> Distributed:
-    import os
-
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return Distributed()
-    import torch.distributed as dist
-
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
-    return Distributed(rank=dist.get_rank(), world=dist.get_world_size())
-
-
-def _all_rng_states(dist_info: Distributed) -> list[dict]:
-    state = rng_state()
-    if dist_info.world == 1:
-        return [state]
-    import torch.distributed as dist
-
-    states: list = [None] * dist_info.world
-    dist.all_gather_object(states, state)
-    return states
 
 
 def _batches(dataset: TranslatorDataset, sampler, num_workers: int, seed: int):
@@ -163,7 +130,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
           device: str = "cpu", curve: bool = True) -> Path:
     """Train (or resume) and return the path of the final checkpoint ``OUT/checkpoint.pt``."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    dist_info = setup_distributed()
+    dist_info = init_distributed()
     console = console if dist_info.main else None
 
     # --- resume: the checkpoint's config, vocabulary and feature slice win --------------------------------
@@ -207,7 +174,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     step = 0
     if ckpt is not None:
-        model.load_state_dict(ckpt["model"])
+        load_state_checked(model, ckpt["model"], str(resume), strict=True)
         optimizer.load_state_dict(ckpt["optimizer"])
         step = int(ckpt["step"])
         states = ckpt["rng"]
@@ -230,7 +197,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     ckpt_path = out_dir / CHECKPOINT_NAME
 
     def save(at_step: int) -> None:
-        states = _all_rng_states(dist_info)
+        states = gather_rng_states(dist_info)
         if dist_info.main:
             save_checkpoint(ckpt_path, model=model, optimizer=optimizer, vocab=vocab, step=at_step,
                             features=feature_info, rng=states,
@@ -297,10 +264,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
         from syfis.translator.plot import plot_curves
 
         plot_curves({"translator": out_dir / LOG_NAME}, out_dir / CURVE_NAME)
-    if dist_info.world > 1:
-        import torch.distributed as dist
-
-        dist.barrier()
+    barrier(dist_info)
     return ckpt_path
 
 
@@ -339,10 +303,7 @@ def main(argv: list[str] | None = None) -> None:
               val_splits=tuple(args.val_split), resume=args.resume, steps=args.steps, console=Console(),
               curve=not args.no_curve)
     finally:
-        import torch.distributed as dist
-
-        if dist.is_available() and dist.is_initialized():
-            dist.destroy_process_group()
+        cleanup()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,94 @@
+"""What every syfis checkpoint does the same way: one ``torch.save`` file written to a temporary name and
+renamed (a partial file is never mistaken for a checkpoint), loading with clear errors, shape-checked
+weights, and the RNG states that make a resumed run continue exactly.
+
+Each model's own module (``syfis.translator.checkpoint``, ``syfis.agent.checkpoint``) decides what its
+checkpoint dict holds.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from syfis.errors import DataError
+
+
+def rng_state() -> dict:
+    """This process's torch, numpy and Python RNG states."""
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+def training_state(model: torch.nn.Module, optimizer: torch.optim.Optimizer | None,
+                   rng: list[dict] | None = None, extra: dict | None = None) -> dict:
+    """The entries every checkpoint dict ends with: weights, optimizer state, RNG states (one per rank;
+    default: this process's) and free-form extras."""
+    return {
+        "model": model.state_dict(),
+        "optimizer": optimizer.state_dict() if optimizer is not None else None,
+        "rng": rng if rng is not None else [rng_state()],
+        "extra": extra or {},
+    }
+
+
+def save_checkpoint_file(path: str | Path, ckpt: dict) -> Path:
+    """Write ``ckpt`` to ``path`` atomically (temporary name, then ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(ckpt, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint_file(path: str | Path, fmt: str, kind: str, how_to_make: str) -> dict:
+    """The checkpoint dict at ``path``, checked to carry ``"format": fmt``.
+
+    ``kind`` names the checkpoint in the error ("not a syfis agent checkpoint"), ``how_to_make`` is its hint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "", "checkpoint not found")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # torch raises many types for a damaged file
+        raise DataError(path, "", f"cannot read checkpoint: {e}") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != fmt:
+        raise DataError(path, "", f"not a syfis {kind} checkpoint", how_to_make)
+    return ckpt
+
+
+def load_state_checked(model: torch.nn.Module, state: dict, source: str, strict: bool) -> tuple[list, list]:
+    """Load ``state`` after checking every shared tensor's shape; a mismatch names the tensor.
+
+    Returns (keys of the model not in ``state``, keys of ``state`` not in the model); with ``strict``
+    both must be empty.
+    """
+    own = model.state_dict()
+    for key, value in state.items():
+        if key in own and tuple(own[key].shape) != tuple(value.shape):
+            raise DataError(
+                source,
+                key,
+                f"tensor has shape {tuple(value.shape)} but the model's is {tuple(own[key].shape)}",
+                "the checkpoint was made with another config (hidden size, layers, vocabulary "
+                "or feature dimension)",
+            )
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    if strict and (missing or unexpected):
+        what = f"missing {missing[:3]}" if missing else f"unexpected {unexpected[:3]}"
+        raise DataError(source, "", f"checkpoint tensors do not match the model: {what}",
+                        "the checkpoint was made by another version of the model code; retrain it")
+    model.load_state_dict(state, strict=False)
+    return missing, unexpected
