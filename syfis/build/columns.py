@@ -1,8 +1,9 @@
 """The dataset's Arrow schema and the columnar construction of a chunk of rows.
 
-Strings are never formatted per row in Python: phrases and landmarks are ``take``n from small
-dictionaries and joined with Arrow's vectorised string kernels; list columns are ``take``n from
-per-key list arrays.
+No string is built per row: every string column (also inside lists and structs) is a dictionary
+array — numpy codes over a small dictionary (viewpoint names, labels, phrases, or the chunk's distinct
+rendered "phrase + landmark" texts) — and list columns are index arithmetic on per-key flat arrays.
+The Parquet writer stores those codes as its dictionary pages; readers get :data:`SCHEMA`'s plain types.
 """
 
 from __future__ import annotations
@@ -159,6 +160,9 @@ def _list_array(offsets: np.ndarray, values: pa.Array, null: np.ndarray | None =
     return pa.ListArray.from_arrays(pa.array(offsets.astype(np.int32)), values, mask=mask)
 
 
+KEYED_LIST_COLUMNS = ("distinctive", "hard", "easy", "target_labels", "target_scores")
+
+
 class KeyedList:
     """A per-key list column (e.g. ``hard`` per set key) as offsets + flat codes into a dictionary.
 
@@ -171,7 +175,8 @@ class KeyedList:
         offsets = np.asarray(column.offsets.to_numpy(), dtype=np.int64)
         self.start = offsets[:-1] - offsets[0]
         self.length = np.diff(offsets)
-        values = column.flatten()
+        # ``values`` (not ``flatten()``) so that ``start`` indexes them even past a null slot's range.
+        values = column.values.slice(offsets[0], offsets[-1] - offsets[0])
         if pa.types.is_string(values.type):
             encoded = values.dictionary_encode()
             self.dictionary: pa.Array | None = encoded.dictionary
@@ -205,9 +210,6 @@ class Dictionaries:
         self.labels = pa.array(labels, pa.string())
         self.kinds = pa.array(["easy", "hard"], pa.string())
         self.keyed = {name: KeyedList(keyed.columns[name]) for name in KEYED_LIST_COLUMNS}
-
-
-KEYED_LIST_COLUMNS = ("distinctive", "hard", "easy", "target_labels", "target_scores")
 
 
 def render_pairs(

@@ -2,8 +2,8 @@
 
 - categories: ``syfis.motion.move_category`` per distinct (edge, agent view, arrives at goal);
 - landmark sets: ``syfis.build.sets`` per distinct (viewpoint, target view), encoded as flat
-  arrays (ids into one label list) for the vectorised assembly, plus Arrow list columns that the
-  writer ``take``s per step.
+  arrays (ids into one label list) for the vectorised assembly, plus Arrow list columns per key that
+  the writer gathers per step (``columns.KeyedList``).
 """
 
 from __future__ import annotations
