@@ -17,7 +17,7 @@ import pytest
 from conftest import REPO, run_cli
 
 from syfis.build.columns import SCHEMA
-from syfis.build.output import file_sha256
+from syfis.hashing import sha256_file
 
 
 def read_rows(out: Path, split: str) -> pa.Table:
@@ -71,7 +71,7 @@ def test_info_json_and_card(sample_out):
     assert train["rows"] + sum(train["dropped_steps"].values()) == train["steps"]
     assert sum(s["rows"] for s in train["shards"]) == train["rows"]
     for shard in train["shards"]:
-        assert file_sha256(sample_out / "data" / shard["file"]) == shard["sha256"]
+        assert sha256_file(sample_out / "data" / shard["file"]) == shard["sha256"]
     assert [s["name"] for s in train["pipeline"]][:2] == ["read_trajectories", "resolve_against_graphs"]
     card = (sample_out / "README.md").read_text()
     assert "- split: val_seen\n    path: data/val_seen-*.parquet" in card

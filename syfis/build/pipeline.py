@@ -30,12 +30,13 @@ from syfis.build import assembly, draws
 from syfis.build.columns import SCHEMA, SCHEMA_VERSION, WRITE_SCHEMA, Dictionaries, Template, chunk_table
 from syfis.build.config import BuildConfig
 from syfis.build.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
-from syfis.build.output import INFO_FORMAT, OutputDir, file_sha256, write_card, write_json_atomic
+from syfis.build.output import INFO_FORMAT, OutputDir, write_card, write_json_atomic
 from syfis.build.steps import expand
 from syfis.build.trajectories import Resolved, read_trajectories, resolve
 from syfis.build.verbs import PhraseIndex
 from syfis.errors import DataError, SyfisError
 from syfis.geometry import NUM_VIEWS
+from syfis.hashing import sha256_file
 
 CHUNK_TRAJECTORIES = 16_384
 # Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded;
@@ -174,9 +175,9 @@ def _phrase_index(config: BuildConfig) -> tuple[PhraseIndex, dict]:
 
     book = PhraseBook.load(config.phrases)
     main = Path(config.phrases) if config.phrases else default_vocab_dir() / VERBS_FILE
-    files = {main.name: file_sha256(main)}
+    files = {main.name: sha256_file(main)}
     if (main.parent / SUPPLEMENT_FILE).is_file():
-        files[SUPPLEMENT_FILE] = file_sha256(main.parent / SUPPLEMENT_FILE)
+        files[SUPPLEMENT_FILE] = sha256_file(main.parent / SUPPLEMENT_FILE)
     return PhraseIndex.build(CATEGORIES, book.phrases, book.verb_of), files
 
 
@@ -228,7 +229,7 @@ def prepare(config: BuildConfig, say=print, progress: bool = True) -> Prepared:
     # The input checksum (a few hundred MB at PREVALENT scale) is hashed in a thread while the
     # file is parsed: hashlib and file reads release the GIL. It is joined before any fork.
     hasher = ThreadPoolExecutor(1)
-    traj_sha256 = hasher.submit(file_sha256, traj_file) if traj_file.is_file() else None
+    traj_sha256 = hasher.submit(sha256_file, traj_file) if traj_file.is_file() else None
 
     r = _stage(reports, "read_trajectories")
     raw = read_trajectories(traj_file)
@@ -298,9 +299,9 @@ def prepare(config: BuildConfig, say=print, progress: bool = True) -> Prepared:
     _end(r)
 
     n_shards = config.num_shards or max(1, math.ceil(len(trajs) / config.trajectories_per_shard))
-    traj_digest = traj_sha256.result() if traj_sha256 is not None else file_sha256(traj_file)
+    traj_digest = traj_sha256.result() if traj_sha256 is not None else sha256_file(traj_file)
     hasher.shutdown()
-    connectivity = {scan: file_sha256(store.path_of(scan)) for scan in index.scans}
+    connectivity = {scan: sha256_file(store.path_of(scan)) for scan in index.scans}
     inputs = {
         "trajectories": {
             "file": str(traj_file),
@@ -492,7 +493,7 @@ def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
         "fingerprint": p.fingerprint,
         "rows": stats["rows"],
         "bytes": tmp.stat().st_size,
-        "sha256": file_sha256(tmp),
+        "sha256": sha256_file(tmp),
         "trajectories": [lo, hi],
         "counts": dict(sorted(stats.items())),
         "cpu_seconds": round(time.process_time() - cpu, 3),
