@@ -227,8 +227,10 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
         else:
             groups[group] += own
     text = io.StringIO()
-    pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(15)
-    top = [line.strip() for line in text.getvalue().splitlines() if "(" in line and "/" in line][:15]
+    stats_view = pstats.Stats(profiler, stream=text)
+    stats_view.strip_dirs()  # machine paths do not belong in committed results
+    stats_view.sort_stats("tottime").print_stats(15)
+    top = [line.strip() for line in text.getvalue().splitlines() if "(" in line and ".py:" in line][:15]
     return {"trajectories": num, "rows": stats["rows"], "cpu_s": round(cpu, 2),
             "rows_per_cpu_s": round(stats["rows"] / cpu),
             "own_cpu_s_by_group": {g: round(v, 3) for g, v in groups.most_common()},
