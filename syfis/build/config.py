@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
+from syfis import configfile
 from syfis.build.columns import DEFAULT_TEMPLATE
 from syfis.build.sets import NO_DISTINCTIVE_POLICIES
 from syfis.errors import DataError, SyfisError
@@ -80,26 +80,11 @@ class BuildConfig:
 
 
 def read_config_file(path: str | Path) -> dict:
-    """Options from a YAML or JSON file; keys are option names with ``-`` or ``_``."""
+    """Build options from a YAML or JSON file; keys are option names with ``-`` or ``_``."""
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "", "config file not found")
-    text = path.read_text(encoding="utf-8")
-    try:
-        if path.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
-            import yaml
-
-            data = yaml.safe_load(text)
-    except Exception as e:  # yaml and json raise different types; both mean a malformed file
-        raise DataError(
-            path, "", f"cannot parse config file: {e}", "it must be a YAML or JSON mapping"
-        ) from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise DataError(path, "", "config file must hold a mapping of option names to values")
+    data = configfile.read_config_file(path)
     known = {f.name for f in fields(BuildConfig)}
     out = {}
     for key, value in data.items():
