@@ -8,8 +8,9 @@ import typer
 
 from cli.common import console
 from syfis.errors import DataError
+from syfis.resources import vocab_dir
 
-VOCAB_DIR = Path(__file__).resolve().parents[1] / "vocab"
+VOCAB_DIR = vocab_dir()
 
 
 def register(vocab_app: typer.Typer) -> None:

@@ -15,6 +15,7 @@ from syfis.errors import DataError, SyfisError
 from syfis.landmarks import clip_model
 from syfis.landmarks.detector import DetectionChunk, Detector, ViewKey
 from syfis.landmarks.vocabulary import Vocabulary, parse_vocabulary, read_vocabulary
+from syfis.resources import vocab_dir
 
 DEFAULT_MODEL = "ViT-B-32"
 DEFAULT_PRETRAINED = "openai"
@@ -27,7 +28,7 @@ EMBEDDING_FLUSH_ROWS = 4096
 
 
 def default_vocabulary_path() -> Path:
-    return Path(__file__).resolve().parents[2] / "vocab" / "landmarks.txt"
+    return vocab_dir() / "landmarks.txt"
 
 
 def pick_device(device: str) -> str:

@@ -10,6 +10,7 @@ from pathlib import Path
 from syfis.errors import DataError, SyfisError
 from syfis.jsonio import read_json
 from syfis.motion.rules import CATEGORIES
+from syfis.resources import vocab_dir
 
 VERBS_FILE = "motion_verbs.json"
 SUPPLEMENT_FILE = "motion_supplement.json"
@@ -17,9 +18,7 @@ SCHEMA = "syfis.motion_verbs/1"
 
 
 def default_vocab_dir() -> Path:
-    import syfis
-
-    return Path(syfis.__file__).resolve().parent.parent / "vocab"
+    return vocab_dir()
 
 
 @dataclass
