@@ -230,3 +230,38 @@ def test_sub_instruction_targets(world):
     assert encoder.sub_instruction_targets(eps[2], 0, encoder.batch(eps[2:3], torch.device("cpu")), 0) is None
     blank = EpisodeEncoder(tok, 80, blank=True, translator_vocab=tvocab)
     assert blank.sub_instruction_targets(eps[0], 0, blank.batch(eps[:1], torch.device("cpu")), 0) is None
+
+
+def test_translator_reads_its_own_text_states_in_the_loop(world):
+    """The pre-trained translator encodes the instruction with its own text LSTM (as in its pre-training),
+    so its attention W and SIG / SS heads read the states they were trained on, not the agent's X."""
+    from syfis.agent.rollout import EpisodeEncoder
+    from syfis.agent.tokenizer import WordTokenizer
+    from syfis.env import NavEnv, load_nav_episodes
+    from syfis.features import open_features
+
+    root, data, ckpt_path = world
+    features = open_features(data.features_dir / "tiny.h5")
+    eps, _ = load_nav_episodes(data.r2r_file("train"), data.graphs(), features, data.fgr2r_file("train"))
+    translator, info = load_pretrained_translator(ckpt_path)
+    tvocab = Vocab(info.vocab)
+    tok = WordTokenizer.build([e.instruction for e in eps])
+    config = AgentConfig(**{**TINY, "hidden": translator.config.hidden})
+    agent = NavigationAgent(config, len(tok), features.dim + config.angle_dim, translator).eval()
+    encoder = EpisodeEncoder(tok, 80, translator_vocab=tvocab)
+    text = encoder.batch(eps[:2], torch.device("cpu"))
+    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
+    for b in range(2):
+        words = torch.tensor([[tvocab.index.get(w, 1) for w in eps[b].words]])
+        expected = translator.encode_text(words)[0]
+        n = len(eps[b].words)
+        torch.testing.assert_close(ctx.translator_text[b, :n], expected)  # one X position per word here
+        assert float(ctx.translator_text[b, n:].detach().abs().sum()) == 0.0  # [SEP] and padding
+    env = NavEnv(data.graphs(), features)
+    obs = env.reset(eps[:2])
+    out = agent.step(state, ctx, torch.zeros(2, 128), torch.from_numpy(obs.cand_feats),
+                     torch.from_numpy(obs.cand_mask))
+    torch.testing.assert_close(out.translator_text, ctx.translator_text)
+    # without the translator's vocabulary the agent's own X is what the translator reads
+    _, bare = agent.encode_language(text.ids, text.mask)
+    assert bare.translator_text is None

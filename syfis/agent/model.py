@@ -10,7 +10,9 @@ the critic is ``critic.state2value.{0,3}``.
 
 Per episode the language branch runs once: [CLS] w1..wn [SEP] -> pooled state s0 and token states X.
 Per step: the state (with the previous action's angle feature) and the candidates attend to the text
-(with the translator, text = [X; X~'; X''], X~' = translator.attend(X, candidates), X'' = MLP(X~') ⊙ X),
+(with the translator, text = [X; X~'; X''], X~' = translator.attend(X~, candidates) where X~ is the
+instruction through the translator's own pre-trained text LSTM (computed once per episode), and
+X'' = MLP(X~') ⊙ X),
 then state + candidates self-attend; the state's attention scores over the candidates (mean over heads)
 are the action logits, and the state is updated from the pooled state token and the attended text ⊙
 attended candidates.
@@ -217,6 +219,9 @@ class TextContext:
 
     tokens: torch.Tensor  # (B, L-1, H): X, the token states without [CLS]
     mask: torch.Tensor  # (B, L-1) bool
+    # (B, L-1, Ht): the instruction as the translator's own (pre-trained) text LSTM encodes it, per X
+    # position; None = the translator reads the agent's X (projected) instead
+    translator_text: torch.Tensor | None = None
 
 
 @dataclass
@@ -261,13 +266,30 @@ class NavigationAgent(nn.Module):
             )
 
     # --- language branch: once per episode --------------------------------------------------------
-    def encode_language(self, ids: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, TextContext]:
-        """Token ids (B, L) with [CLS] first -> initial state (B, H) and the text context."""
+    def encode_language(
+        self,
+        ids: torch.Tensor,
+        mask: torch.Tensor,
+        translator_words: torch.Tensor | None = None,
+        word_index: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, TextContext]:
+        """Token ids (B, L) with [CLS] first -> initial state (B, H) and the text context.
+
+        ``translator_words`` (B, W): the instruction's words in the translator's vocabulary, and
+        ``word_index`` (B, L-1): the word of each X position (-1 for [SEP] / padding). With them the
+        translator encodes the instruction with its own text LSTM, as in its pre-training, so its
+        pre-trained attention W and SIG / SS heads read the kind of states they were trained on.
+        """
         x = self.vln_bert.embeddings(ids)
         ext = extended_mask(mask, x.dtype)
         for layer in self.vln_bert.lalayer:
             x = layer(x, ext)
-        return self.vln_bert.pooler(x[:, 0]), TextContext(x[:, 1:], mask[:, 1:])
+        translator_text = None
+        if self.translator is not None and translator_words is not None and word_index is not None:
+            words = self.translator.encode_text(translator_words)  # (B, W, Ht)
+            idx = word_index.clamp(min=0)[..., None].expand(-1, -1, words.shape[-1])
+            translator_text = words.gather(1, idx) * (word_index >= 0)[..., None].to(words.dtype)
+        return self.vln_bert.pooler(x[:, 0]), TextContext(x[:, 1:], mask[:, 1:], translator_text)
 
     # --- one navigation step ----------------------------------------------------------------------
     def step(
@@ -286,7 +308,9 @@ class NavigationAgent(nn.Module):
         tokens, tmask = text.tokens, text.mask
         translated = translator_text = None
         if self.translator is not None:
-            translator_text = self.text_to_translator(tokens)
+            translator_text = (
+                text.translator_text if text.translator_text is not None else self.text_to_translator(tokens)
+            )
             # the translator sees the real candidate views only (STOP is the last valid entry of a row),
             # as in its pre-training
             views_mask = cand_mask.clone()

@@ -37,6 +37,10 @@ class TextBatch:
     mask: torch.Tensor  # (B, L) bool
     word_index: np.ndarray  # (B, L-1): word of each X position (-1 for [SEP] / padding)
     last_piece: np.ndarray  # (B, L-1) bool
+    # the instruction's words in the translator's vocabulary (B, W) and the word of each X position
+    # (B, L-1); None without a translator vocabulary
+    translator_words: torch.Tensor | None = None
+    word_index_t: torch.Tensor | None = None
 
 
 class EpisodeEncoder:
@@ -70,8 +74,24 @@ class EpisodeEncoder:
             mask[b, : len(e.ids)] = True
             word_index[b, : len(e.ids) - 1] = e.word_index[1:]
             last[b, : len(e.ids) - 1] = e.last_piece[1:]
+        translator_words = word_index_t = None
+        if self.translator_vocab is not None:
+            from syfis.translator.tokenizer import PAD_ID, UNK_ID
+
+            index = self.translator_vocab.index
+            words = [[] if self.blank else [index.get(w, UNK_ID) for w in ep.words] for ep in episodes]
+            tw = np.full((len(words), max([1] + [len(w) for w in words])), PAD_ID, dtype=np.int64)
+            for b, w in enumerate(words):
+                tw[b, : len(w)] = w
+            translator_words = torch.from_numpy(tw).to(device)
+            word_index_t = torch.from_numpy(word_index).to(device)
         return TextBatch(
-            torch.from_numpy(ids).to(device), torch.from_numpy(mask).to(device), word_index, last
+            torch.from_numpy(ids).to(device),
+            torch.from_numpy(mask).to(device),
+            word_index,
+            last,
+            translator_words,
+            word_index_t,
         )
 
     def sub_instruction_targets(
@@ -135,7 +155,7 @@ def teacher_rollout(
     """Follow the teacher; IL cross-entropy, and SIG + SS where the translator and alignments exist."""
     c = agent.config
     text = encoder.batch(episodes, device)
-    state, ctx = agent.encode_language(text.ids, text.mask)
+    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
     obs = env.reset(episodes)
     angle = _start_angle(len(episodes), device)
     il_terms, ss_terms, sig_terms = [], [], []
@@ -219,7 +239,7 @@ def sample_rollout(
     """Sample actions from the policy; A2C loss (policy + critic + entropy)."""
     c = agent.config
     text = encoder.batch(episodes, device)
-    state, ctx = agent.encode_language(text.ids, text.mask)
+    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
     obs = env.reset(episodes)
     batch = len(episodes)
     angle = _start_angle(batch, device)
@@ -300,7 +320,7 @@ def greedy_rollout(
     """The argmax policy; returns the submission records of the batch."""
     c = agent.config
     text = encoder.batch(episodes, device)
-    state, ctx = agent.encode_language(text.ids, text.mask)
+    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
     obs = env.reset(episodes)
     angle = _start_angle(len(episodes), device)
     while not env.done:
