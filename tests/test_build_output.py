@@ -190,3 +190,14 @@ def test_killed_build_resumes_to_the_same_rows(sample_out, tmp_path):
     assert not list((out / "data").glob(".*.tmp"))
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["splits"]["aug"]["complete"] and len(info["splits"]["aug"]["shards"]) == 24
+
+
+def test_card_licence_follows_the_data():
+    from syfis.build.output import dataset_card
+
+    sample = {"splits": {"train": {"inputs": {"sample_world": True}}}}
+    real = {"splits": {"train": {"inputs": {"sample_world": True}},
+                       "val_seen": {"inputs": {"sample_world": False}}}}
+    card = dataset_card(sample)
+    assert "license: mit" in card and "matterport3d" not in card.split("---")[1]
+    assert "license_name: matterport3d-academic" in dataset_card(real)

@@ -121,13 +121,22 @@ class OutputDir:
 def dataset_card(info: dict) -> str:
     """README.md with YAML `configs` so `datasets` loads each split under its own name."""
     splits = list(info.get("splits", {}))
+    # Only a build of the generated sample world is free of Matterport3D-derived data.
+    synthetic = bool(splits) and all(
+        s.get("inputs", {}).get("sample_world", False) for s in info["splits"].values()
+    )
     lines = ["---", "configs:", "- config_name: default", "  data_files:"]
     for split in splits:
         lines += [f"  - split: {split}", f"    path: data/{split}-*.parquet"]
+    if synthetic:
+        lines += ["license: mit"]
+    else:
+        lines += [
+            "license: other",
+            "license_name: matterport3d-academic",
+            "license_link: https://kaldir.vc.in.tum.de/matterport/MP_TOS.pdf",
+        ]
     lines += [
-        "license: other",
-        "license_name: matterport3d-academic",
-        "license_link: https://kaldir.vc.in.tum.de/matterport/MP_TOS.pdf",
         "task_categories:",
         "- text-generation",
         "tags:",
@@ -160,7 +169,9 @@ def dataset_card(info: dict) -> str:
         "```",
         "",
         "Column meanings, policies and `meta/info.json` are documented in syfis `docs/build.md`.",
-        "The data derive from Matterport3D / R2R / REVERIE and are under the Matterport3D academic, "
+        "Built from syfis's synthetic sample world (no Matterport3D data)."
+        if synthetic
+        else "The data derive from Matterport3D / R2R / REVERIE and are under the Matterport3D academic, "
         "non-commercial terms.",
         "",
     ]
