@@ -113,7 +113,7 @@ def timed(cmd: list[str], log: Path) -> dict:
 
 
 def syfis(*args: str) -> list[str]:
-    return ["nice", "-n", "10", sys.executable, "-m", "cli.app", *args]
+    return ["nice", "-n", "10", sys.executable, "-m", "syfis.cli.app", *args]
 
 
 def split_summary(out: Path, split: str) -> dict:
@@ -187,9 +187,9 @@ def density_filled_table(source: Path, target: Path, annotations: Path) -> dict:
 # How the shard stage's own CPU time is grouped in the profile (first match of the function's file/name).
 PROFILE_GROUPS = (
     ("parquet_encoding", ("write_table",)),
-    ("draws", ("syfis/build/draws.py", "syfis/build/assembly.py")),
-    ("columns", ("syfis/build/columns.py", "pyarrow/compute.py", "pyarrow/array", "from_arrays")),
-    ("steps_and_slicing", ("syfis/build/steps.py", "syfis/build/trajectories.py")),
+    ("draws", ("syfis/builder/draws.py", "syfis/builder/assembly.py")),
+    ("columns", ("syfis/builder/columns.py", "pyarrow/compute.py", "pyarrow/array", "from_arrays")),
+    ("steps_and_slicing", ("syfis/builder/steps.py", "syfis/builder/trajectories.py")),
 )
 
 
@@ -197,7 +197,7 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
     """cProfile (CPU clock) of the shard stage — assembly + Parquet writing — over ``num`` trajectories."""
     from collections import Counter
 
-    from syfis.build import pipeline, resolve_config
+    from syfis.builder import pipeline, resolve_config
 
     cfg = resolve_config({}, {"split": "aug", "data_dir": str(data_dir), "trajectories": str(trajectories),
                               "landmark_table": str(table), "out": str(out)})

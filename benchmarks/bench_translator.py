@@ -52,7 +52,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         world = build_sample_world(tmp / "world", features=True)
-        subprocess.run([sys.executable, "-m", "cli.app", "build", "--split", "train", "--data-dir",
+        subprocess.run([sys.executable, "-m", "syfis.cli.app", "build", "--split", "train", "--data-dir",
                         str(world.root), "--out", str(tmp / "syfis")], check=True, capture_output=True,
                        cwd=Path(__file__).resolve().parents[1])
         features = world.features_dir / "sample_features.h5"

@@ -1,1 +1,1 @@
-"""The ``syfis`` command line: one module per verb, assembled in :mod:`cli.app`."""
+"""The ``syfis`` command line: one module per verb, assembled in :mod:`syfis.cli.app`."""

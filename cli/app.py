@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import typer
 
-from cli import (
+from syfis.cli import (
     build,
     download,
     eval_agent,
@@ -23,7 +23,7 @@ from cli import (
     vocab_landmarks,
     vocab_motion,
 )
-from cli.common import SyfisGroup
+from syfis.cli.common import SyfisGroup
 
 app = typer.Typer(
     name="syfis",

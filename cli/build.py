@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console
+from syfis.cli.common import console
 
 
 @contextlib.contextmanager
@@ -128,7 +128,7 @@ def register(app: typer.Typer) -> None:
         ),
     ) -> None:
         """Build SyFiS for a split: landmark sets, triplets, sharded Parquet, meta/info.json, card."""
-        from syfis.build import read_config_file, resolve_config, run_build
+        from syfis.builder import read_config_file, resolve_config, run_build
 
         detector_options = {
             k: str(v) if isinstance(v, Path) else v

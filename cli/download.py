@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console
+from syfis.cli.common import console, err_console
 
 
 def register(app: typer.Typer) -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console, open_data_dir
+from syfis.cli.common import console, err_console, open_data_dir
 
 
 def register(app: typer.Typer) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console
+from syfis.cli.common import console
 
 
 def register(app: typer.Typer) -> None:

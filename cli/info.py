@@ -10,8 +10,8 @@ import sys
 import typer
 from rich.table import Table
 
-from cli.common import console
 from syfis import __version__
+from syfis.cli.common import console
 
 
 def _version(dist: str) -> str:

@@ -11,7 +11,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, open_data_dir
+from syfis.cli.common import console, open_data_dir
 from syfis.errors import SyfisError
 
 

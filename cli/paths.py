@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console
+from syfis.cli.common import console
 
 
 def register(app: typer.Typer) -> None:
@@ -25,7 +25,7 @@ def register(app: typer.Typer) -> None:
         """Shortest paths between random viewpoint pairs (4–7 moves) on the train scans, R2R format."""
         from rich.progress import Progress
 
-        from syfis.build.augment import sample_paths, train_scans, write_r2r
+        from syfis.builder.augment import sample_paths, train_scans, write_r2r
         from syfis.datadir import DataDir
         from syfis.errors import SyfisError
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console, open_data_dir
+from syfis.cli.common import console, err_console, open_data_dir
 
 
 def register(app: typer.Typer) -> None:
@@ -43,13 +43,13 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Train the navigation agent; evaluates on --val-split and checkpoints to --out.
 
-        Multi-process (DDP): torchrun --nproc_per_node N -m cli.app train-agent --out RUN ...
+        Multi-process (DDP): torchrun --nproc_per_node N -m syfis.cli.app train-agent --out RUN ...
         """
         import torch
 
-        from cli.eval_agent import print_metrics
         from syfis.agent.config import load_config
         from syfis.agent.train import TrainSetup, train
+        from syfis.cli.eval_agent import print_metrics
 
         if threads:
             torch.set_num_threads(threads)

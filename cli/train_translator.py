@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console
+from syfis.cli.common import console
 
 
 def resolve_features(data: Path, features: Path | None, split: str = "train") -> Path:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console
+from syfis.cli.common import console
 from syfis.errors import DataError
 from syfis.resources import vocab_dir
 

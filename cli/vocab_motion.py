@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console, open_data_dir
+from syfis.cli.common import console, err_console, open_data_dir
 from syfis.nlp import DEFAULT_SPACY_MODEL
 
 # A step's positive, anchor and three negatives each take a different verb (DESIGN §6).

@@ -35,7 +35,7 @@ def run_cli(*args: str):
     """Invoke the syfis app in-process and return the click Result."""
     from typer.testing import CliRunner
 
-    from cli.app import app
+    from syfis.cli.app import app
 
     return CliRunner().invoke(app, [str(a) for a in args])
 

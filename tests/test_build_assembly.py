@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from syfis.build import assembly, draws
-from syfis.build.verbs import PhraseIndex
+from syfis.builder import assembly, draws
+from syfis.builder.verbs import PhraseIndex
 
 BOOK = {
     "FORWARD": ["go forward", "go through", "walk past", "walk into", "head straight", "proceed to", "exit"],
@@ -120,7 +120,7 @@ def test_negative_landmarks_are_distinct_pool_members():
 
 def test_draws_do_not_depend_on_python_hash_seed():
     code = (
-        "import numpy as np; from syfis.build import draws; "
+        "import numpy as np; from syfis.builder import draws; "
         "k = draws.trajectory_keys(7, 'train', ['1', 'a', '99']); "
         "print(draws.uniform(draws.step_streams(k, np.arange(3)), 4).tolist())"
     )

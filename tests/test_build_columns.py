@@ -12,7 +12,7 @@ import pytest
 from conftest import run_cli
 from test_build_pipeline import write_world
 
-from syfis.build.columns import SCHEMA, KeyedList, Template, dictionary_array, gather_lists, render_pairs
+from syfis.builder.columns import SCHEMA, KeyedList, Template, dictionary_array, gather_lists, render_pairs
 
 
 def test_dictionary_array_keeps_only_used_entries_and_nulls():
@@ -83,8 +83,8 @@ def test_stage_reports_carry_cpu_seconds(hand_out):
 
 
 def test_integer_ids_are_kept_as_numbers_only_when_plain(tmp_path):
-    from syfis.build.augment import write_r2r
-    from syfis.build.trajectories import numeric_ids, read_trajectories
+    from syfis.builder.augment import write_r2r
+    from syfis.builder.trajectories import numeric_ids, read_trajectories
 
     base = {"scan": "s", "path": ["a", "b"], "heading": 0.0, "instructions": []}
     write_r2r([{**base, "path_id": i} for i in (5, 0, 12)], tmp_path / "ints.json")

@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 from conftest import REPO, run_cli
 
-from syfis.build.columns import SCHEMA
+from syfis.builder.columns import SCHEMA
 from syfis.hashing import sha256_file
 
 
@@ -116,7 +116,7 @@ def test_workers_shards_and_hash_seed_give_identical_rows(sample_out, tmp_path):
         [
             sys.executable,
             "-m",
-            "cli.app",
+            "syfis.cli.app",
             "build",
             "--split",
             "train",
@@ -171,7 +171,7 @@ def test_killed_build_resumes_to_the_same_rows(sample_out, tmp_path):
     assert run_cli(*args, "--out", tmp_path / "whole").exit_code == 0
     out = tmp_path / "killed"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "cli.app", *args, "--out", str(out)],
+        [sys.executable, "-m", "syfis.cli.app", *args, "--out", str(out)],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -193,7 +193,7 @@ def test_killed_build_resumes_to_the_same_rows(sample_out, tmp_path):
 
 
 def test_card_licence_follows_the_data():
-    from syfis.build.output import dataset_card
+    from syfis.builder.output import dataset_card
 
     sample = {"splits": {"train": {"inputs": {"sample_world": True}}}}
     real = {"splits": {"train": {"inputs": {"sample_world": True}},

@@ -223,8 +223,8 @@ def test_bad_options_are_errors(tmp_path):
 
 
 def test_line_reader_and_record_reader_agree(tmp_path):
-    from syfis.build.augment import write_r2r
-    from syfis.build.trajectories import _read_line_records, _read_records
+    from syfis.builder.augment import write_r2r
+    from syfis.builder.trajectories import _read_line_records, _read_records
 
     root = write_world(tmp_path / "w")
     records = json.loads((root / "r2r" / "R2R_train.json").read_text())
@@ -245,7 +245,7 @@ def test_line_reader_and_record_reader_agree(tmp_path):
     # A record the fast reader cannot take (a number in the path) goes to the precise reader.
     records[0]["path"][1] = 5
     write_r2r(records, tmp_path / "bad.json")
-    from syfis.build.trajectories import read_trajectories
+    from syfis.builder.trajectories import read_trajectories
     from syfis.errors import DataError
 
     with pytest.raises(DataError, match=r"record 0 \(path_id 7\)"):
@@ -253,7 +253,7 @@ def test_line_reader_and_record_reader_agree(tmp_path):
 
 
 def test_sampled_paths_are_shortest_paths_on_train_scans():
-    from syfis.build.augment import sample_paths, train_scans
+    from syfis.builder.augment import sample_paths, train_scans
     from syfis.sample import default_sample_world
 
     data = default_sample_world()

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from syfis.build import sets
-from syfis.build.keyed import keyed_sets, views_of_keys
-from syfis.build.world import GraphIndex
+from syfis.builder import sets
+from syfis.builder.keyed import keyed_sets, views_of_keys
+from syfis.builder.world import GraphIndex
 from syfis.geometry import NUM_VIEWS
 from syfis.graph import NavGraph
 

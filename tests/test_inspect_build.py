@@ -36,7 +36,7 @@ def _problems(root: Path) -> list[str]:
 
 
 def test_the_build_writes_a_schema_version_inspect_reads():
-    from syfis.build.columns import SCHEMA_VERSION
+    from syfis.builder.columns import SCHEMA_VERSION
 
     assert SCHEMA_VERSION in SUPPORTED_SCHEMA_VERSIONS
 

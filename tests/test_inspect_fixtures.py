@@ -156,7 +156,7 @@ def write_shard(path: Path, rows: list[dict]) -> None:
 def write_info(
     out: Path, shards: dict[str, list[tuple[str, list[dict]]]], data_dir: Path | None = None
 ) -> None:
-    """meta/info.json with the keys `syfis build` writes (syfis.build.pipeline.run_build)."""
+    """meta/info.json with the keys `syfis build` writes (syfis.builder.pipeline.run_build)."""
     from collections import Counter
 
     splits = {}

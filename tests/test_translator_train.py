@@ -208,7 +208,7 @@ def test_on_a_sample_world_build_features_are_found_via_info_json(tmp_path):
                                num_test_houses=1, paths_per_house=4)
     res = run_cli("build", "--split", "val_unseen", "--data-dir", world.root, "--out", tmp_path / "syfis")
     assert res.exit_code == 0, res.output
-    from cli.train_translator import resolve_features
+    from syfis.cli.train_translator import resolve_features
 
     feats = resolve_features(tmp_path / "syfis", None, "val_unseen")
     assert feats == world.features_dir / "sample_features.h5"

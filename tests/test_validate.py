@@ -257,8 +257,10 @@ def test_bad_data_dir_is_one_line_without_traceback(tmp_path):
     import subprocess
     import sys
 
-    proc = subprocess.run([sys.executable, "-m", "cli.app", "validate", "--data-dir", str(tmp_path / "nope")],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", "syfis.cli.app", "validate", "--data-dir", str(tmp_path / "nope")],
+        capture_output=True, text=True, timeout=60,
+    )
     assert proc.returncode == 1
     assert "Traceback" not in proc.stderr
     assert "not a syfis data dir" in proc.stderr

@@ -9,7 +9,7 @@ states, so ``--resume`` continues exactly where a run stopped.
 
 Distributed (DDP) on one machine or many::
 
-    torchrun --nproc_per_node=2 -m cli.app train-agent --out runs/agent   # or: syfis train-agent ...
+    torchrun --nproc_per_node=2 -m syfis.cli.app train-agent --out runs/agent   # or: syfis train-agent ...
 
 Each rank takes a disjoint slice of every global batch; rank 0 evaluates, logs and checkpoints.
 """

@@ -79,7 +79,7 @@ def _counts(value: Any) -> dict[str, int]:
 
 @dataclass
 class DatasetInfo:
-    """The parts of ``meta/info.json`` inspect relies on (keys of ``syfis.build.pipeline.run_build``).
+    """The parts of ``meta/info.json`` inspect relies on (keys of ``syfis.builder.pipeline.run_build``).
 
     ``{format, schema_version, columns: {name: arrow type}, packages, rows: {split: n},
     splits: {split: {rows, complete, num_shards, shards: [{file, rows, bytes, sha256}], config,

@@ -26,14 +26,14 @@ from pathlib import Path
 import numpy as np
 
 from syfis import __version__
-from syfis.build import assembly, draws
-from syfis.build.columns import SCHEMA, SCHEMA_VERSION, WRITE_SCHEMA, Dictionaries, Template, chunk_table
-from syfis.build.config import BuildConfig
-from syfis.build.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
-from syfis.build.output import INFO_FORMAT, OutputDir, write_card, write_json_atomic
-from syfis.build.steps import expand
-from syfis.build.trajectories import Resolved, read_trajectories, resolve
-from syfis.build.verbs import PhraseIndex
+from syfis.builder import assembly, draws
+from syfis.builder.columns import SCHEMA, SCHEMA_VERSION, WRITE_SCHEMA, Dictionaries, Template, chunk_table
+from syfis.builder.config import BuildConfig
+from syfis.builder.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
+from syfis.builder.output import INFO_FORMAT, OutputDir, write_card, write_json_atomic
+from syfis.builder.steps import expand
+from syfis.builder.trajectories import Resolved, read_trajectories, resolve
+from syfis.builder.verbs import PhraseIndex
 from syfis.errors import DataError, SyfisError
 from syfis.geometry import NUM_VIEWS
 from syfis.hashing import sha256_file

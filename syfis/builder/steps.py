@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from syfis.build.trajectories import Trajectories
-from syfis.build.world import GraphIndex
+from syfis.builder.trajectories import Trajectories
+from syfis.builder.world import GraphIndex
 from syfis.geometry import NUM_VIEWS, VIEWS_PER_ROW
 
 _VIEW_STEP = 2 * math.pi / VIEWS_PER_ROW

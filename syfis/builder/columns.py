@@ -15,12 +15,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from syfis.build.assembly import NegativeDraws, VerbDraws
-from syfis.build.keyed import KeyedSets
-from syfis.build.steps import Steps, elevation_deg, rel_heading_deg
-from syfis.build.trajectories import Trajectories
-from syfis.build.verbs import PhraseIndex
-from syfis.build.world import GraphIndex
+from syfis.builder.assembly import NegativeDraws, VerbDraws
+from syfis.builder.keyed import KeyedSets
+from syfis.builder.steps import Steps, elevation_deg, rel_heading_deg
+from syfis.builder.trajectories import Trajectories
+from syfis.builder.verbs import PhraseIndex
+from syfis.builder.world import GraphIndex
 from syfis.errors import SyfisError
 
 SCHEMA_VERSION = "syfis.dataset/1"

@@ -7,8 +7,8 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 from syfis import configfile
-from syfis.build.columns import DEFAULT_TEMPLATE
-from syfis.build.sets import NO_DISTINCTIVE_POLICIES
+from syfis.builder.columns import DEFAULT_TEMPLATE
+from syfis.builder.sets import NO_DISTINCTIVE_POLICIES
 from syfis.errors import DataError, SyfisError
 
 DEFAULT_OUT = "syfis-out"

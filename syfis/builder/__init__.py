@@ -4,8 +4,8 @@ The CLI verb ``syfis build`` calls :func:`run_build`; the pure pieces (``sets``,
 ``draws``) are usable on their own. Import cost is numpy + pyarrow; nothing heavier.
 """
 
-from syfis.build.config import BuildConfig, read_config_file, resolve_config
-from syfis.build.sets import LandmarkSets, Positive, choose_positive, landmark_sets, other_views
+from syfis.builder.config import BuildConfig, read_config_file, resolve_config
+from syfis.builder.sets import LandmarkSets, Positive, choose_positive, landmark_sets, other_views
 
 __all__ = [
     "BuildConfig",
@@ -21,7 +21,7 @@ __all__ = [
 
 
 def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
-    """Build one split (see :mod:`syfis.build.pipeline`)."""
-    from syfis.build.pipeline import run_build as _run
+    """Build one split (see :mod:`syfis.builder.pipeline`)."""
+    from syfis.builder.pipeline import run_build as _run
 
     return _run(config, say, progress_factory)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from syfis.build.world import GraphIndex
+from syfis.builder.world import GraphIndex
 from syfis.errors import DataError
 from syfis.graph import GraphStore
 

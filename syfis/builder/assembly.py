@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from syfis.build import draws
-from syfis.build.verbs import PhraseIndex
+from syfis.builder import draws
+from syfis.builder.verbs import PhraseIndex
 
 DRAW_POSITIVE = 0
 DRAW_ANCHOR = 1

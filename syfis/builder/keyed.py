@@ -1,7 +1,7 @@
 """Per-key work, done once per distinct key instead of once per step.
 
 - categories: ``syfis.motion.move_category`` per distinct (edge, agent view, arrives at goal);
-- landmark sets: ``syfis.build.sets`` per distinct (viewpoint, target view), encoded as flat
+- landmark sets: ``syfis.builder.sets`` per distinct (viewpoint, target view), encoded as flat
   arrays (ids into one label list) for the vectorised assembly, plus Arrow list columns per key that
   the writer gathers per step (``columns.KeyedList``).
 """
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from syfis.build import sets
-from syfis.build.world import GraphIndex
+from syfis.builder import sets
+from syfis.builder.world import GraphIndex
 from syfis.geometry import NUM_VIEWS
 
 STOP = "STOP"
