@@ -126,6 +126,9 @@ def register(app: typer.Typer) -> None:
         overwrite: bool = typer.Option(
             False, "--overwrite", help="Replace shards of this split from another build."
         ),
+        allow_empty: bool = typer.Option(
+            False, "--allow-empty", help="Accept a build that yields 0 rows (otherwise an error, exit 1)."
+        ),
     ) -> None:
         """Build SyFiS for a split: landmark sets, triplets, sharded Parquet, meta/info.json, card."""
         from syfis.builder import read_config_file, resolve_config, run_build
@@ -172,5 +175,5 @@ def register(app: typer.Typer) -> None:
         }
         cli = {k: str(v) if isinstance(v, Path) else v for k, v in cli.items()}
         resolved = resolve_config(file_options, cli)
-        entry = run_build(resolved, say=console.print, progress_factory=_progress)
+        entry = run_build(resolved, say=console.print, progress_factory=_progress, allow_empty=allow_empty)
         _print_summary(entry, resolved.split, Path(resolved.out))

@@ -13,18 +13,16 @@ def resolve_features(data: Path, features: Path | None, split: str = "train") ->
     """``--features``, or the single feature file of the data dir the split was built from."""
     if features is not None:
         return features
+    from syfis.dataset import load_info
     from syfis.errors import DataError
-    from syfis.jsonio import read_json
 
-    info_path = data / "meta" / "info.json"
+    info = load_info(data, missing_ok=True)
     candidates: list[Path] = []
-    if info_path.is_file():
-        first = split.split(",")[0].strip()
-        built = (read_json(info_path).get("splits") or {}).get(first) or {}
-        root = (built.get("inputs") or {}).get("data_dir") or (built.get("config") or {}).get("data_dir")
-        if isinstance(root, str) and (Path(root) / "features").is_dir():
-            candidates = sorted(p for p in (Path(root) / "features").iterdir()
-                                if p.suffix.lower() in (".h5", ".hdf5", ".tsv"))
+    built = info.splits.get(split.split(",")[0].strip()) if info is not None else None
+    root = built.input_path("data_dir", data) if built is not None else None
+    if root is not None and (root / "features").is_dir():
+        candidates = sorted(p for p in (root / "features").iterdir()
+                            if p.suffix.lower() in (".h5", ".hdf5", ".tsv"))
     if len(candidates) == 1:
         return candidates[0]
     found = f"found {len(candidates)} feature files" if candidates else "found no feature file"

@@ -47,7 +47,8 @@ class FgEpisode(Episode):
     chunks: list[list[tuple[int, int]]] = field(default_factory=list)
 
 
-def _parse_episode(rec: object, i: int, file: Path, sink: ProblemSink, require_path: bool) -> Episode | None:
+def _parse_episode(rec: object, i: int, file: Path, sink: ProblemSink, require_path: bool,
+                   require_instructions: bool = True) -> Episode | None:
     where = f"record {i}"
     if not isinstance(rec, dict):
         sink.add(file, where, "record is not an object")
@@ -81,7 +82,7 @@ def _parse_episode(rec: object, i: int, file: Path, sink: ProblemSink, require_p
     if not isinstance(instructions, list) or not all(isinstance(s, str) for s in instructions):
         sink.add(file, where, "'instructions' must be a list of strings")
         ok = False
-    elif not instructions:
+    elif not instructions and require_instructions:
         sink.add(file, where, "empty instruction list", "every episode needs at least one instruction")
         ok = False
     else:
@@ -100,9 +101,14 @@ def _parse_episode(rec: object, i: int, file: Path, sink: ProblemSink, require_p
 
 
 def read_episodes(
-    path: str | Path, sink: ProblemSink | None = None, require_path: bool = False
+    path: str | Path, sink: ProblemSink | None = None, require_path: bool = False,
+    require_instructions: bool = True,
 ) -> list[Episode]:
-    """Read an R2R-schema JSON list. Strict by default: the first bad record is a :class:`DataError`."""
+    """Read an R2R-schema JSON list. Strict by default: the first bad record is a :class:`DataError`.
+
+    ``require_instructions=False`` is the rule of trajectory files (``syfis paths`` writes
+    ``"instructions": []``; ``syfis build --trajectories`` accepts them): an empty list is allowed.
+    """
     path = Path(path)
     sink = ProblemSink(strict=True) if sink is None else sink
     try:
@@ -112,11 +118,11 @@ def read_episodes(
             raise
         sink.problems.append(e.problem)
         return []
-    return parse_episodes(data, path, sink, require_path)
+    return parse_episodes(data, path, sink, require_path, require_instructions)
 
 
-def parse_episodes(data: object, path: str | Path, sink: ProblemSink, require_path: bool = False
-                   ) -> list[Episode]:
+def parse_episodes(data: object, path: str | Path, sink: ProblemSink, require_path: bool = False,
+                   require_instructions: bool = True) -> list[Episode]:
     """Episodes of parsed R2R-schema JSON; every bad record is reported to ``sink`` and left out."""
     path = Path(path)
     if not isinstance(data, list):
@@ -124,7 +130,7 @@ def parse_episodes(data: object, path: str | Path, sink: ProblemSink, require_pa
         return []
     episodes = []
     for i, rec in enumerate(data):
-        ep = _parse_episode(rec, i, path, sink, require_path)
+        ep = _parse_episode(rec, i, path, sink, require_path, require_instructions)
         if ep is not None:
             episodes.append(ep)
     return episodes

@@ -194,10 +194,11 @@ def test_killed_build_resumes_to_the_same_rows(sample_out, tmp_path):
 
 def test_card_licence_follows_the_data():
     from syfis.builder.output import dataset_card
+    from syfis.dataset import DatasetInfo
 
-    sample = {"splits": {"train": {"inputs": {"sample_world": True}}}}
-    real = {"splits": {"train": {"inputs": {"sample_world": True}},
-                       "val_seen": {"inputs": {"sample_world": False}}}}
+    sample = DatasetInfo.from_dict({"splits": {"train": {"inputs": {"sample_world": True}}}}, "x")
+    real = DatasetInfo.from_dict({"splits": {"train": {"inputs": {"sample_world": True}},
+                                             "val_seen": {"inputs": {"sample_world": False}}}}, "x")
     card = dataset_card(sample)
     assert "license: mit" in card and "matterport3d" not in card.split("---")[1]
     assert "license_name: matterport3d-academic" in dataset_card(real)

@@ -20,8 +20,8 @@ __all__ = [
 ]
 
 
-def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
+def run_build(config: BuildConfig, say=print, progress_factory=None, allow_empty: bool = False) -> dict:
     """Build one split (see :mod:`syfis.builder.pipeline`)."""
     from syfis.builder.pipeline import run_build as _run
 
-    return _run(config, say, progress_factory)
+    return _run(config, say, progress_factory, allow_empty)

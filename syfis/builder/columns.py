@@ -21,45 +21,12 @@ from syfis.builder.steps import Steps, elevation_deg, rel_heading_deg
 from syfis.builder.trajectories import Trajectories
 from syfis.builder.verbs import PhraseIndex
 from syfis.builder.world import GraphIndex
+
+# The schema lives with the rest of the format; re-exported here for code written against this module.
+from syfis.dataset import NEGATIVE_TYPE, SCHEMA, SCHEMA_VERSION  # noqa: F401
 from syfis.errors import SyfisError
 
-SCHEMA_VERSION = "syfis.dataset/1"
 DEFAULT_TEMPLATE = "{verb} {landmark}"
-
-NEGATIVE_TYPE = pa.struct([("text", pa.string()), ("landmark", pa.string()), ("kind", pa.string())])
-
-SCHEMA = pa.schema(
-    [
-        ("split", pa.string()),
-        ("scan", pa.string()),
-        ("path_id", pa.string()),
-        ("traj_id", pa.string()),
-        ("step", pa.int16()),
-        ("num_steps", pa.int16()),
-        ("viewpoint", pa.string()),
-        ("next_viewpoint", pa.string()),
-        ("agent_view", pa.int8()),
-        ("target_view", pa.int8()),
-        ("rel_heading_deg", pa.float32()),
-        ("elevation_deg", pa.float32()),
-        ("category", pa.string()),
-        ("verb", pa.string()),
-        ("landmark", pa.string()),
-        ("positive", pa.string()),
-        ("anchor", pa.string()),
-        ("negatives", pa.list_(NEGATIVE_TYPE)),
-        ("num_negatives", pa.int8()),
-        ("distinctive", pa.list_(pa.string())),
-        ("hard", pa.list_(pa.string())),
-        ("easy", pa.list_(pa.string())),
-        ("target_labels", pa.list_(pa.string())),
-        ("target_scores", pa.list_(pa.float32())),
-        ("fallback", pa.bool_()),
-        ("candidates", pa.list_(pa.string())),
-        ("candidate_views", pa.list_(pa.int8())),
-        ("instructions", pa.list_(pa.string())),
-    ]
-)
 
 
 @dataclass(frozen=True)

@@ -1,49 +1,52 @@
-"""The output folder: Parquet shards written atomically, their completion records, info.json, the card.
+"""The writer's side of the output folder (its layout and info.json live in :mod:`syfis.dataset`).
 
-```
-OUT/data/{split}-{i:05d}-of-{n:05d}.parquet     rows (zstd)
-OUT/meta/shards/{split}-{i:05d}-of-{n:05d}.json completion record: fingerprint, rows, sha256, counts
-OUT/meta/info.json                              schema, config, inputs, counts per split (all splits)
-OUT/README.md                                   dataset card; its YAML `configs` name every split
-```
+Parquet shards are written atomically, each followed by its completion record; info.json and the
+card are rewritten after every build of a split.
 
 A shard is complete when its Parquet file exists under its final name *and* its completion record
-carries the current build's fingerprint. The file is written as ``.{name}.tmp`` and renamed only
-after the record is in place, so a killed build never leaves a file that looks complete.
+carries the current build's fingerprint. The file is written under a temporary name unique to the
+process (``.{name}.{pid}.tmp``) and renamed only after the record is in place, so a killed build never
+leaves a file that looks complete and two processes never write the same temporary file.
+
+A build holds a lock on what it writes (the split, or one shard of it with ``--shard-index``) for its
+whole run; a second build of the same thing stops at once, naming the process that holds the lock.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
-import uuid
+import socket
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from syfis import dataset as ds
+from syfis.dataset import DatasetInfo, ShardCounts, shard_name, write_json_atomic
 from syfis.errors import SyfisError
 
-INFO_FORMAT = "syfis.info/1"
+INFO_FORMAT = ds.INFO_FORMAT
+__all__ = ["INFO_FORMAT", "OutputDir", "BuildLocked", "dataset_card", "shard_name", "write_card",
+           "write_json_atomic", "is_disk_full"]
 
 
-def shard_name(split: str, i: int, n: int) -> str:
-    return f"{split}-{i:05d}-of-{n:05d}.parquet"
+class BuildLocked(SyfisError):
+    """Another process is building the same split (or shard) into the same folder."""
 
 
-def write_json_atomic(path: Path, data: object) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
+def is_disk_full(error: BaseException) -> bool:
+    return isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT)
 
 
 class OutputDir:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
-        self.data = self.root / "data"
-        self.meta = self.root / "meta"
-        self.records = self.meta / "shards"
+        self.data = self.root / ds.DATA_DIR
+        self.meta = self.root / ds.META_DIR
+        self.records = self.root / ds.RECORDS_DIR
 
     def prepare(self) -> None:
         for d in (self.data, self.records):
@@ -53,10 +56,15 @@ class OutputDir:
         return self.data / shard_name(split, i, n)
 
     def record_path(self, split: str, i: int, n: int) -> Path:
-        return self.records / shard_name(split, i, n).replace(".parquet", ".json")
+        return self.records / ds.ShardName(split, i, n).record_file
 
     def temp_path(self, split: str, i: int, n: int) -> Path:
-        return self.data / f".{shard_name(split, i, n)}.tmp"
+        """This process's temporary name for shard i (pids differ between concurrent builds)."""
+        return self.data / f".{shard_name(split, i, n)}.{os.getpid()}.tmp"
+
+    def temp_files(self, split: str, i: int, n: int) -> list[Path]:
+        """Temporaries of shard i left by any process (an interrupted build of ours, or an older syfis)."""
+        return sorted(self.data.glob(f".{shard_name(split, i, n)}*.tmp"))
 
     def complete_record(self, split: str, i: int, n: int, fingerprint: str) -> dict | None:
         """The completion record of a finished shard of this build, or None."""
@@ -67,22 +75,26 @@ class OutputDir:
             data = json.loads(record.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError):
             return None
+        if not isinstance(data, dict):
+            return None
         if data.get("fingerprint") != fingerprint or data.get("bytes") != shard.stat().st_size:
+            return None
+        # A record of an older syfis has counts in another shape: the shard is rebuilt, not misread.
+        if ShardCounts.from_dict(data.get("counts")) is None:
             return None
         return data
 
     def existing_shards(self, split: str) -> list[Path]:
-        return sorted(
-            self.data.glob(f"{split}-[0-9][0-9][0-9][0-9][0-9]-of-[0-9][0-9][0-9][0-9][0-9].parquet")
-        )
+        return sorted(self.data.glob(ds.shard_glob(split)))
 
     def foreign_shards(self, split: str, n: int, fingerprint: str) -> list[str]:
         """Shards of ``split`` in OUT that this build would not have written (other config or shard count)."""
         out = []
         for path in self.existing_shards(split):
-            stem = path.name[len(split) + 1 : -len(".parquet")]
-            i, _, total = stem.partition("-of-")
-            if int(total) != n or self.complete_record(split, int(i), n, fingerprint) is None:
+            parsed = ds.parse_shard_name(path.name)
+            if parsed is None or parsed.split != split:
+                continue
+            if parsed.count != n or self.complete_record(split, parsed.index, n, fingerprint) is None:
                 out.append(path.name)
         return out
 
@@ -93,41 +105,74 @@ class OutputDir:
             path.unlink()
 
     @contextlib.contextmanager
-    def locked(self) -> Iterator[None]:
-        """Serialises updates of info.json and the card between builds writing into the same OUT."""
+    def build_lock(self, split: str, shard_index: int | None = None) -> Iterator[None]:
+        """Held for a whole build of ``split`` (or of one shard of it): a second one fails at once.
+
+        ``flock`` locks vanish with the process, so a killed build never leaves a stale lock; the
+        file keeps the holder's pid and host only so that the refusal can name it.
+        """
         self.meta.mkdir(parents=True, exist_ok=True)
-        with (self.meta / ".lock").open("w") as f:
+        what = split if shard_index is None else f"{split}-{shard_index:05d}"
+        path = self.meta / f".build-{what}.lock"
+        with path.open("a+", encoding="utf-8") as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.seek(0)
+                holder = f.read().strip() or "another process"
+                raise BuildLocked(
+                    f"{self.root} is being built by {holder} (split {what}; lock {path}): wait for it to "
+                    "finish, or build into another --out"
+                ) from None
+            f.seek(0)
+            f.truncate()
+            f.write(f"pid {os.getpid()} on {socket.gethostname()} since {time.strftime('%H:%M:%S')}\n")
+            f.flush()
+            try:
+                yield
+            finally:
+                f.seek(0)
+                f.truncate()
+                fcntl.flock(f, fcntl.LOCK_UN)
+
+    @contextlib.contextmanager
+    def locked(self) -> Iterator[None]:
+        """Serialises updates of info.json and the card between builds of different splits in OUT."""
+        self.meta.mkdir(parents=True, exist_ok=True)
+        with (self.root / ds.LOCK_PATH).open("w") as f:
             fcntl.flock(f, fcntl.LOCK_EX)
             try:
                 yield
             finally:
                 fcntl.flock(f, fcntl.LOCK_UN)
 
-    def read_info(self) -> dict:
-        path = self.meta / "info.json"
-        if not path.is_file():
-            return {}
+    def read_info(self) -> DatasetInfo:
+        """OUT's info.json, or an empty one (a new folder). A folder of another format is an error."""
+        info = ds.load_info(self.root, missing_ok=True)
+        return DatasetInfo() if info is None else info
+
+    def write_info(self, info: DatasetInfo) -> None:
+        ds.write_info(self.root, info)
+
+    def free_bytes(self) -> int:
         try:
-            return json.loads(path.read_text(encoding="utf-8"))
-        except json.JSONDecodeError as e:
-            raise SyfisError(
-                f"{path} is not valid JSON ({e.msg}); delete it and rebuild the splits"
-            ) from None
-
-    def write_info(self, info: dict) -> None:
-        write_json_atomic(self.meta / "info.json", info)
+            st = os.statvfs(self.data if self.data.is_dir() else self.root)
+        except OSError:
+            return 0
+        return st.f_bavail * st.f_frsize
 
 
-def dataset_card(info: dict) -> str:
-    """README.md with YAML `configs` so `datasets` loads each split under its own name."""
-    splits = list(info.get("splits", {}))
+def dataset_card(info: DatasetInfo) -> str:
+    """README.md with YAML `configs` so `datasets` loads each split under its own name.
+
+    It holds counts and the licence, never a path: the card is what gets shared with the dataset.
+    """
+    splits = list(info.splits)
     # Only a build of the generated sample world is free of Matterport3D-derived data.
-    synthetic = bool(splits) and all(
-        s.get("inputs", {}).get("sample_world", False) for s in info["splits"].values()
-    )
+    synthetic = bool(splits) and all(s.sample_world for s in info.splits.values())
     lines = ["---", "configs:", "- config_name: default", "  data_files:"]
     for split in splits:
-        lines += [f"  - split: {split}", f"    path: data/{split}-*.parquet"]
+        lines += [f"  - split: {split}", f"    path: {ds.DATA_DIR}/{split}-*.parquet"]
     if synthetic:
         lines += ["license: mit"]
     else:
@@ -154,10 +199,10 @@ def dataset_card(info: dict) -> str:
         "| split | rows | trajectories | shards | complete |",
         "|---|---:|---:|---:|---|",
     ]
-    for split, s in info.get("splits", {}).items():
+    for split, s in info.splits.items():
         lines.append(
-            f"| {split} | {s.get('rows', 0):,} | {s.get('trajectories_with_rows', 0):,} | "
-            f"{len(s.get('shards', []))}/{s.get('num_shards', '?')} | {s.get('complete', False)} |"
+            f"| {split} | {s.rows or 0:,} | {s.trajectories_with_rows or 0:,} | "
+            f"{len(s.shards)}/{s.num_shards if s.num_shards is not None else '?'} | {bool(s.complete)} |"
         )
     lines += [
         "",
@@ -178,7 +223,10 @@ def dataset_card(info: dict) -> str:
     return "\n".join(lines)
 
 
-def write_card(out: OutputDir, info: dict) -> None:
-    tmp = out.root / f".README.md.{uuid.uuid4().hex[:8]}.tmp"
-    tmp.write_text(dataset_card(info), encoding="utf-8")
-    os.replace(tmp, out.root / "README.md")
+def write_card(out: OutputDir, info: DatasetInfo) -> None:
+    tmp = out.root / f".{ds.CARD_PATH}.{os.getpid()}.tmp"
+    try:
+        tmp.write_text(dataset_card(info), encoding="utf-8")
+        os.replace(tmp, out.root / ds.CARD_PATH)
+    finally:
+        tmp.unlink(missing_ok=True)

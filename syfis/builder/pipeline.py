@@ -27,13 +27,22 @@ import numpy as np
 
 from syfis import __version__
 from syfis.builder import assembly, draws
-from syfis.builder.columns import SCHEMA, SCHEMA_VERSION, WRITE_SCHEMA, Dictionaries, Template, chunk_table
+from syfis.builder.columns import WRITE_SCHEMA, Dictionaries, Template, chunk_table
 from syfis.builder.config import BuildConfig
 from syfis.builder.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
-from syfis.builder.output import INFO_FORMAT, OutputDir, write_card, write_json_atomic
+from syfis.builder.output import OutputDir, is_disk_full, write_card, write_json_atomic
 from syfis.builder.steps import expand
 from syfis.builder.trajectories import Resolved, read_trajectories, resolve
 from syfis.builder.verbs import PhraseIndex
+from syfis.dataset import (
+    INFO_FORMAT,
+    SCHEMA,
+    SCHEMA_VERSION,
+    ShardCounts,
+    ShardRecord,
+    SplitEntry,
+    portable_path,
+)
 from syfis.errors import DataError, SyfisError
 from syfis.geometry import NUM_VIEWS
 from syfis.hashing import sha256_file
@@ -381,7 +390,7 @@ def category_of(p: Prepared, move_keys: np.ndarray) -> np.ndarray:
     return lut[move_keys + 1].astype(np.int64)
 
 
-def assemble_chunk(p: Prepared, lo: int, hi: int, stats: Counter):
+def assemble_chunk(p: Prepared, lo: int, hi: int, stats: ShardCounts):
     """The table of trajectories [lo, hi) (sorted order), updating ``stats``."""
     cfg = p.config
     trajs = p.resolved.trajectories.subset(np.arange(lo, hi))
@@ -392,9 +401,10 @@ def assemble_chunk(p: Prepared, lo: int, hi: int, stats: Counter):
     code = p.reason_code[key_rows]
     code = np.where((code == 0) & (p.phrases.count[category] == 0), len(p.reason_names) - 1, code)
     keep = np.flatnonzero(code == 0)
+    dropped = stats.dropped_steps
     for c, count in enumerate(np.bincount(code, minlength=len(p.reason_names)).tolist()):
         if c and count:
-            stats[f"drop:{p.reason_names[c]}"] += count
+            dropped[p.reason_names[c]] = dropped.get(p.reason_names[c], 0) + count
     # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
     traj_keys = draws.trajectory_keys(cfg.seed, cfg.split, trajs.traj_id, trajs.numbers())
     streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
@@ -418,20 +428,22 @@ def assemble_chunk(p: Prepared, lo: int, hi: int, stats: Counter):
     table = chunk_table(
         cfg.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, p.dicts, p.template
     )
-    stats["steps"] += len(steps)
-    stats["rows"] += len(keep)
-    stats["trajectories"] += len(trajs)
-    stats["trajectories_with_rows"] += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
-    stats["fallback"] += int(k.fallback[kr].sum())
-    stats["anchor_missing"] += int((kept_verbs.anchor < 0).sum())
-    stats["hard_negatives"] += int(negatives.hard.sum())
-    stats["easy_negatives"] += int((negatives.labels >= 0).sum() - negatives.hard.sum())
+    stats.steps += len(steps)
+    stats.rows += len(keep)
+    stats.trajectories += len(trajs)
+    stats.trajectories_with_rows += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
+    stats.fallback += int(k.fallback[kr].sum())
+    stats.anchor_missing += int((kept_verbs.anchor < 0).sum())
+    stats.hard_negatives += int(negatives.hard.sum())
+    stats.easy_negatives += int((negatives.labels >= 0).sum() - negatives.hard.sum())
+    cats = stats.categories
     for c, count in enumerate(np.bincount(category[keep], minlength=len(p.phrases.categories)).tolist()):
         if count:
-            stats[f"category:{p.phrases.categories[c]}"] += count
+            cats[p.phrases.categories[c]] = cats.get(p.phrases.categories[c], 0) + count
+    by_k = stats.rows_by_num_negatives
     for c, count in enumerate(np.bincount(negatives.count, minlength=cfg.negatives + 1).tolist()):
         if count:
-            stats[f"negatives:{c}"] += count
+            by_k[str(c)] = by_k.get(str(c), 0) + count
     return table
 
 
@@ -469,6 +481,21 @@ def write_chunk(writer, table) -> None:
     writer.write_table(table, row_group_size=max(1, table.num_rows))
 
 
+class DiskFull(SyfisError):
+    """The filesystem of OUT filled up while shard ``index`` was written; its temporary is removed.
+
+    ``bytes_per_trajectory`` is what the shard's finished chunks took (0 when none finished), so the
+    parent can say roughly how much space the rest of the build needs.
+    """
+
+    def __init__(self, folder: str, index: int, bytes_per_trajectory: float) -> None:
+        super().__init__(folder, index, bytes_per_trajectory)
+        self.folder, self.index, self.bytes_per_trajectory = folder, index, bytes_per_trajectory
+
+    def __str__(self) -> str:
+        return f"no space left on the device of {self.folder} while writing shard {self.index}"
+
+
 def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
     """Write shard i (temp name → completion record → final name) and return its record."""
     split, n = p.config.split, p.num_shards
@@ -478,24 +505,40 @@ def build_shard(p: Prepared, i: int, on_chunk=None) -> dict:
         p.out.shard_path(split, i, n),
         p.out.record_path(split, i, n),
     )
-    stats: Counter = Counter()
+    stats = ShardCounts()
     cpu = time.process_time()
-    with open_writer(tmp, p.fingerprint) as writer:
-        for start in range(lo, hi, CHUNK_TRAJECTORIES):
-            end = min(hi, start + CHUNK_TRAJECTORIES)
-            write_chunk(writer, assemble_chunk(p, start, end, stats))
-            if on_chunk is not None:
-                on_chunk(end - start)
+    written = 0  # trajectories whose rows reached the file
+    try:
+        with open_writer(tmp, p.fingerprint) as writer:
+            for start in range(lo, hi, CHUNK_TRAJECTORIES):
+                end = min(hi, start + CHUNK_TRAJECTORIES)
+                write_chunk(writer, assemble_chunk(p, start, end, stats))
+                written = end - lo
+                if on_chunk is not None:
+                    on_chunk(end - start)
+        return _finish_shard(p, i, tmp, final, record_path, stats, cpu, lo, hi)
+    except OSError as e:
+        size = tmp.stat().st_size if tmp.is_file() else 0
+        tmp.unlink(missing_ok=True)
+        if not is_disk_full(e):
+            raise
+        record_path.unlink(missing_ok=True)  # the shard is not complete: its record must not say so
+        raise DiskFull(str(p.out.root), i, size / written if written else 0.0) from None
+
+
+def _finish_shard(p: Prepared, i: int, tmp: Path, final: Path, record_path: Path, stats: ShardCounts,
+                  cpu: float, lo: int, hi: int) -> dict:
+    n = p.num_shards
     record = {
         "file": final.name,
         "index": i,
         "num_shards": n,
         "fingerprint": p.fingerprint,
-        "rows": stats["rows"],
+        "rows": stats.rows,
         "bytes": tmp.stat().st_size,
         "sha256": sha256_file(tmp),
         "trajectories": [lo, hi],
-        "counts": dict(sorted(stats.items())),
+        "counts": stats.to_dict(),
         "cpu_seconds": round(time.process_time() - cpu, 3),
     }
     write_json_atomic(record_path, record)
@@ -554,29 +597,76 @@ def package_versions() -> dict:
     return out
 
 
-def summarise(counts: Counter) -> dict:
-    """The per-split counts info.json reports, from the summed shard counts."""
-    rows, steps = counts["rows"], counts["steps"]
-    negatives = {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("negatives:")}
-    neg_total = sum(int(k) * v for k, v in negatives.items())
-    return {
-        "steps": steps,
-        "rows": rows,
-        "categories": {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("category:")},
-        "dropped_steps": {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("drop:")},
-        "fallback_rows": counts["fallback"],
-        "fallback_rate": counts["fallback"] / rows if rows else 0.0,
-        "distinctive_share_of_steps": (rows - counts["fallback"]) / steps if steps else 0.0,
-        "anchor_missing": counts["anchor_missing"],
-        "rows_by_num_negatives": negatives,
-        "negatives_per_row": neg_total / rows if rows else 0.0,
-        "hard_negatives": counts["hard_negatives"],
-        "easy_negatives": counts["easy_negatives"],
-    }
+class EmptyBuild(SyfisError):
+    """A build that produced no row at all: almost always a wrong input or option, never what one wants."""
 
 
-def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
-    """Build (or resume) one split into ``config.out``; returns the split's entry of info.json."""
+def _portable_inputs(inputs: dict, root: Path) -> dict:
+    """``inputs`` with every path as info.json records it (:func:`syfis.dataset.portable_path`)."""
+    out = {}
+    for key, value in inputs.items():
+        if isinstance(value, dict) and isinstance(value.get("file"), str):
+            value = {**value, "file": portable_path(value["file"], root)}
+        elif key == "data_dir" and isinstance(value, str):
+            value = portable_path(value, root)
+        out[key] = value
+    return out
+
+
+PATH_CONFIG_KEYS = ("data_dir", "trajectories", "landmark_table", "phrases", "out")
+
+
+def _portable_config(config: dict, root: Path) -> dict:
+    out = dict(config)
+    for key in PATH_CONFIG_KEYS:
+        if isinstance(out.get(key), str):
+            out[key] = portable_path(out[key], root)
+    options = out.get("detector_options")
+    if isinstance(options, dict):
+        out["detector_options"] = {
+            k: portable_path(v, root) if isinstance(v, str) and Path(v).exists() else v
+            for k, v in options.items()
+        }
+    return out
+
+
+def _disk_full_message(p: Prepared, error: DiskFull, todo: list[int]) -> str:
+    """One line: the folder, and roughly how much more space the unfinished shards need."""
+    n, total = p.num_shards, len(p.resolved.trajectories)
+    left = sum(
+        hi - lo
+        for i in todo
+        if p.out.complete_record(p.config.split, i, n, p.fingerprint) is None
+        for lo, hi in [shard_bounds(total, n, i)]
+    )
+    per_traj = error.bytes_per_trajectory
+    done = [rec for i in range(n) if (rec := p.out.complete_record(p.config.split, i, n, p.fingerprint))]
+    if done:  # finished shards of this build are the better estimate
+        size = sum(rec["bytes"] for rec in done)
+        trajs = sum(rec["trajectories"][1] - rec["trajectories"][0] for rec in done)
+        per_traj = size / trajs if trajs else per_traj
+    need = per_traj * left - p.out.free_bytes()
+    amount = f"about {max(need, 0) / 2**20:,.0f} MiB more" if per_traj else "more space (size unknown)"
+    return (
+        f"no space left on the device of {p.out.root}: the build needs {amount} for {left:,} trajectories "
+        "still to write; temporaries were removed — free space and rerun the same command, complete "
+        "shards are kept"
+    )
+
+
+def run_build(config: BuildConfig, say=print, progress_factory=None, allow_empty: bool = False) -> dict:
+    """Build (or resume) one split into ``config.out``; returns the split's entry of info.json.
+
+    Holds the folder's build lock for the split (or the shard of ``--shard-index``) throughout;
+    a build with no row at all raises :class:`EmptyBuild` (after writing info.json) unless
+    ``allow_empty``.
+    """
+    out = OutputDir(config.out)
+    with out.build_lock(config.split, config.shard_index):
+        return _run_build(config, say, progress_factory, allow_empty)
+
+
+def _run_build(config: BuildConfig, say, progress_factory, allow_empty: bool) -> dict:
     started = time.perf_counter()
     p = prepare(config, say, progress=progress_factory is not None)
     out, split, n = p.out, config.split, p.num_shards
@@ -593,8 +683,9 @@ def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
     wanted = [config.shard_index] if config.shard_index is not None else list(range(n))
     done = {i: out.complete_record(split, i, n, p.fingerprint) for i in wanted}
     todo = [i for i in wanted if done[i] is None]
-    for i in todo:
-        p.out.temp_path(split, i, n).unlink(missing_ok=True)
+    for i in todo:  # ours or an older build's; a running build of the same shard would hold the lock
+        for tmp in out.temp_files(split, i, n):
+            tmp.unlink(missing_ok=True)
     if len(todo) < len(wanted):
         say(f"resuming: {len(wanted) - len(todo)} of {len(wanted)} shards of {split} are already complete")
     total = sum(
@@ -603,7 +694,10 @@ def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
         for i in todo
     )
     r = _stage(p.reports, "assemble_and_write")
-    records = build_shards(p, todo, progress_factory if todo else None, total)
+    try:
+        records = build_shards(p, todo, progress_factory if todo else None, total)
+    except DiskFull as e:
+        raise SyfisError(_disk_full_message(p, e, todo)) from None
     _end(r)
     if config.workers > 1 and len(todo) > 1:  # the work ran in the workers, not in this process
         r.cpu_seconds = round(sum(rec["cpu_seconds"] for rec in records), 3)
@@ -612,41 +706,46 @@ def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
     all_records = {i: out.complete_record(split, i, n, p.fingerprint) for i in range(n)}
     all_records.update({i: rec for i, rec in done.items() if rec is not None})
     present = [all_records[i] for i in range(n) if all_records[i] is not None]
-    counts: Counter = Counter()
+    counts = ShardCounts()
     for rec in present:
-        counts.update(rec["counts"])
-    r.inputs, r.outputs = counts["steps"], counts["rows"]
-    r.dropped = {k.split(":", 1)[1]: v for k, v in sorted(counts.items()) if k.startswith("drop:")}
-    entry = {
-        "complete": len(present) == n,
-        "num_shards": n,
-        "fingerprint": p.fingerprint,
-        "trajectories_in_file": p.reports[0].inputs,
-        "trajectories": len(p.resolved.trajectories),
-        "trajectories_with_rows": counts["trajectories_with_rows"],
-        "dropped_trajectories": dict(sorted(p.resolved.skipped.items())),
-        "drop_examples": p.resolved.examples,
-        **summarise(counts),
-        "config": p.resolved_config,
-        "detector_id": p.detector_id,
-        "inputs": p.inputs,
-        "landmark_detection": p.landmark_counts,
-        "pipeline": [asdict(s) for s in p.reports],
-        "shards": [{k: rec[k] for k in ("file", "rows", "bytes", "sha256")} for rec in present],
-        "seconds": round(time.perf_counter() - started, 3),
-    }
+        counts.add(ShardCounts.from_dict(rec["counts"]))
+    r.inputs, r.outputs = counts.steps, counts.rows
+    r.dropped = dict(sorted(counts.dropped_steps.items()))
+    entry = SplitEntry.from_counts(
+        split,
+        counts,
+        complete=len(present) == n,
+        num_shards=n,
+        fingerprint=p.fingerprint,
+        trajectories_in_file=p.reports[0].inputs,
+        trajectories=len(p.resolved.trajectories),
+        dropped_trajectories=dict(sorted(p.resolved.skipped.items())),
+        drop_examples=p.resolved.examples,
+        config=_portable_config(p.resolved_config, out.root),
+        detector_id=p.detector_id,
+        inputs=_portable_inputs(p.inputs, out.root),
+        landmark_detection=p.landmark_counts,
+        pipeline=[asdict(s) for s in p.reports],
+        shards=[ShardRecord(rec["file"], split, rec["rows"], rec["sha256"], rec["bytes"]) for rec in present],
+        seconds=round(time.perf_counter() - started, 3),
+    )
     with out.locked():
         info = out.read_info()
-        info.update(
-            {
-                "format": INFO_FORMAT,
-                "schema_version": SCHEMA_VERSION,
-                "columns": {f.name: str(f.type) for f in SCHEMA},
-                "packages": package_versions(),
-            }
-        )
-        info.setdefault("splits", {})[split] = entry
-        info["rows"] = {s: e.get("rows", 0) for s, e in info["splits"].items()}
+        info.format, info.schema_version = INFO_FORMAT, SCHEMA_VERSION
+        info.columns = {f.name: str(f.type) for f in SCHEMA}
+        info.packages = package_versions()
+        info.splits[split] = entry
         out.write_info(info)
         write_card(out, info)
-    return entry
+    if counts.rows == 0 and not allow_empty:
+        dropped = sorted(
+            {**entry.dropped_steps, **{f"trajectory {k}": v for k, v in entry.dropped_trajectories.items()}}
+            .items(), key=lambda kv: -kv[1],
+        )
+        why = ", ".join(f"{k}: {v:,}" for k, v in dropped[:4]) or "no steps"
+        raise EmptyBuild(
+            f"the build of {split} into {out.root} wrote 0 rows from {counts.steps:,} steps "
+            f"(dropped {why}); check the inputs and options (see meta/info.json), or pass --allow-empty "
+            "if an empty split is what you want"
+        )
+    return entry.to_dict()

@@ -59,17 +59,21 @@ class InstructionIndex:
     def available(self) -> bool:
         return self.data is not None or bool(self.trajectories)
 
-    def _file_for(self, split: str) -> Path | None:
+    def _file_for(self, split: str) -> tuple[Path, bool] | None:
+        """The split's instruction file and whether it must have instructions (R2R) or may not (a
+        trajectory file the build read, e.g. `syfis paths` output: read by the build's own rule)."""
         if split in self.trajectories and Path(self.trajectories[split]).is_file():
-            return Path(self.trajectories[split])
+            return Path(self.trajectories[split]), False
         if self.data is not None and self.data.r2r_file(split).is_file():
-            return self.data.r2r_file(split)
+            return self.data.r2r_file(split), True
         return None
 
     def episodes(self, split: str) -> dict[str, Episode]:
         if split not in self._episodes:
-            file = self._file_for(split)
-            self._episodes[split] = {} if file is None else {ep.path_id: ep for ep in read_episodes(file)}
+            found = self._file_for(split)
+            self._episodes[split] = {} if found is None else {
+                ep.path_id: ep for ep in read_episodes(found[0], require_instructions=found[1])
+            }
             fg: dict[str, object] = {}
             if self.data is not None and self.data.fgr2r_file(split).is_file():
                 fg = {ep.path_id: ep for ep in read_fgr2r(self.data.fgr2r_file(split))[0]}

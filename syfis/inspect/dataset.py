@@ -1,32 +1,27 @@
 """A built SyFiS folder as `syfis inspect` sees it: shards on disk, ``meta/info.json``, column reads.
 
-```
-OUT/data/{split}-{i:05d}-of-{n:05d}.parquet   zstd Parquet shards, one row per (trajectory, step)
-OUT/meta/info.json                             schema version, config, row counts, per-shard sha256/rows
-OUT/README.md                                  dataset card
-```
-
-Reading is column-selective: a summary over 100k rows touches only the columns it counts.
+The folder's layout, shard names and info.json are defined once, in :mod:`syfis.dataset`; this module
+only reads through it. Reading is column-selective: a summary over 100k rows touches only the columns
+it counts.
 """
 
 from __future__ import annotations
 
-import json
-import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
+from syfis import dataset as ds
+from syfis.dataset import ROW_COUNT_KEYS, DatasetInfo, ShardRecord, SplitEntry
 from syfis.errors import DataError
 
-# Per-split counts of `syfis build` that the rows can confirm (besides rows, categories, fallback).
-ROW_COUNT_KEYS = ("fallback_rows", "anchor_missing", "hard_negatives", "easy_negatives")
-SHARD_NAME = re.compile(r"^(?P<split>.+)-(?P<index>\d{5})-of-(?P<count>\d{5})\.parquet$")
+# The split entry under its older name (inspect's modules and tests use it).
+SplitInfo = SplitEntry
+__all__ = ["ROW_COUNT_KEYS", "BuiltDataset", "DatasetInfo", "ShardFile", "ShardRecord", "SplitInfo"]
 
 
 @dataclass(frozen=True)
 class ShardFile:
-    """A shard named ``{split}-{index:05d}-of-{count:05d}.parquet``."""
+    """A shard file on disk, named ``{split}-{index:05d}-of-{count:05d}.parquet``."""
 
     path: Path
     split: str
@@ -36,120 +31,6 @@ class ShardFile:
     @property
     def name(self) -> str:
         return self.path.name
-
-
-@dataclass(frozen=True)
-class ShardRecord:
-    """What ``meta/info.json`` says about one shard."""
-
-    file: str
-    split: str
-    rows: int | None
-    sha256: str | None
-
-
-@dataclass
-class SplitInfo:
-    """``info["splits"][split]`` as `syfis build` writes it (its own counts, config and shards)."""
-
-    name: str
-    rows: int | None = None
-    complete: bool | None = None
-    num_shards: int | None = None
-    shards: list[ShardRecord] = field(default_factory=list)
-    config: dict[str, Any] = field(default_factory=dict)
-    detector_id: Any = None
-    categories: dict[str, int] = field(default_factory=dict)
-    fallback_rows: int | None = None
-    row_counts: dict[str, int] = field(default_factory=dict)  # anchor_missing, hard_negatives, easy_negatives
-    rows_by_num_negatives: dict[str, int] = field(default_factory=dict)
-    dropped_steps: dict[str, int] = field(default_factory=dict)
-    dropped_trajectories: dict[str, int] = field(default_factory=dict)
-
-
-def _int_or_none(value: Any) -> int | None:
-    return value if isinstance(value, int) and not isinstance(value, bool) else None
-
-
-def _counts(value: Any) -> dict[str, int]:
-    if not isinstance(value, dict):
-        return {}
-    return {str(k): v for k, v in value.items() if _int_or_none(v) is not None}
-
-
-@dataclass
-class DatasetInfo:
-    """The parts of ``meta/info.json`` inspect relies on (keys of ``syfis.builder.pipeline.run_build``).
-
-    ``{format, schema_version, columns: {name: arrow type}, packages, rows: {split: n},
-    splits: {split: {rows, complete, num_shards, shards: [{file, rows, bytes, sha256}], config,
-    detector_id, categories, fallback_rows, rows_by_num_negatives, dropped_steps, dropped_trajectories, …}}}``
-    """
-
-    raw: dict[str, Any]
-    schema_version: Any = None
-    columns: dict[str, str] = field(default_factory=dict)
-    splits: dict[str, SplitInfo] = field(default_factory=dict)
-
-    @classmethod
-    def from_dict(cls, raw: dict[str, Any], file: Path) -> DatasetInfo:
-        if not isinstance(raw, dict):
-            raise DataError(file, "", "meta/info.json is not a JSON object", "rebuild with `syfis build`")
-        columns = raw.get("columns") if isinstance(raw.get("columns"), dict) else {}
-        info = cls(
-            raw=raw,
-            schema_version=raw.get("schema_version"),
-            columns={str(k): str(v) for k, v in columns.items()},
-        )
-        splits = raw.get("splits") if isinstance(raw.get("splits"), dict) else {}
-        for name, entry in splits.items():
-            entry = entry if isinstance(entry, dict) else {}
-            split = SplitInfo(
-                name=name,
-                rows=_int_or_none(entry.get("rows")),
-                complete=entry.get("complete") if isinstance(entry.get("complete"), bool) else None,
-                num_shards=_int_or_none(entry.get("num_shards")),
-                config=entry.get("config") if isinstance(entry.get("config"), dict) else {},
-                detector_id=entry.get("detector_id"),
-                categories=_counts(entry.get("categories")),
-                fallback_rows=_int_or_none(entry.get("fallback_rows")),
-                row_counts={k: entry[k] for k in ROW_COUNT_KEYS if _int_or_none(entry.get(k)) is not None},
-                rows_by_num_negatives=_counts(entry.get("rows_by_num_negatives")),
-                dropped_steps=_counts(entry.get("dropped_steps")),
-                dropped_trajectories=_counts(entry.get("dropped_trajectories")),
-            )
-            for shard in entry.get("shards") or []:
-                shard = shard if isinstance(shard, dict) else {"file": str(shard)}
-                sha = shard.get("sha256")
-                split.shards.append(
-                    ShardRecord(
-                        Path(str(shard.get("file", ""))).name,
-                        name,
-                        _int_or_none(shard.get("rows")),
-                        sha if isinstance(sha, str) else None,
-                    )
-                )
-            info.splits[name] = split
-        return info
-
-    @property
-    def split_rows(self) -> dict[str, int]:
-        return {name: s.rows for name, s in self.splits.items() if s.rows is not None}
-
-    @property
-    def shards(self) -> list[ShardRecord]:
-        return [shard for s in self.splits.values() for shard in s.shards]
-
-    @property
-    def drop_reasons(self) -> dict[str, dict[str, int]]:
-        """Per split: steps dropped by reason, and trajectories dropped (prefixed ``trajectory:``)."""
-        out = {}
-        for name, s in self.splits.items():
-            reasons = dict(s.dropped_steps)
-            reasons.update({f"trajectory: {k}": v for k, v in s.dropped_trajectories.items()})
-            if reasons:
-                out[name] = reasons
-        return out
 
 
 class BuiltDataset:
@@ -171,27 +52,18 @@ class BuiltDataset:
 
     @property
     def data_dir(self) -> Path:
-        return self.root / "data"
+        return self.root / ds.DATA_DIR
 
     @property
     def info_path(self) -> Path:
-        return self.root / "meta" / "info.json"
+        return ds.info_path(self.root)
 
-    def read_info(self) -> DatasetInfo:
-        """The parsed ``meta/info.json``; a :class:`DataError` when missing or malformed."""
-        path = self.info_path
-        if not path.is_file():
-            raise DataError(
-                path,
-                "",
-                "meta/info.json is missing",
-                "the build did not finish; rerun `syfis build` with the same --out",
-            )
-        try:
-            raw = json.loads(path.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
-            raise DataError(path, "", f"malformed JSON: {e}", "rerun `syfis build` to rewrite it") from None
-        return DatasetInfo.from_dict(raw, path)
+    def read_info(self, check: bool = False) -> DatasetInfo:
+        """The parsed ``meta/info.json``; a :class:`DataError` when missing or malformed (and, with
+        ``check``, when of a format this syfis does not read — validate reports that itself)."""
+        info = ds.load_info(self.root, check=check)
+        assert info is not None
+        return info
 
     def info_or_none(self) -> DatasetInfo | None:
         try:
@@ -201,16 +73,13 @@ class BuiltDataset:
 
     def shard_files(self) -> list[ShardFile]:
         """Complete-named shards on disk, sorted by (split, index)."""
-        shards = []
-        for path in self.data_dir.iterdir():
-            m = SHARD_NAME.match(path.name)
-            if m and path.is_file():
-                shards.append(ShardFile(path, m.group("split"), int(m.group("index")), int(m.group("count"))))
-        return sorted(shards, key=lambda s: (s.split, s.index))
+        return [
+            ShardFile(path, name.split, name.index, name.count) for path, name in ds.shards_on_disk(self.root)
+        ]
 
     def stray_files(self) -> list[Path]:
         """Files in data/ that are not complete shards (temporary names left by an interrupted build)."""
-        return sorted(p for p in self.data_dir.iterdir() if not SHARD_NAME.match(p.name))
+        return sorted(p for p in self.data_dir.iterdir() if ds.parse_shard_name(p.name) is None)
 
     def splits(self) -> list[str]:
         seen: list[str] = []

@@ -35,13 +35,14 @@ class InspectRequest:
     top: int = 15
 
 
-def _recorded_paths(info: DatasetInfo | None, key: str) -> dict[str, Path]:
-    """Per split, a path the build recorded in its config (``data_dir``, ``trajectories``), if it exists."""
+def _recorded_paths(info: DatasetInfo | None, key: str, root: Path) -> dict[str, Path]:
+    """Per split, a path the build recorded (``data_dir``, ``trajectories``), if it exists; recorded
+    paths are relative to the dataset ``root`` (or ``~/…``), so this works from any directory."""
     out = {}
     for name, split in info.splits.items() if info is not None else ():
-        value = split.config.get(key)
-        if isinstance(value, str) and value and Path(value).exists():
-            out[name] = Path(value)
+        path = split.input_path(key, root)
+        if path is not None and path.exists():
+            out[name] = path
     return out
 
 
@@ -52,9 +53,9 @@ def instruction_index(request: InspectRequest, info: DatasetInfo | None) -> Inst
             f"--data-dir {request.data_dir}: folder not found "
             "(pass the folder the build read, e.g. ../shared/data)"
         )
-    recorded = _recorded_paths(info, "data_dir")
+    recorded = _recorded_paths(info, "data_dir", request.out)
     data_dir = request.data_dir or (next(iter(recorded.values())) if recorded else None)
-    trajectories = {} if request.data_dir is not None else _recorded_paths(info, "trajectories")
+    trajectories = {} if request.data_dir is not None else _recorded_paths(info, "trajectories", request.out)
     return InstructionIndex(data_dir, trajectories)
 
 
@@ -104,6 +105,8 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
             _write_json(request.json_file, result)
             return ok
 
+    if info is not None:  # validate reports this itself; every other part needs a format it reads
+        info.check_readable(dataset.info_path)
     table = dataset.read(
         columns=None if (request.samples or request.html) else _summary_columns(request), split=request.split
     )

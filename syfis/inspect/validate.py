@@ -20,14 +20,15 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from syfis.dataset import READABLE_SCHEMA_VERSIONS, shard_name
 from syfis.errors import Problem
 from syfis.hashing import sha256_file
 from syfis.inspect.dataset import BuiltDataset, DatasetInfo, ShardFile, ShardRecord, SplitInfo
 from syfis.inspect.schema import schema_problems
 from syfis.inspect.stats import CATEGORIES, NEGATIVE_KINDS
 
-# Schema versions of `syfis build` output that this validator understands.
-SUPPORTED_SCHEMA_VERSIONS = ("syfis.dataset/1",)
+# Schema versions of `syfis build` output that this validator understands (the format's own list).
+SUPPORTED_SCHEMA_VERSIONS = READABLE_SCHEMA_VERSIONS
 NUM_VIEWS = 36
 DEFAULT_TEMPLATE = "{verb} {landmark}"
 REBUILD_HINT = "rerun `syfis build` with the same --out; complete shards are kept, damaged ones rebuilt"
@@ -275,7 +276,7 @@ def _check_shard_naming(on_disk: list[ShardFile], dataset: BuiltDataset, report:
         have = {s.index for s in shards}
         for index in range(counts[0]):
             if index not in have:
-                name = f"{split}-{index:05d}-of-{counts[0]:05d}.parquet"
+                name = shard_name(split, index, counts[0])
                 report.problems.append(
                     Problem(
                         str(dataset.data_dir / name),

@@ -10,7 +10,6 @@ view — the same rule for every candidate, so no candidate (e.g. the target) is
 
 from __future__ import annotations
 
-import re
 from collections import Counter, OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,6 @@ from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID, Vocab
 REQUIRED_COLUMNS = ("scan", "viewpoint", "step", "agent_view", "target_view", "verb", "landmark",
                     "positive", "anchor", "negatives", "candidate_views")
 OPTIONAL_COLUMNS = ("traj_id", "category", "fallback")
-SHARD_NAME = re.compile(r"^(?P<split>.+)-(?P<i>\d{5})-of-(?P<n>\d{5})\.parquet$")
 
 SKIP_NO_FEATURES = "no features for viewpoint"
 SKIP_EMPTY_POSITIVE = "empty positive"
@@ -32,16 +30,17 @@ SKIP_EMPTY_POSITIVE = "empty positive"
 
 def shard_files(data_dir: str | Path, split: str) -> list[Path]:
     """The complete shards of one split under ``DATA/data/`` (temporary partial files are not shards)."""
+    from syfis import dataset
+
     data_dir = Path(data_dir)
-    folder = data_dir / "data"
+    folder = data_dir / dataset.DATA_DIR
     if not folder.is_dir():
         raise DataError(data_dir, "", "not a SyFiS dataset: it has no data/ folder",
                         "build one with `syfis build --split SPLIT --out DIR`")
+    dataset.load_info(data_dir, missing_ok=True)  # a folder of another format is a clear error
     found: dict[str, list[Path]] = {}
-    for p in sorted(folder.iterdir()):
-        m = SHARD_NAME.match(p.name)
-        if m:
-            found.setdefault(m["split"], []).append(p)
+    for p, name in dataset.shards_on_disk(data_dir):
+        found.setdefault(name.split, []).append(p)
     if split not in found:
         have = ", ".join(sorted(found)) or "none"
         raise DataError(folder, split, "no shards for this split", f"splits present: {have}")
