@@ -89,6 +89,7 @@ SCHEMA = pa.schema(
 
 # --- shard names ---------------------------------------------------------------------------------
 
+SHARD_TEMPLATE = "{split}-{i:05d}-of-{n:05d}.parquet"  # as messages and docs spell it
 _SHARD_NAME = re.compile(r"^(?P<split>.+)-(?P<index>\d{5})-of-(?P<count>\d{5})\.parquet$")
 
 

@@ -20,7 +20,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from syfis.dataset import READABLE_SCHEMA_VERSIONS, shard_name
+from syfis.dataset import READABLE_SCHEMA_VERSIONS, SHARD_TEMPLATE, shard_name
 from syfis.errors import Problem
 from syfis.hashing import sha256_file
 from syfis.inspect.dataset import BuiltDataset, DatasetInfo, ShardFile, ShardRecord, SplitInfo
@@ -65,7 +65,7 @@ def validate_dataset(dataset: BuiltDataset, max_rows_per_problem: int = 5) -> Re
         what = (
             "temporary file left by an interrupted or running build"
             if _looks_temporary(stray)
-            else "unexpected file (not named {split}-{i:05d}-of-{n:05d}.parquet)"
+            else f"unexpected file (not named {SHARD_TEMPLATE})"
         )
         report.problems.append(Problem(str(stray), "", what, "delete it, or rerun `syfis build` to finish"))
     _check_shard_naming(on_disk, dataset, report)
