@@ -645,13 +645,16 @@ def _disk_full_message(p: Prepared, error: DiskFull, todo: list[int]) -> str:
         size = sum(rec["bytes"] for rec in done)
         trajs = sum(rec["trajectories"][1] - rec["trajectories"][0] for rec in done)
         per_traj = size / trajs if trajs else per_traj
-    need = per_traj * left - p.out.free_bytes()
-    amount = f"about {max(need, 0) / 2**20:,.0f} MiB more" if per_traj else "more space (size unknown)"
+    amount = f"about {_size(per_traj * left)}" if per_traj else "more space (size unknown)"
     return (
-        f"no space left on the device of {p.out.root}: the build needs {amount} for {left:,} trajectories "
-        "still to write; temporaries were removed — free space and rerun the same command, complete "
-        "shards are kept"
+        f"no space left on the device of {p.out.root}: the build needs {amount} for the {left:,} "
+        f"trajectories still to write ({_size(p.out.free_bytes())} free now); temporaries were removed — "
+        "free space and rerun the same command, complete shards are kept"
     )
+
+
+def _size(n: float) -> str:
+    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"
 
 
 def run_build(config: BuildConfig, say=print, progress_factory=None, allow_empty: bool = False) -> dict:
@@ -663,7 +666,16 @@ def run_build(config: BuildConfig, say=print, progress_factory=None, allow_empty
     """
     out = OutputDir(config.out)
     with out.build_lock(config.split, config.shard_index):
-        return _run_build(config, say, progress_factory, allow_empty)
+        try:
+            return _run_build(config, say, progress_factory, allow_empty)
+        except OSError as e:  # outside the shard stage (e.g. the landmark table): no estimate
+            if not is_disk_full(e):
+                raise
+            where = f" writing {e.filename}" if e.filename else ""
+            raise SyfisError(
+                f"no space left on the device of {out.root}{where}: free space and rerun the same command, "
+                "complete shards and detected landmarks are kept"
+            ) from None
 
 
 def _run_build(config: BuildConfig, say, progress_factory, allow_empty: bool) -> dict:
