@@ -47,10 +47,12 @@ def register(app: typer.Typer) -> None:
                                           help="Zero the visual features: the language-only baseline."),
         workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
         device: str = typer.Option("cpu", "--device", help="torch device (cpu, cuda)."),
+        no_curve: bool = typer.Option(False, "--no-curve", help="Do not draw curve.png at the end."),
     ) -> None:
         """Pre-train the translator (SIG + DSL) on SyFiS shards.
 
         Multi-process: torchrun --nproc_per_node N -m syfis.translator.train --data OUT --features F --out RUN
+        (the same options: that module entry point runs this command).
         """
         from syfis.translator.config import load_config
         from syfis.translator.train import train
@@ -59,5 +61,5 @@ def register(app: typer.Typer) -> None:
         config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
                              num_workers=workers)
         ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
-                     resume=resume, steps=steps, console=console, device=device)
+                     resume=resume, steps=steps, console=console, device=device, curve=not no_curve)
         console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}\ncurve: {out / 'curve.png'}")

@@ -1,20 +1,86 @@
-"""Evaluate an agent checkpoint on a split: greedy trajectories -> submission file -> metrics."""
+"""Evaluate an agent on a split: greedy trajectories -> submission file -> metrics.
+
+Stands on its own: training imports these functions (``evaluate``, ``predict``, ``load_split``,
+``default_features``), never the reverse.
+"""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
 
 from syfis.agent.checkpoint import build_agent, load_checkpoint
-from syfis.agent.rollout import EpisodeEncoder
-from syfis.agent.train import default_features, evaluate, load_split
+from syfis.agent.model import NavigationAgent
+from syfis.agent.rollout import EpisodeEncoder, greedy_rollout
 from syfis.atomicfile import write_text_atomic
 from syfis.datadir import DataDir
-from syfis.env import NavEnv, SkipReport
+from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
 from syfis.errors import DataError
-from syfis.features import open_features
+from syfis.features import FeatureStore, open_features
+from syfis.metrics import score_trajectory, summarize
+
+
+def default_features(data: DataDir) -> Path:
+    found = sorted(data.features_dir.glob("*.h5")) + sorted(data.features_dir.glob("*.tsv"))
+    if not found:
+        raise DataError(
+            data.features_dir, "", "no feature file (*.h5 or *.tsv) in the data dir", "pass --features FILE"
+        )
+    return found[0]
+
+
+def load_split(
+    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs
+) -> list[NavEpisode]:
+    file = data.r2r_file(split)
+    if not file.is_file():
+        raise DataError(
+            file, "", f"no R2R file for split {split!r}", f"splits here: {', '.join(data.splits())}"
+        )
+    fg = data.fgr2r_file(split)
+    episodes, _ = load_nav_episodes(file, graphs, features, fg if fg.is_file() else None, skips)
+    return episodes
+
+
+def predict(
+    agent: NavigationAgent,
+    episodes: list[NavEpisode],
+    env: NavEnv,
+    encoder: EpisodeEncoder,
+    batch_size: int,
+    device: torch.device,
+    on_batch: Callable[[int], None] | None = None,
+) -> list[dict]:
+    """Greedy trajectories of every episode, as submission records."""
+    was_training = agent.training
+    agent.eval()
+    out = []
+    for start in range(0, len(episodes), batch_size):
+        out.extend(greedy_rollout(agent, env, episodes[start : start + batch_size], encoder, device))
+        if on_batch:
+            on_batch(min(batch_size, len(episodes) - start))
+    agent.train(was_training)
+    return out
+
+
+def evaluate(
+    agent: NavigationAgent,
+    episodes: list[NavEpisode],
+    env: NavEnv,
+    encoder: EpisodeEncoder,
+    batch_size: int,
+    device: torch.device,
+) -> tuple[dict[str, float], list[dict]]:
+    """Greedy predictions and their mean metrics (each instruction scored against its own path)."""
+    preds = predict(agent, episodes, env, encoder, batch_size, device)
+    scores = [
+        score_trajectory(env.graphs[ep.scan], ep.path, [s[0] for s in p["trajectory"]], ep.instr_id)
+        for p, ep in zip(preds, episodes, strict=True)
+    ]
+    return summarize(scores), preds
 
 
 def write_predictions(path: str | Path, predictions: list[dict]) -> Path:

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,8 +33,9 @@ from syfis.agent.checkpoint import (
     save_checkpoint,
 )
 from syfis.agent.config import AgentConfig
+from syfis.agent.evaluate import default_features, evaluate, load_split, predict  # noqa: F401 (re-exported)
 from syfis.agent.model import NavigationAgent
-from syfis.agent.rollout import EpisodeEncoder, greedy_rollout, sample_rollout, teacher_rollout
+from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
 from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer
 from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
@@ -43,8 +43,7 @@ from syfis.determinism import stable_seed
 from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
 from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
 from syfis.errors import DataError, SyfisError
-from syfis.features import FeatureStore, open_features
-from syfis.metrics import score_trajectory, summarize
+from syfis.features import open_features
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -64,15 +63,6 @@ class TrainSetup:
     pretrained: Path | None = None  # PREVALENT / Recurrent-VLN-BERT pytorch_model.bin
     vocab_txt: Path | None = None  # the BERT vocab.txt of those weights
     resume: bool = False
-
-
-def default_features(data: DataDir) -> Path:
-    found = sorted(data.features_dir.glob("*.h5")) + sorted(data.features_dir.glob("*.tsv"))
-    if not found:
-        raise DataError(
-            data.features_dir, "", "no feature file (*.h5 or *.tsv) in the data dir", "pass --features FILE"
-        )
-    return found[0]
 
 
 # --- data order -------------------------------------------------------------------------------------
@@ -119,45 +109,7 @@ class NavigationLoss(nn.Module):
         return total, logs
 
 
-# --- evaluation -------------------------------------------------------------------------------------
-
-
-def predict(
-    agent: NavigationAgent,
-    episodes: list[NavEpisode],
-    env: NavEnv,
-    encoder: EpisodeEncoder,
-    batch_size: int,
-    device: torch.device,
-    on_batch: Callable[[int], None] | None = None,
-) -> list[dict]:
-    """Greedy trajectories of every episode, as submission records."""
-    was_training = agent.training
-    agent.eval()
-    out = []
-    for start in range(0, len(episodes), batch_size):
-        out.extend(greedy_rollout(agent, env, episodes[start : start + batch_size], encoder, device))
-        if on_batch:
-            on_batch(min(batch_size, len(episodes) - start))
-    agent.train(was_training)
-    return out
-
-
-def evaluate(
-    agent: NavigationAgent,
-    episodes: list[NavEpisode],
-    env: NavEnv,
-    encoder: EpisodeEncoder,
-    batch_size: int,
-    device: torch.device,
-) -> tuple[dict[str, float], list[dict]]:
-    """Greedy predictions and their mean metrics (each instruction scored against its own path)."""
-    preds = predict(agent, episodes, env, encoder, batch_size, device)
-    scores = [
-        score_trajectory(env.graphs[ep.scan], ep.path, [s[0] for s in p["trajectory"]], ep.instr_id)
-        for p, ep in zip(preds, episodes, strict=True)
-    ]
-    return summarize(scores), preds
+# --- evaluation: syfis.agent.evaluate (it stands on its own; training imports it, never the reverse) ---
 
 
 # --- setup ------------------------------------------------------------------------------------------
@@ -169,19 +121,6 @@ def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer
     if setup.vocab_txt is not None:
         return WordPieceTokenizer.from_file(setup.vocab_txt)
     return WordTokenizer.build([ep.instruction for ep in train])
-
-
-def load_split(
-    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs
-) -> list[NavEpisode]:
-    file = data.r2r_file(split)
-    if not file.is_file():
-        raise DataError(
-            file, "", f"no R2R file for split {split!r}", f"splits here: {', '.join(data.splits())}"
-        )
-    fg = data.fgr2r_file(split)
-    episodes, _ = load_nav_episodes(file, graphs, features, fg if fg.is_file() else None, skips)
-    return episodes
 
 
 def _log(out_dir: Path, record: dict) -> None:

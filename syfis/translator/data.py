@@ -257,3 +257,13 @@ def collate(items: list[dict]) -> dict:
         "fallback": [it["example"].fallback for it in items],
         "negative_kinds": [it["example"].negative_kinds for it in items],
     }
+
+
+def make_loader(dataset: TranslatorDataset, sampler, num_workers: int, seed: int):
+    """A DataLoader of padded batches over ``sampler``'s index lists (training and evaluation alike)."""
+    import torch
+    from torch.utils.data import DataLoader
+
+    # an explicit generator keeps DataLoader off the global RNG (dropout's), which exact resume relies on
+    return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate, num_workers=num_workers,
+                      generator=torch.Generator().manual_seed(seed), persistent_workers=False)

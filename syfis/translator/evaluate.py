@@ -7,6 +7,7 @@ import math
 import torch
 import torch.nn.functional as F
 
+from syfis.translator.data import make_loader
 from syfis.translator.losses import triplet_distances
 from syfis.translator.model import Translator
 from syfis.translator.objective import ranking_correct, run_batch
@@ -117,3 +118,21 @@ def evaluate(model: Translator, batches, max_new: int = 8) -> dict:
         "landmark_accuracy_all": grounded_all_correct / max(grounded_all, 1),
         "landmark_steps_all": grounded_all,
     }
+
+
+def eval_batches(dataset, batch_size: int, max_examples: int = 0) -> list[list[int]]:
+    """Fixed batches over a validation set, evenly thinned to ``max_examples`` (0 = all)."""
+    import numpy as np
+
+    n = len(dataset)
+    idx = np.arange(n)
+    if 0 < max_examples < n:
+        idx = np.linspace(0, n - 1, max_examples).round().astype(int)
+    return [idx[i : i + batch_size].tolist() for i in range(0, len(idx), batch_size)]
+
+
+def evaluate_dataset(model: Translator, dataset, batch_size: int, max_examples: int = 0,
+                     num_workers: int = 0) -> dict:
+    """:func:`evaluate` over a :class:`~syfis.translator.data.TranslatorDataset` in fixed batches."""
+    batches = eval_batches(dataset, batch_size, max_examples)
+    return evaluate(model, make_loader(dataset, batches, num_workers, 0))

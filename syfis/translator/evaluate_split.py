@@ -8,7 +8,7 @@ from syfis.errors import DataError
 from syfis.features import open_features
 from syfis.translator.checkpoint import build_model, load_checkpoint
 from syfis.translator.data import SkipReport, TranslatorDataset, build_examples, read_rows
-from syfis.translator.train import evaluate_dataset
+from syfis.translator.evaluate import evaluate_dataset
 
 
 def open_checkpoint_features(ckpt: dict, ckpt_path: str | Path, features: str | Path | None):

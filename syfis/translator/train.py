@@ -29,11 +29,11 @@ from syfis.translator.data import (
     SkipReport,
     TranslatorDataset,
     build_examples,
-    collate,
     read_rows,
     texts_of,
 )
-from syfis.translator.evaluate import evaluate
+from syfis.translator.data import make_loader as _batches
+from syfis.translator.evaluate import eval_batches, evaluate, evaluate_dataset  # noqa: F401 (re-exported)
 from syfis.translator.model import Translator, TranslatorShape
 from syfis.translator.objective import losses, run_batch
 from syfis.translator.tokenizer import Vocab
@@ -71,29 +71,6 @@ class StepBatches:
         while True:
             yield self.batch_at(step)
             step += 1
-
-
-def _batches(dataset: TranslatorDataset, sampler, num_workers: int, seed: int):
-    from torch.utils.data import DataLoader
-
-    # an explicit generator keeps DataLoader off the global RNG (dropout's), which exact resume relies on
-    return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate, num_workers=num_workers,
-                      generator=torch.Generator().manual_seed(seed), persistent_workers=False)
-
-
-def eval_batches(dataset: TranslatorDataset, batch_size: int, max_examples: int = 0) -> list[list[int]]:
-    """Fixed batches over a validation set, evenly thinned to ``max_examples`` (0 = all)."""
-    n = len(dataset)
-    idx = np.arange(n)
-    if 0 < max_examples < n:
-        idx = np.linspace(0, n - 1, max_examples).round().astype(int)
-    return [idx[i : i + batch_size].tolist() for i in range(0, len(idx), batch_size)]
-
-
-def evaluate_dataset(model: Translator, dataset: TranslatorDataset, batch_size: int,
-                     max_examples: int = 0, num_workers: int = 0) -> dict:
-    loader = _batches(dataset, eval_batches(dataset, batch_size, max_examples), num_workers, 0)
-    return evaluate(model, loader)
 
 
 class _Log:
@@ -277,31 +254,14 @@ def _progress(console):
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point for ``torchrun -m syfis.translator.train``; same options as ``syfis train-translator``."""
-    import argparse
+    """``python -m syfis.translator.train ARGS`` (and ``torchrun … -m syfis.translator.train ARGS``) is
+    ``syfis train-translator ARGS``: one front end, the CLI's, whatever the launcher."""
+    import sys
 
-    from rich.console import Console
+    from syfis.cli.app import app
 
-    from syfis.translator.config import load_config
-
-    p = argparse.ArgumentParser(prog="python -m syfis.translator.train")
-    p.add_argument("--data", required=True)
-    p.add_argument("--features", required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument("--split", default="train")
-    p.add_argument("--val-split", action="append", default=[])
-    p.add_argument("--preset", default="paper")
-    p.add_argument("--config")
-    p.add_argument("--steps", type=int)
-    p.add_argument("--resume")
-    p.add_argument("--blind-vision", action="store_true")
-    p.add_argument("--no-curve", action="store_true", help="do not draw curve.png at the end")
-    args = p.parse_args(argv)
-    config = load_config(args.preset, args.config, blind_vision=True if args.blind_vision else None)
     try:
-        train(args.data, args.features, args.out, config=config, split=args.split,
-              val_splits=tuple(args.val_split), resume=args.resume, steps=args.steps, console=Console(),
-              curve=not args.no_curve)
+        app(["train-translator", *(sys.argv[1:] if argv is None else argv)], prog_name="syfis")
     finally:
         cleanup()
 
