@@ -21,7 +21,7 @@ import numpy as np
 
 from syfis import geometry
 from syfis.episodes import FgEpisode, check_episodes_against_graphs, read_episodes, read_fgr2r
-from syfis.errors import DataError, ProblemSink
+from syfis.errors import ProblemSink
 from syfis.features import ANGLE_DIM, ANGLE_REPEAT, FeatureStore, feature_key
 from syfis.graph import Candidate, NavGraph
 
@@ -383,13 +383,3 @@ class NavEnv:
             {"instr_id": st.episode.instr_id, "trajectory": [list(x) for x in st.trajectory]}
             for st in self.states
         ]
-
-
-def check_feature_dim(features: FeatureStore, expected: int, where: str) -> None:
-    if features.dim != expected:
-        raise DataError(
-            features.path,
-            "",
-            f"features are {features.dim}-dimensional but {where} expects {expected}",
-            "use the feature file the model was trained with",
-        )

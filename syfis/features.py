@@ -269,11 +269,3 @@ def view_angle_table() -> np.ndarray:
     table = np.stack([np.stack([view_angle_feature(v, a) for v in views]) for a in views])
     table.setflags(write=False)
     return table
-
-
-def candidate_angle_features(rel_headings: list[float], elevations: list[float]) -> np.ndarray:
-    """``(C, 128)`` angle features from exact directions (radians, heading relative to the agent)."""
-    if not rel_headings:
-        return np.zeros((0, ANGLE_DIM), dtype=np.float32)
-    pairs = zip(rel_headings, elevations, strict=True)
-    return np.stack([angle_feature(h, e, repeat=ANGLE_REPEAT) for h, e in pairs])

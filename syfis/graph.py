@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -267,9 +266,6 @@ class GraphStore:
             assert graph is not None
             self._graphs[scan] = graph
         return graph
-
-    def load_all(self, scans: Iterable[str] | None = None) -> dict[str, NavGraph]:
-        return {scan: self[scan] for scan in (scans if scans is not None else self.scans())}
 
 
 def agent_views(graph: NavGraph, path: list[str], start_heading: float) -> list[int]:

@@ -59,15 +59,6 @@ def parse_where(expr: str) -> list[Condition]:
     return conditions
 
 
-def columns_needed(conditions: list[Condition]) -> list[str]:
-    cols = []
-    for c in conditions:
-        col = NESTED[c.column][0] if c.column in NESTED else c.column
-        if col not in cols:
-            cols.append(col)
-    return cols
-
-
 def filter_mask(table, conditions: list[Condition]):
     """A numpy boolean mask of the rows of a pyarrow ``table`` meeting every condition."""
     import numpy as np

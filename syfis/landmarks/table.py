@@ -17,7 +17,7 @@ import os
 import sys
 import time
 import uuid
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 
 from syfis.errors import DataError
@@ -215,8 +215,3 @@ def compact(path: str | Path, detector_id: dict) -> LandmarkTable:
         if pdir.is_dir() and not any(pdir.iterdir()):
             pdir.rmdir()
     return table
-
-
-def iter_chunks(items: list, size: int) -> Iterator[list]:
-    for start in range(0, len(items), size):
-        yield items[start:start + size]
