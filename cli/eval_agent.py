@@ -1,4 +1,7 @@
-"""`syfis eval-agent` — evaluate an agent checkpoint, or score any agent's predictions file (DESIGN §8)."""
+"""`syfis eval-agent` — evaluate an agent checkpoint, or score any agent's predictions file.
+
+See docs/design.md §8.
+"""
 
 from __future__ import annotations
 

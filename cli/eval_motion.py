@@ -1,4 +1,7 @@
-"""`syfis eval-motion` — agreement of move categories with FG-R2R human sub-instructions (DESIGN §3)."""
+"""`syfis eval-motion` — agreement of move categories with FG-R2R human sub-instructions.
+
+See docs/design.md §3.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`syfis landmarks` — detect landmarks per view into the cached landmark table (DESIGN §4).
+"""`syfis landmarks` — detect landmarks per view into the cached landmark table (docs/design.md §4).
 
 Scale-out: ``torchrun --nproc-per-node N $(which syfis) landmarks ...`` gives each rank a disjoint slice;
 rank 0 merges into the same table a single process writes.

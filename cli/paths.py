@@ -40,7 +40,8 @@ def register(app: typer.Typer) -> None:
             data = DataDir.open(data_dir)
         if split != "train":
             raise SyfisError(
-                "augmentation paths are sampled on the train scans only (DESIGN §6): use --split train"
+                "augmentation paths are sampled on the train scans only (docs/design.md §6): "
+                "use --split train"
             )
         scans = train_scans(data)
         store = data.graphs()

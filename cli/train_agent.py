@@ -1,4 +1,4 @@
-"""`syfis train-agent` — train the VLN-Trans navigation agent (IL + RL + SIG + SS, DESIGN §8)."""
+"""`syfis train-agent` — train the VLN-Trans navigation agent (IL + RL + SIG + SS, docs/design.md §8)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`syfis train-translator` — pre-train the translator (SIG + DSL) on SyFiS shards (DESIGN §7)."""
+"""`syfis train-translator` — pre-train the translator (SIG + DSL) on SyFiS shards (docs/design.md §7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`syfis vocab motion` — extract the motion-phrase dictionary from R2R instructions (DESIGN §3)."""
+"""`syfis vocab motion` — extract the motion-phrase dictionary from R2R instructions (docs/design.md §3)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import typer
 from syfis.cli.common import console, err_console, open_data_dir
 from syfis.nlp import DEFAULT_SPACY_MODEL
 
-# A step's positive, anchor and three negatives each take a different verb (DESIGN §6).
+# A step's positive, anchor and three negatives each take a different verb (docs/design.md §6).
 MIN_DISTINCT_VERBS = 5
 
 

@@ -13,5 +13,5 @@ def stable_seed(*parts: object) -> int:
 
 
 def step_rng(seed: int, split: str, traj_id: str, step: int) -> random.Random:
-    """The generator for one (trajectory, step) of a build (DESIGN §6)."""
+    """The generator for one (trajectory, step) of a build (docs/design.md §6)."""
     return random.Random(stable_seed(seed, split, traj_id, step))

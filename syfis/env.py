@@ -1,7 +1,7 @@
 """A batched R2R navigation environment over the navigation graph and per-view visual features.
 
 No simulator: the agent's state is (viewpoint, view index), exactly the discretized R2R action space
-(DESIGN §2). At each step the agent sees its navigable candidates — the feature of the view in which
+(docs/design.md §2). At each step the agent sees its navigable candidates — the feature of the view in which
 each candidate lies (its pointId) ⊕ the angle feature of its direction relative to the agent — plus a
 STOP option (an all-zero feature at index ``n_candidates``). Moving through a candidate puts the agent
 at that viewpoint looking along the candidate's pointId. The teacher action is the next hop of a

@@ -1,7 +1,7 @@
 """Per-view visual features: one reader interface over the formats VLN codebases ship.
 
 Every store maps a key ``"{scan}_{viewpoint}"`` to a ``(36, D)`` float32 array (one row per discretized
-view, DESIGN §2). Formats:
+view, docs/design.md §2). Formats:
 
 - **HDF5** (the HAMT / DUET convention, and the CLIP image-embedding file the clip detector writes):
   one dataset per key, shape ``(36, D_file)``; readers slice ``[:, :D]``.

@@ -1,6 +1,6 @@
 """Matterport3D simulator geometry, recomputed exactly from the navigation graphs.
 
-Conventions (DESIGN §2): z is up; heading = atan2(dx, dy), 0 along +y, clockwise positive;
+Conventions (docs/design.md §2): z is up; heading = atan2(dx, dy), 0 along +y, clockwise positive;
 elevation = atan2(dz, hypot(dx, dy)). All angles are radians unless a name ends in ``_deg``.
 """
 

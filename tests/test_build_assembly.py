@@ -1,4 +1,4 @@
-"""Triplet assembly (DESIGN §6): verb draws, anchors, negatives and their determinism."""
+"""Triplet assembly (docs/design.md §6): verb draws, anchors, negatives and their determinism."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Landmark sets per step (DESIGN §5) on hand-made views, and their keyed computation on a tiny graph."""
+"""Landmark sets per step (docs/design.md §5) on hand-made views, and their keyed computation on a graph."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Simulator geometry (DESIGN §2) against values computed by hand."""
+"""Simulator geometry (docs/design.md §2) against values computed by hand."""
 
 from __future__ import annotations
 

@@ -38,7 +38,7 @@ def test_attribute_ruler_fixes_r2r_imperatives(nlp, sentence, verb, side):
 
 
 def test_the_small_model_needs_the_fixes():
-    # The pitfalls DESIGN §3 names, on the model as shipped: if these start passing, the fixes are moot.
+    # The pitfalls docs/design.md §3 names, on the model as shipped: if these start passing, fixes are moot.
     raw = load_spacy(DEFAULT_SPACY_MODEL, disable=("ner",))
     doc = raw("Turn left. Head right.")
     assert _tok(doc, "left").lemma_ == "leave" or _tok(doc, "head").pos_ != "VERB"

@@ -1,4 +1,4 @@
-"""Move categories (DESIGN §3) on a hand-made house whose geometry is worked out by hand."""
+"""Move categories (docs/design.md §3) on a hand-made house whose geometry is worked out by hand."""
 
 from __future__ import annotations
 
@@ -65,7 +65,7 @@ def deg(d: float) -> float:
 
 
 def test_point_ids_of_the_toy_house(graph):
-    # The reference rule depends on these; they follow from DESIGN §2 by hand.
+    # The reference rule depends on these; they follow from docs/design.md §2 by hand.
     pid = {c.viewpoint: c.point_id for c in graph.candidates("c")}
     assert pid["n"] == 12 and pid["e"] == 15 and pid["w"] == 21 and pid["ne"] == 13
     assert pid["up"] == 24 and pid["down"] == 6 and pid["ramp"] == 12

@@ -1,4 +1,4 @@
-"""The VLN-Trans navigation agent (DESIGN §8): Recurrent VLN-BERT with the pre-trained translator in the loop.
+"""The VLN-Trans navigation agent (docs/design.md §8): Recurrent VLN-BERT, pre-trained translator in the loop.
 
 Heavy imports (torch) live in the submodules: ``syfis.agent.model``, ``syfis.agent.train``,
 ``syfis.agent.evaluate``; ``syfis.agent.tokenizer`` has no torch dependency.

@@ -1,4 +1,4 @@
-"""SyFiS assembly (DESIGN §5, §6): landmark sets per step, triplets, sharded Parquet output.
+"""SyFiS assembly (docs/design.md §5, §6): landmark sets per step, triplets, sharded Parquet output.
 
 The CLI verb ``syfis build`` calls :func:`run_build`; the pure pieces (``sets``, ``assembly``,
 ``draws``) are usable on their own. Import cost is numpy + pyarrow; nothing heavier.

@@ -1,4 +1,4 @@
-"""Assembly of a step's triplet (DESIGN §6), vectorised over all steps of a chunk.
+"""Assembly of a step's triplet (docs/design.md §6), vectorised over all steps of a chunk.
 
 Per step: the positive's phrase is drawn from the step's category without repeating inside the
 trajectory while unused phrases remain; the anchor uses the same landmark with a phrase whose

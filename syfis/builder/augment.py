@@ -1,4 +1,4 @@
-"""Augmentation trajectories sampled from the graphs (DESIGN §6): shortest paths between random
+"""Augmentation trajectories sampled from the graphs (docs/design.md §6): shortest paths between random
 viewpoint pairs with 4–7 moves, on the train scans only, written as an R2R-format file.
 
 Pairs are drawn uniformly (with replacement) from all valid (start, goal) pairs of all scans, so big

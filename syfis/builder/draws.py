@@ -1,4 +1,4 @@
-"""Vectorised, stable random draws for millions of steps at once (DESIGN §6).
+"""Vectorised, stable random draws for millions of steps at once (docs/design.md §6).
 
 Every step owns a random stream keyed by ``blake2b(seed, split, traj_id)`` (``syfis.determinism.
 stable_seed``) and its step index, mixed with splitmix64. Draw number ``d`` of a step is a pure

@@ -1,4 +1,4 @@
-"""Landmark sets of one step (DESIGN §5, the paper's naming).
+"""Landmark sets of one step (docs/design.md §5, the paper's naming).
 
 For a step at viewpoint v whose target view is t: T = labels(t); O = the union of the labels of the
 other candidates' views, leaving out every candidate whose view *is* t (it shows the same image and

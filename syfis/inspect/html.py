@@ -188,7 +188,7 @@ def _card(row: dict[str, Any], context: StepContext | None, views_dirs: list[Pat
         role = "target" if vp == next_vp else ""
         figures.append(_figure(views_dirs, scan, viewpoint, int(ix), f"view {ix} → {str(vp)[:8]}", role))
     if next_vp is None and agent is not None:
-        # STOP: T is the agent's own view at the goal (DESIGN §5).
+        # STOP: T is the agent's own view at the goal (docs/design.md §5).
         figures.insert(
             0, _figure(views_dirs, scan, viewpoint, int(agent), f"view {agent} (agent, goal)", "target")
         )

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-# DESIGN §3: the motion categories, in the order tables and charts list them.
+# docs/design.md §3: the motion categories, in the order tables and charts list them.
 CATEGORIES = ("FORWARD", "LEFT", "RIGHT", "UP", "DOWN", "STOP")
 NEGATIVE_KINDS = ("hard", "easy")
 LANDMARK_SETS = ("distinctive", "hard", "easy")

@@ -5,7 +5,7 @@ Three layers, each reported as :class:`~syfis.errors.Problem` (file, record, wha
    temporary file, sha256 and row count of every shard, row totals per split;
 2. each shard's column types (:mod:`syfis.inspect.schema`);
 3. each row's values — view indices 0–35, known categories, ``step < num_steps``, ``next_viewpoint``
-   null exactly at STOP and among the candidates elsewhere, landmark sets that obey DESIGN §5
+   null exactly at STOP and among the candidates elsewhere, landmark sets that obey docs/design.md §5
    (disjoint, the positive's landmark distinctive unless ``fallback``), negatives that differ from the
    positive and come from the set their kind names, an anchor with the positive's landmark and a
    different verb.
@@ -469,7 +469,7 @@ def check_rows(
         pairs = zip(col("traj_id").to_pylist(), col("step").to_pylist(), strict=True)
         yield "(traj_id, step) appears more than once", [i for i, k in enumerate(pairs) if k in keys]
 
-    # Row-wise set logic in one Python pass: cheap next to reading the shard, and reads like DESIGN §5.
+    # Row-wise set logic in one Python pass: cheap next to reading the shard; reads like docs/design.md §5.
     template = template if template and "{verb}" in template else None
     names = [
         "category",

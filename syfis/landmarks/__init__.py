@@ -1,4 +1,4 @@
-"""Landmark detection (DESIGN §4): detectors, the cached landmark table, and the views a build needs.
+"""Landmark detection (docs/design.md §4): detectors, the cached landmark table, and the views a build needs.
 
 ``make_detector("clip" | "annotations", **options)`` builds a detector; ``detect(views, detector, path)``
 fills the table at ``path`` and returns it with counts; ``LandmarkTable.read(path)`` reads it back and

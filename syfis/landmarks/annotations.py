@@ -1,4 +1,4 @@
-"""Landmarks from human object annotations in the REVERIE BBox format (DESIGN §4).
+"""Landmarks from human object annotations in the REVERIE BBox format (docs/design.md §4).
 
 ``<dir>/<scan>_<viewpoint>.json`` = ``{viewpoint: {objId: {name, visible_pos[ix], bbox2d[[x, y, w, h]]}}}``.
 The labels of view ix are the names of the objects visible in it, ranked by box area; score = area /

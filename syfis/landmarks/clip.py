@@ -1,4 +1,4 @@
-"""The CLIP detector: p(c) = softmax(cos(b, w_c) / τ) over the label vocabulary, top-k (DESIGN §4).
+"""The CLIP detector: p(c) = softmax(cos(b, w_c) / τ) over the label vocabulary, top-k (docs/design.md §4).
 
 Text embeddings are computed once per run; view images stream through a DataLoader (decoding in
 workers, batched inference, autocast on CUDA), or precomputed image embeddings are read from HDF5.

@@ -27,7 +27,7 @@ class DetectionChunk:
 
 
 class Detector(ABC):
-    """Maps views to their top-k labels with scores (DESIGN §4).
+    """Maps views to their top-k labels with scores (docs/design.md §4).
 
     ``detector_id`` identifies everything that changes the output (model, weights, vocabulary, prompt,
     k, τ); a landmark table holds the detections of exactly one detector id.

@@ -1,4 +1,4 @@
-"""Rank / world size under ``torchrun``, with gloo on CPU and NCCL on CUDA (DESIGN §9)."""
+"""Rank / world size under ``torchrun``, with gloo on CPU and NCCL on CUDA (docs/design.md §9)."""
 
 from __future__ import annotations
 

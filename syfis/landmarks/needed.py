@@ -1,4 +1,4 @@
-"""Which views a build needs detected (DESIGN §4)."""
+"""Which views a build needs detected (docs/design.md §4)."""
 
 from __future__ import annotations
 

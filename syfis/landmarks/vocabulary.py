@@ -1,7 +1,7 @@
 """Label vocabularies for open-vocabulary detectors: one landmark per line, optional synonyms.
 
 A line ``refrigerator,fridge`` makes one landmark, ``refrigerator``; its prompt embedding averages the
-embeddings of all the listed names (DESIGN §4). Blank lines and lines starting with ``#`` are ignored.
+embeddings of all the listed names (docs/design.md §4). Blank lines and lines starting with ``#`` are ignored.
 """
 
 from __future__ import annotations

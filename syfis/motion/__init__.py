@@ -1,4 +1,4 @@
-"""Motion indicators (DESIGN §3): the phrase dictionary, move categories and their agreement with humans.
+"""Motion indicators (docs/design.md §3): the phrase dictionary, move categories, agreement with humans.
 
 spaCy is imported only by :mod:`syfis.motion.extract`, so importing this package stays cheap.
 """

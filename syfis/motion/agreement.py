@@ -1,4 +1,4 @@
-"""Agreement of a move-category rule with human FG-R2R sub-instructions (DESIGN §3).
+"""Agreement of a move-category rule with human FG-R2R sub-instructions (docs/design.md §3).
 
 A sub-instruction is labelled by the first direction word it contains (left, right, up/down the
 stairs, stop/wait, straight/forward); sub-instructions without one are not scored. Its label is

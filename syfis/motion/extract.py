@@ -4,7 +4,7 @@ A phrase is a verb's lemma followed by the particles, prepositions and direction
 it. Its category comes from its words: a stopping verb is STOP; "left" / "right" make LEFT / RIGHT;
 "up" / "down" (and climb / descend) make UP / DOWN; any other phrase of a motion verb is FORWARD.
 
-The small English model mis-tags R2R's imperatives (DESIGN §3): "left" in "turn left" becomes the
+The small English model mis-tags R2R's imperatives (docs/design.md §3): "left" in "turn left" becomes the
 verb *leave*, and sentence-initial "Head", "Exit", "Turn" become nouns. :func:`add_motion_fixes`
 adds an attribute ruler that corrects both before the lemmatizer runs.
 """

@@ -1,4 +1,4 @@
-"""Move categories: which motion indicator describes the move from one viewpoint to the next (DESIGN §3).
+"""Move categories: which motion indicator describes a move between viewpoints (docs/design.md §3).
 
 Rules:
 

@@ -4,7 +4,7 @@ A path is cut into sub-instructions the way FG-R2R annotators cut human ones: on
 that ends in the same place (a room, the corridor, a doorway) or climbs the same flight of stairs,
 plus a final "stop" that may stand alone or close the last stretch. Each stretch is worded from the
 geometry: the turn at its first move (relative heading of the next viewpoint as the agent sees it,
-DESIGN §2–3), leaving / entering rooms, going up or down the stairs, an object walked past, and the
+docs/design.md §2–3), leaving / entering rooms, going up or down the stairs, an object walked past, and the
 object the goal is next to. Phrasings are drawn from synonyms so that three instructions of one path
 differ and extracting the motion from the words is not a lookup.
 """

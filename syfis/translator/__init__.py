@@ -1,4 +1,4 @@
-"""The VLN-Trans translator (DESIGN §7): model, SIG + DSL pre-training on SyFiS shards, evaluation.
+"""The VLN-Trans translator (docs/design.md §7): model, SIG + DSL pre-training on SyFiS shards, evaluation.
 
 Heavy imports (torch) live in the submodules; import them directly:
 ``from syfis.translator.model import Translator``,
