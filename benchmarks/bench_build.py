@@ -117,8 +117,9 @@ def syfis(*args: str) -> list[str]:
 
 
 def split_summary(out: Path, split: str) -> dict:
-    info = json.loads((out / "meta" / "info.json").read_text())
-    entry = info["splits"][split]
+    from syfis.dataset import load_info
+
+    entry = load_info(out).splits[split].to_dict()
     disk = sum(p.stat().st_size for p in (out / "data").glob(f"{split}-*.parquet"))
     return {"trajectories": entry["trajectories"], "steps": entry["steps"], "rows": entry["rows"],
             "shards": entry["num_shards"], "disk_bytes": disk,
@@ -198,11 +199,12 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
     from collections import Counter
 
     from syfis.builder import pipeline, resolve_config
+    from syfis.dataset import ShardCounts
 
     cfg = resolve_config({}, {"split": "aug", "data_dir": str(data_dir), "trajectories": str(trajectories),
                               "landmark_table": str(table), "out": str(out)})
     prepared = pipeline.prepare(cfg, say=lambda *a: None, progress=False)
-    stats: Counter = Counter()
+    stats = ShardCounts()
     profiler = cProfile.Profile(time.process_time)
     start = time.process_time()
     profiler.enable()
@@ -231,8 +233,8 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
     stats_view.strip_dirs()  # machine paths do not belong in committed results
     stats_view.sort_stats("tottime").print_stats(15)
     top = [line.strip() for line in text.getvalue().splitlines() if "(" in line and ".py:" in line][:15]
-    return {"trajectories": num, "rows": stats["rows"], "cpu_s": round(cpu, 2),
-            "rows_per_cpu_s": round(stats["rows"] / cpu),
+    return {"trajectories": num, "rows": stats.rows, "cpu_s": round(cpu, 2),
+            "rows_per_cpu_s": round(stats.rows / cpu),
             "own_cpu_s_by_group": {g: round(v, 3) for g, v in groups.most_common()},
             "top_by_own_time": top}
 
