@@ -93,6 +93,16 @@ def test_a_second_build_into_the_same_out_names_the_holder(tmp_path):
         assert other.returncode == 0, other.stdout + other.stderr
     again = syfis("build", "--split", "train", "--out", out, cwd=tmp_path)  # the lock died with its holder
     assert again.returncode == 0, again.stdout + again.stderr
+    # --shard-index builds of other shards run side by side; a whole-split build waits for none of them
+    shards = tmp_path / "shards"
+    with OutputDir(shards).build_lock("val_seen", 0):
+        one = ["build", "--split", "val_seen", "--num-shards", "2", "--shard-index", "1"]
+        other = syfis(*one, "--out", shards, cwd=tmp_path)
+        assert other.returncode == 0, other.stdout + other.stderr
+        whole = syfis("build", "--split", "val_seen", "--num-shards", "2", "--out", shards, cwd=tmp_path)
+        assert whole.returncode == 1
+        [line] = error_lines(whole)
+        assert f"is being built by pid {os.getpid()} on " in line
     # temporary names are unique per process
     assert OutputDir(out).temp_path("train", 0, 1).name == f".train-00000-of-00001.parquet.{os.getpid()}.tmp"
 

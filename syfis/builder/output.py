@@ -108,32 +108,50 @@ class OutputDir:
     def build_lock(self, split: str, shard_index: int | None = None) -> Iterator[None]:
         """Held for a whole build of ``split`` (or of one shard of it): a second one fails at once.
 
-        ``flock`` locks vanish with the process, so a killed build never leaves a stale lock; the
-        file keeps the holder's pid and host only so that the refusal can name it.
+        A build of the whole split holds ``meta/.build-{split}.lock`` exclusively; a ``--shard-index``
+        build holds it shared (shard builds run side by side) plus its shard's own lock exclusively.
+        ``flock`` locks vanish with the process, so a killed build never leaves a stale lock; the files
+        keep the holder's pid and host only so that a refusal can name it.
         """
         self.meta.mkdir(parents=True, exist_ok=True)
-        what = split if shard_index is None else f"{split}-{shard_index:05d}"
-        path = self.meta / f".build-{what}.lock"
-        with path.open("a+", encoding="utf-8") as f:
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                f.seek(0)
-                holder = f.read().strip() or "another process"
-                raise BuildLocked(
-                    f"{self.root} is being built by {holder} (split {what}; lock {path}): wait for it to "
-                    "finish, or build into another --out"
-                ) from None
+        split_lock = self.meta / f".build-{split}.lock"
+        with contextlib.ExitStack() as stack:
+            if shard_index is None:
+                self._take(stack, split_lock, exclusive=True, what=f"split {split}")
+            else:
+                self._take(stack, split_lock, exclusive=False, what=f"split {split}")
+                shard = self.meta / f".build-{split}-{shard_index:05d}.lock"
+                self._take(stack, shard, exclusive=True, what=f"shard {shard_index} of split {split}")
+            yield
+
+    def _take(self, stack: contextlib.ExitStack, path: Path, exclusive: bool, what: str) -> None:
+        f = stack.enter_context(path.open("a+", encoding="utf-8"))
+        try:
+            fcntl.flock(f, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+        except BlockingIOError:
             f.seek(0)
-            f.truncate()
+            holders = [f.read().strip()]
+            if not holders[0]:  # held shared: by --shard-index builds, each named in its shard's lock
+                holders = [
+                    text for p in sorted(self.meta.glob(f"{path.stem}-*.lock"))
+                    if (text := p.read_text(encoding="utf-8").strip())
+                ]
+            holder = "; ".join(holders) or "another process"
+            raise BuildLocked(
+                f"{self.root} is being built by {holder} ({what}; lock {path}): wait for it to finish, "
+                "or build into another --out"
+            ) from None
+        f.seek(0)
+        f.truncate()  # held shared, no exclusive holder exists: whatever the file says is stale
+        if exclusive:
             f.write(f"pid {os.getpid()} on {socket.gethostname()} since {time.strftime('%H:%M:%S')}\n")
             f.flush()
-            try:
-                yield
-            finally:
+
+            def release() -> None:
                 f.seek(0)
                 f.truncate()
-                fcntl.flock(f, fcntl.LOCK_UN)
+
+            stack.callback(release)
 
     @contextlib.contextmanager
     def locked(self) -> Iterator[None]:
