@@ -62,4 +62,5 @@ def register(app: typer.Typer) -> None:
                              num_workers=workers)
         ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
                      resume=resume, steps=steps, console=console, device=device, curve=not no_curve)
-        console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}\ncurve: {out / 'curve.png'}")
+        curve = "" if no_curve else f"\ncurve: {out / 'curve.png'}"
+        console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}{curve}")
