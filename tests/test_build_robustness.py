@@ -63,6 +63,14 @@ def test_inspect_after_paths_and_build_works_from_another_directory(tmp_path):
         assert f'"{home}/' not in text and f"{home}/" not in text, f"{shared} names the home directory"
     assert entry["inputs"]["data_dir"].startswith("~/")  # the sample world lives under ~/.cache
 
+    # a folder of a schema this syfis does not read: one clear line, not a misreading
+    info["schema_version"] = "syfis.dataset/9"
+    (work / "syfis-out" / "meta" / "info.json").write_text(json.dumps(info))
+    newer = syfis("inspect", "syfis-out", cwd=work)
+    assert newer.returncode == 1
+    [line] = error_lines(newer)
+    assert "schema version 'syfis.dataset/9' is not one this syfis reads (syfis.dataset/1)" in line
+
 
 def test_a_build_with_no_rows_fails_unless_allowed(tmp_path):
     """Item 9b: an annotations folder without a single box gives 0 rows: loud, exit 1, --allow-empty."""
