@@ -135,6 +135,7 @@ def test_disk_full_is_one_line_leaves_no_temporaries_and_resumes(tmp_path):
     assert early.returncode == 1 and "Traceback" not in early.stderr  # the landmark table's write
     [line] = error_lines(early)
     assert "no space left on the device of early" in line and "rerun" in line
+    assert not list((tmp_path / "early").rglob("*.tmp"))
 
     args = ["build", "--split", "train", "--num-shards", "3"]
     clean = syfis(*args, "--out", "clean", cwd=tmp_path)
