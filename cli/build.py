@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, progress_option, setup_compute, threads_option
 
 
 @contextlib.contextmanager
@@ -126,8 +126,11 @@ def register(app: typer.Typer) -> None:
         overwrite: bool = typer.Option(
             False, "--overwrite", help="Replace shards of this split from another build."
         ),
+        threads: int = threads_option(),
+        progress_every: float = progress_option(),
     ) -> None:
         """Build SyFiS for a split: landmark sets, triplets, sharded Parquet, meta/info.json, card."""
+        setup_compute(threads, progress_every)
         from syfis.builder import read_config_file, resolve_config, run_build
 
         detector_options = {

@@ -1,7 +1,10 @@
-"""Shared pieces of the command line: consoles, error reporting, the data dir or the sample world."""
+"""Shared pieces of the command line: consoles, error reporting, help metavars, the options every compute
+verb shares (``--threads``, ``--progress-every``; docs/cli.md), the data dir or the sample world."""
 
 from __future__ import annotations
 
+import os
+import re
 from pathlib import Path
 
 import click
@@ -16,16 +19,93 @@ console = Console()
 err_console = Console(stderr=True)
 
 
+def tidy_help(command: click.Command, ctx: click.Context) -> None:
+    """Give every option a metavar that says what to type: none for on/off flags (typer shows ``<bool>``,
+    which invites ``--flag true``), ``<path>...`` for repeatable options instead of ``<list[Path]>``."""
+    for param in command.get_params(ctx):
+        # duck-typed: typer vendors its own click, whose Option is not click.Option
+        if getattr(param, "param_type_name", "") != "option" or param.metavar is not None:
+            continue
+        if param.is_flag:
+            param.metavar = ""
+        elif getattr(param, "multiple", False):
+            shown = re.fullmatch(r"<list\[(\w+)\]>", str(param.display_type(ctx)))
+            if shown:
+                param.metavar = f"<{shown.group(1).lower()}>..."
+
+
 class SyfisGroup(TyperGroup):
-    """Reports :class:`SyfisError` as one clear line and exit status 1, without a traceback."""
+    """Reports :class:`SyfisError` as one clear line and exit status 1 (or the error's ``exit_code``),
+    without a traceback; tidies every subcommand's help (see :func:`tidy_help`)."""
 
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
         except SyfisError as e:
             # escape: "[record 3]" in a message is text, not rich markup
-            err_console.print(f"[bold red]error:[/] {escape(str(e))}", highlight=False, soft_wrap=True)
-            raise typer.Exit(1) from None  # typer vendors its own click: its Exit, not click's
+            label = getattr(e, "label", "error")  # e.g. "stopped" for a training loop stopped by a signal
+            err_console.print(f"[bold red]{label}:[/] {escape(str(e))}", highlight=False, soft_wrap=True)
+            # typer vendors its own click: its Exit, not click's
+            raise typer.Exit(getattr(e, "exit_code", 1)) from None
+
+    def get_command(self, ctx: click.Context, cmd_name: str):
+        command = super().get_command(ctx, cmd_name)
+        if command is not None:
+            tidy_help(command, ctx)
+        return command
+
+    def format_help(self, ctx: click.Context, formatter) -> None:
+        tidy_help(self, ctx)
+        return super().format_help(ctx, formatter)
+
+
+# --- options every compute verb shares (documented once, in docs/cli.md) -------------------------------
+
+
+def threads_option():
+    return typer.Option(0, "--threads", min=0, help="torch CPU threads; 0: auto, no more than the free "
+                        "cores (docs/cli.md).")
+
+
+def progress_option():
+    return typer.Option(None, "--progress-every", min=0.001, metavar="<seconds>",
+                        help="Seconds between plain progress lines when stdout is not a terminal "
+                        "(default $SYFIS_PROGRESS_SECONDS or 30).")
+
+
+def free_cores() -> int:
+    """Cores this process may use (its CPU affinity) minus the ones other processes keep busy (the
+    1-minute load average), at least 1."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    try:
+        busy = os.getloadavg()[0]
+    except (AttributeError, OSError):
+        busy = 0.0
+    return max(1, min(cores, round(cores - busy)))
+
+
+def default_threads(torch_default: int) -> int:
+    """``--threads 0``: $OMP_NUM_THREADS when set (the user chose), else torch's default capped at the
+    free cores, so a job on a shared machine does not oversubscribe it (a spinning thread per core turns
+    a 0.02 s step into a second)."""
+    if os.environ.get("OMP_NUM_THREADS", "").strip():
+        return torch_default
+    return max(1, min(torch_default, free_cores()))
+
+
+def setup_compute(threads: int, progress_every: float | None = None) -> int:
+    """Apply ``--threads`` and ``--progress-every``; returns the number of torch threads set."""
+    import torch
+
+    from syfis.progress import set_every_seconds
+
+    set_every_seconds(progress_every)
+    n = threads if threads > 0 else default_threads(torch.get_num_threads())
+    torch.set_num_threads(n)
+    return n
 
 
 def open_data_dir(data_dir: Path | None, *, features: bool = False):

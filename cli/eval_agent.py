@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, err_console, open_data_dir
+from syfis.cli.common import console, err_console, open_data_dir, setup_compute, threads_option
 
 
 def print_metrics(title: str, metrics: dict[str, float]) -> None:
@@ -50,6 +50,7 @@ def register(app: typer.Typer) -> None:
         allow_missing: bool = typer.Option(False, "--allow-missing",
                                            help="Score only the instructions the file predicts."),
         batch_size: int = typer.Option(32, "--batch-size"),
+        threads: int = threads_option(),
     ) -> None:
         """NE, SR, SPL, OSR, nDTW, sDTW and CLS of an agent (or of a predictions file) on a split."""
         import json
@@ -58,6 +59,8 @@ def register(app: typer.Typer) -> None:
 
         if (checkpoint is None) == (predictions is None):
             raise SyfisError("give an agent CHECKPOINT or --predictions FILE (exactly one)")
+        if checkpoint is not None:
+            setup_compute(threads)
         data = open_data_dir(data_dir, features=True)
         if predictions is not None:
             from syfis.episodes import read_episodes

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, setup_compute, threads_option
 
 
 def register(app: typer.Typer) -> None:
@@ -20,8 +20,10 @@ def register(app: typer.Typer) -> None:
         max_examples: int = typer.Option(0, "--max-examples", help="Evenly thinned subset; 0 = all steps."),
         batch_size: int = typer.Option(64, "--batch-size"),
         json_out: Path = typer.Option(None, "--json", help="Also write the metrics to this JSON file."),
+        threads: int = threads_option(),
     ) -> None:
         """Evaluate a translator checkpoint on a SyFiS split."""
+        setup_compute(threads)
         from rich.table import Table
 
         from syfis.translator.evaluate_split import evaluate_checkpoint

@@ -11,7 +11,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from syfis.cli.common import console, open_data_dir
+from syfis.cli.common import console, open_data_dir, progress_option, setup_compute, threads_option
 from syfis.errors import SyfisError
 
 
@@ -83,9 +83,12 @@ def register(app: typer.Typer) -> None:
         device: str = typer.Option("auto", "--device", help="auto, cpu, cuda, cuda:N."),
         fast_decode: bool = typer.Option(False, "--fast-decode",
                                          help="Decode JPEGs at reduced scale (faster; recorded in the id)."),
-        progress: bool = typer.Option(True, "--progress/--no-progress"),
+        progress: bool = typer.Option(True, "--progress/--no-progress", help="Show progress."),
+        threads: int = threads_option(),
+        progress_every: float = progress_option(),
     ) -> None:
         """Detect landmarks per view into the cached landmark table (views already there are reused)."""
+        setup_compute(threads, progress_every)
         from syfis.landmarks import detect, make_detector
         from syfis.landmarks.clip import default_vocabulary_path
         from syfis.landmarks.distributed import dist_context

@@ -6,7 +6,14 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, err_console, open_data_dir
+from syfis.cli.common import (
+    console,
+    err_console,
+    open_data_dir,
+    progress_option,
+    setup_compute,
+    threads_option,
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -27,7 +34,9 @@ def register(app: typer.Typer) -> None:
         preset: str = typer.Option("small", "--preset", help="small (CPU) or paper (BERT-base)."),
         out: Path = typer.Option(Path("runs/agent"), "--out", help="Run folder (checkpoints, log.jsonl)."),
         iters: int = typer.Option(None, "--iters", help="Train until this iteration."),
-        resume: bool = typer.Option(False, "--resume", help="Continue the run in --out exactly."),
+        resume: bool = typer.Option(
+            False, "--resume", help="Continue the run in --out exactly, from OUT/latest.pt."
+        ),
         blank_instructions: bool = typer.Option(
             False, "--blank-instructions", help="Replace every instruction by an empty one (ablation)."
         ),
@@ -39,20 +48,18 @@ def register(app: typer.Typer) -> None:
         vocab: Path = typer.Option(None, "--vocab", help="BERT vocab.txt of --pretrained (WordPiece)."),
         batch_size: int = typer.Option(None, "--batch-size"),
         seed: int = typer.Option(None, "--seed"),
-        threads: int = typer.Option(0, "--threads", help="torch CPU threads (0: torch's default)."),
+        threads: int = threads_option(),
+        progress_every: float = progress_option(),
     ) -> None:
         """Train the navigation agent; evaluates on --val-split and checkpoints to --out.
 
         Multi-process (DDP): torchrun --nproc_per_node N -m syfis.cli.app train-agent --out RUN ...
         """
-        import torch
-
         from syfis.agent.config import load_config
         from syfis.agent.train import TrainSetup, train
         from syfis.cli.eval_agent import print_metrics
 
-        if threads:
-            torch.set_num_threads(threads)
+        setup_compute(threads, progress_every)
         data = open_data_dir(data_dir, features=True)
         config = load_config(
             preset,

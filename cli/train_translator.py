@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, progress_option, setup_compute, threads_option
 
 
 def resolve_features(data: Path, features: Path | None, split: str = "train") -> Path:
@@ -44,22 +44,33 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(Path("runs/translator"), "--out",
                                  help="Run folder (checkpoint, log, curve)."),
         steps: int = typer.Option(None, "--steps", help="Train until this global step."),
-        resume: Path = typer.Option(None, "--resume", help="Checkpoint to resume from (exactly)."),
+        resume: bool = typer.Option(False, "--resume",
+                                    help="Continue the run in --out exactly, from OUT/checkpoint.pt."),
         blind_vision: bool = typer.Option(False, "--blind-vision",
                                           help="Zero the visual features: the language-only baseline."),
         workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
         device: str = typer.Option("cpu", "--device", help="torch device (cpu, cuda)."),
+        threads: int = threads_option(),
+        progress_every: float = progress_option(),
     ) -> None:
         """Pre-train the translator (SIG + DSL) on SyFiS shards.
 
         Multi-process: torchrun --nproc_per_node N -m syfis.translator.train --data OUT --features F --out RUN
         """
         from syfis.translator.config import load_config
-        from syfis.translator.train import train
+        from syfis.translator.train import CHECKPOINT_NAME, train
 
+        setup_compute(threads, progress_every)
+        resume_from = None
+        if resume:
+            from syfis.errors import SyfisError
+
+            resume_from = out / CHECKPOINT_NAME
+            if not resume_from.is_file():
+                raise SyfisError(f"--resume: no {CHECKPOINT_NAME} in {out}; start a run without --resume")
         feature_path = resolve_features(data, features, split)
         config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
                              num_workers=workers)
         ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
-                     resume=resume, steps=steps, console=console, device=device)
+                     resume=resume_from, steps=steps, console=console, device=device)
         console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}\ncurve: {out / 'curve.png'}")

@@ -44,7 +44,9 @@ from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
 from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
 from syfis.errors import DataError, SyfisError
 from syfis.features import FeatureStore, open_features
+from syfis.interrupts import StopOnSignal, resume_command
 from syfis.metrics import score_trajectory, summarize
+from syfis.progress import JobProgress
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -317,20 +319,11 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
         history.append(record)
         return metrics
 
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-    bar = Progress(
-        TextColumn("train-agent"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TextColumn("{task.fields[info]}"),
-        TimeRemainingColumn(),
-        disable=not (progress and dist.main),
-    )
+    bar = JobProgress("train-agent", config.iters, completed=start_iter, unit="iterations",
+                      enabled=progress and dist.main)
     t0 = time.time()
     last_metrics: dict = {}
-    with bar:
-        task = bar.add_task("train", total=config.iters, completed=start_iter, info="")
+    with bar, StopOnSignal() as stop:
         for it in range(start_iter, config.iters):
             agent.train()
             batch = [
@@ -345,18 +338,22 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             done = it + 1
             if dist.main and (done % config.log_every == 0 or done == config.iters):
                 _log(out_dir, {"train": {"iter": done, "time": round(time.time() - t0, 2), **logs}})
-            bar.update(task, completed=done, info=f"loss {logs['loss']:.3f}")
+            bar.update(done, info=f"loss {logs['loss']:.3f}")
             is_eval = config.eval_every and (done % config.eval_every == 0 or done == config.iters)
             if is_eval and dist.main:
                 last_metrics = run_eval(done)
                 if last_metrics["SPL"] > best_spl:
                     best_spl = last_metrics["SPL"]
                     checkpoint(out_dir / BEST, done, gather=False)
-                bar.update(
-                    task, info=f"loss {logs['loss']:.3f} {setup.val_split} SR {last_metrics['SR']:.3f}"
-                )
-            if done % config.checkpoint_every == 0 or done == config.iters:
+                sr = last_metrics["SR"]
+                bar.update(done, info=f"loss {logs['loss']:.3f} {setup.val_split} SR {sr:.3f}")
+            # Ctrl-C or pre-emption: checkpoint every iteration done so far, then stop
+            stopping = done < config.iters and stop.requested(dist.world)
+            if stopping or done % config.checkpoint_every == 0 or done == config.iters:
                 checkpoint(out_dir / LATEST, done)
+            if stopping:
+                raise stop.interrupted(f"{out_dir / LATEST} (iteration {done} of {config.iters})",
+                                       resume_command())
     barrier(dist)
     return {
         "iterations": config.iters,

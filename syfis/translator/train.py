@@ -23,6 +23,8 @@ from syfis.determinism import stable_seed
 from syfis.distributed import barrier, cleanup, gather_rng_states, init_distributed
 from syfis.errors import DataError, SyfisError
 from syfis.features import open_features
+from syfis.interrupts import StopOnSignal, resume_command
+from syfis.progress import JobProgress
 from syfis.translator.checkpoint import load_checkpoint, save_checkpoint
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.data import (
@@ -219,11 +221,11 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     sampler = StepBatches(len(train_set), config.batch_size, config.seed, dist_info.rank, dist_info.world,
                           start_step=step)
     loader = iter(_batches(train_set, sampler, config.num_workers, config.seed))
-    progress = _progress(console)
-    task = progress.add_task("train-translator", total=config.steps, completed=step, loss="")
+    progress = JobProgress("train-translator", config.steps, completed=step, unit="steps",
+                           console=console, enabled=console is not None)
     window = {"loss": 0.0, "sig": 0.0, "dsl": 0.0, "n": 0, "data_s": 0.0, "step_s": 0.0}
     model.train()
-    with progress:
+    with progress, StopOnSignal() as stop:
         while step < config.steps:
             t0 = time.perf_counter()
             batch = next(loader)
@@ -249,11 +251,14 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
                           "dsl": window["dsl"] / n, "lr": optimizer.param_groups[0]["lr"],
                           "step_s": window["step_s"] / n, "data_s": window["data_s"] / n}
                 log.write(record)
-                progress.update(task, loss=f"loss {record['loss']:.3f} sig {record['sig']:.3f} "
+                progress.update(step, info=f"loss {record['loss']:.3f} sig {record['sig']:.3f} "
                                 f"dsl {record['dsl']:.3f}")
                 window = dict.fromkeys(window, 0.0)
                 window["n"] = 0
-            progress.update(task, completed=step)
+            progress.update(step)
+            if step < config.steps and stop.requested(dist_info.world):
+                save(step)  # Ctrl-C or pre-emption: keep every step done so far
+                raise stop.interrupted(f"{ckpt_path} (step {step} of {config.steps})", resume_command())
             if config.eval_every and step % config.eval_every == 0 and step < config.steps:
                 run_eval(step)
             if config.checkpoint_every and step % config.checkpoint_every == 0 and step < config.steps:
@@ -266,14 +271,6 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
         plot_curves({"translator": out_dir / LOG_NAME}, out_dir / CURVE_NAME)
     barrier(dist_info)
     return ckpt_path
-
-
-def _progress(console):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeRemainingColumn(), TextColumn("{task.fields[loss]}"), console=console,
-                    disable=console is None)
 
 
 def main(argv: list[str] | None = None) -> None:
