@@ -12,19 +12,10 @@ from syfis.cli.common import console, progress_option, setup_compute, threads_op
 
 @contextlib.contextmanager
 def _progress(description: str, total: int):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+    from syfis.progress import JobProgress
 
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        "trajectories",
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=console,
-    ) as bar:
-        task = bar.add_task(description, total=total)
-        yield lambda n: bar.advance(task, n)
+    with JobProgress(description, total, unit="trajectories", console=console) as bar:
+        yield bar.advance
 
 
 def _print_summary(entry: dict, split: str, out: Path) -> None:

@@ -323,7 +323,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                       enabled=progress and dist.main)
     t0 = time.time()
     last_metrics: dict = {}
-    with bar, StopOnSignal() as stop:
+    with StopOnSignal() as stop, bar:
         for it in range(start_iter, config.iters):
             agent.train()
             batch = [

@@ -41,12 +41,9 @@ class DetectionCounts(dict):
 def _progress(enabled: bool, total: int, description: str):
     if not enabled:
         return nullcontext(None)
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    from syfis.progress import JobProgress
 
-    progress = Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                        TimeRemainingColumn(), transient=False)
-    progress.add_task(description, total=total)
-    return progress
+    return JobProgress(description, total, unit="views")
 
 
 def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, batch_size: int = 64,
@@ -91,7 +88,7 @@ def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, 
                 if len(buffer) >= chunk_views:
                     flush()
                 if live is not None:
-                    live.advance(live.task_ids[0], len(chunk.results) + len(chunk.skipped))
+                    live.advance(len(chunk.results) + len(chunk.skipped))
         finally:
             # Whatever finished before an interruption is kept for the next run.
             flush()

@@ -225,7 +225,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
                            console=console, enabled=console is not None)
     window = {"loss": 0.0, "sig": 0.0, "dsl": 0.0, "n": 0, "data_s": 0.0, "step_s": 0.0}
     model.train()
-    with progress, StopOnSignal() as stop:
+    with StopOnSignal() as stop, progress:
         while step < config.steps:
             t0 = time.perf_counter()
             batch = next(loader)
