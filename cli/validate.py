@@ -25,6 +25,8 @@ def register(app: typer.Typer) -> None:
                                       help="Data dir (connectivity/, r2r/, ...); default: the sample world."),
         json_out: Path = typer.Option(None, "--json", help="Also write the full report to this JSON file."),
         show_warnings: bool = typer.Option(False, "--warnings", help="List warnings, not just errors."),
+        images: bool = typer.Option(False, "--images",
+                                    help="Also decode every view image (slow; finds truncated files)."),
     ) -> None:
         """Check a data dir: every graph, R2R-schema split, FG-R2R file, annotation and view folder.
 
@@ -51,7 +53,7 @@ def register(app: typer.Typer) -> None:
                     tasks[group] = bar.add_task(f"checking {group}", total=total)
                 bar.update(tasks[group], completed=done)
 
-            report = validate_data_dir(data_dir, progress)
+            report = validate_data_dir(data_dir, progress, images=images)
 
         root = Path(report.data_dir)
         table = Table(title=f"syfis validate {root}")

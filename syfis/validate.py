@@ -296,10 +296,13 @@ def _check_annotation_object(path: Path, where: str, obj: object, sink: ProblemS
 
 
 def check_views(views_dir: Path, name: str, graphs: dict[str, NavGraph], broken: set[str],
-                sink: ProblemSink) -> GroupReport:
+                sink: ProblemSink, images: bool = False, progress: Progress | None = None) -> GroupReport:
+    """Every viewpoint folder is a known viewpoint with all 36 views; with ``images``, every image is
+    also decoded (slow: a truncated or garbage file otherwise passes until a report or detector reads it)."""
     counter = _Counter(sink)
     group = GroupReport(name)
-    for scan, vp in viewpoints_with_images(views_dir):
+    folders = list(viewpoints_with_images(views_dir))
+    for done, (scan, vp) in enumerate(folders, 1):
         group.records += 1
         where = f"{scan}/{vp}"
         if scan not in broken:
@@ -313,8 +316,29 @@ def check_views(views_dir: Path, name: str, graphs: dict[str, NavGraph], broken:
         if missing:
             sink.add(views_dir, where, f"{len(missing)} of 36 view images missing (first: {missing[0]})",
                      "a view folder holds <ix>.jpg or <ix>.png for every ix 0-35")
-    group.note = "viewpoints"
+        if images:
+            for ix in range(geometry.NUM_VIEWS):
+                path = view_image_path(views_dir, scan, vp, ix)
+                reason = undecodable(path) if path is not None else None
+                if reason:
+                    sink.add(path, "", f"view image cannot be decoded ({reason})",
+                             "re-extract or re-download it; `syfis inspect --html` shows it as unreadable")
+            if progress and (done % 50 == 0 or done == len(folders)):
+                progress(f"decoding {name}", done, len(folders))
+    group.note = "viewpoints, images decoded" if images else "viewpoints"
     return counter.fill(group)
+
+
+def undecodable(path: Path) -> str | None:
+    """Why the image at ``path`` cannot be decoded in full (``None`` when it can)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as image:
+            image.load()  # decodes every pixel: a truncated JPEG fails here, not at open()
+    except (OSError, ValueError, SyntaxError) as e:  # PIL's UnidentifiedImageError is an OSError
+        return f"{type(e).__name__}: {e}"
+    return None
 
 
 # --- visual features ------------------------------------------------------------------------------
@@ -371,8 +395,10 @@ def _known_viewpoint_key(key: str, graphs: dict[str, NavGraph], broken: set[str]
 # --- the whole data dir ---------------------------------------------------------------------------
 
 
-def validate_data_dir(root: str | Path, progress: Progress | None = None) -> ValidationReport:
-    """Run every check on a data dir. Raises :class:`DataError` only when ``root`` is not a data dir."""
+def validate_data_dir(root: str | Path, progress: Progress | None = None,
+                      images: bool = False) -> ValidationReport:
+    """Run every check on a data dir (``images``: also decode every view image). Raises
+    :class:`DataError` only when ``root`` is not a data dir."""
     dd = DataDir.open(root)
     sink = ProblemSink(strict=False)
     report = ValidationReport(str(dd.root))
@@ -397,6 +423,6 @@ def validate_data_dir(root: str | Path, progress: Progress | None = None) -> Val
         report.groups.append(features)
     for views_dir in dd.views_dirs():
         name = str(views_dir.relative_to(dd.root))
-        report.groups.append(check_views(views_dir, name, graphs, broken, sink))
+        report.groups.append(check_views(views_dir, name, graphs, broken, sink, images, progress))
     report.problems = sink.problems
     return report

@@ -53,9 +53,13 @@ figcaption{font-size:11px;color:#3b4252;margin-top:2px;max-width:160px}
 .chips .distinctive{background:#d3f9d8;color:#2b8a3e} .chips .hard{background:#ffe8cc;color:#d9480f}
 .chips .easy{background:#e9ecef;color:#495057}
 .triplet td:first-child{color:#5b6475;width:90px} .pos{color:#2b8a3e;font-weight:600}
-.pano{overflow-x:auto} .pano table{border-collapse:separate;border-spacing:3px}
-.pano td{padding:0;border:3px solid transparent;vertical-align:top;width:100px;font-size:10px;color:#3b4252}
-.pano td img,.pano td .noimg{width:100px;height:75px;display:block}
+.pano{overflow-x:auto}
+.pano table{border-collapse:separate;border-spacing:3px;width:100%;table-layout:fixed;min-width:720px}
+.pano col.rowname{width:64px}
+.pano td{padding:0;border:3px solid transparent;vertical-align:top;font-size:10px;color:#3b4252;
+ overflow-wrap:anywhere}
+.pano td img,.pano td .noimg{width:100%;height:auto;aspect-ratio:4/3;display:block}
+.noimg.unreadable{background:#fff0f0;color:#c92a2a} .unreadable-list{font-size:13px;max-width:900px}
 .pano td.target{border-color:#e03131} .pano td.candidate{border-color:#1c7ed6}
 .pano th{background:none;font-size:11px;color:#5b6475;white-space:nowrap}
 .neg-hard{color:#d9480f} .neg-easy{color:#495057} .fallback{color:#c92a2a;font-weight:600}
@@ -80,7 +84,8 @@ class ReportInputs:
 
 
 def image_data_uri(path: Path, size: tuple[int, int] = THUMB_SIZE) -> str:
-    """A downscaled JPEG of the image as a ``data:`` URI."""
+    """A downscaled JPEG of the image as a ``data:`` URI; ``OSError`` (PIL's ``UnidentifiedImageError``
+    included) when the file cannot be decoded."""
     from PIL import Image
 
     with Image.open(path) as image:
@@ -89,6 +94,32 @@ def image_data_uri(path: Path, size: tuple[int, int] = THUMB_SIZE) -> str:
         buffer = io.BytesIO()
         thumb.save(buffer, format="JPEG", quality=82)
     return "data:image/jpeg;base64," + base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+class ReportImages:
+    """The page's view images: each decoded once; one that cannot be (truncated, not an image) becomes
+    an "unreadable image" tile and is remembered, so the page is still written and names it once."""
+
+    def __init__(self) -> None:
+        self.unreadable: dict[str, str] = {}  # path -> why
+
+    def tile(self, path: Path | None, ix: int, size: tuple[int, int], missing: str) -> str:
+        if path is None:
+            return f'<div class="noimg">{escape(missing)}</div>'
+        if str(path) not in self.unreadable:
+            try:
+                return f'<img alt="view {ix}" src="{image_data_uri(path, size)}">'
+            except (OSError, ValueError, SyntaxError) as e:  # PIL raises these three for bad files
+                self.unreadable[str(path)] = f"{type(e).__name__}: {e}"
+        return f'<div class="noimg unreadable" title="{escape(str(path))}">unreadable image · view {ix}</div>'
+
+    def summary(self) -> str:
+        if not self.unreadable:
+            return ""
+        items = "".join(f"<li><code>{escape(p)}</code> ({escape(why)})</li>"
+                        for p, why in sorted(self.unreadable.items()))
+        return (f"<div class='panel unreadable-list'><b>{len(self.unreadable)} view image(s) could not be "
+                f"decoded</b> and are shown as “unreadable image”:<ul>{items}</ul></div>")
 
 
 def find_view(views_dirs: list[Path], scan: str, viewpoint: str, ix: int) -> Path | None:
@@ -101,12 +132,10 @@ def find_view(views_dirs: list[Path], scan: str, viewpoint: str, ix: int) -> Pat
     return None
 
 
-def _figure(views_dirs: list[Path], scan: str, viewpoint: str, ix: int, caption: str, role: str) -> str:
+def _figure(views_dirs: list[Path], scan: str, viewpoint: str, ix: int, caption: str, role: str,
+            images: ReportImages) -> str:
     path = find_view(views_dirs, scan, viewpoint, ix) if views_dirs else None
-    if path is not None:
-        body = f'<img alt="view {ix}" src="{image_data_uri(path)}">'
-    else:
-        body = f'<div class="noimg">no image · view {ix}</div>'
+    body = images.tile(path, ix, THUMB_SIZE, f"no image · view {ix}")
     badge = {
         "target": '<span class="badge">TARGET</span> ',
         "agent": '<span class="badge agent">AGENT</span> ',
@@ -156,7 +185,8 @@ def _triplet(row: dict[str, Any]) -> str:
     return f"<table class='triplet'>{''.join(rows)}</table>{fallback}"
 
 
-def _card(row: dict[str, Any], context: StepContext | None, views_dirs: list[Path], word: str | None) -> str:
+def _card(row: dict[str, Any], context: StepContext | None, views_dirs: list[Path], word: str | None,
+          images: ReportImages) -> str:
     category = str(row.get("category"))
     colour = charts.COLOURS.get(category, charts.DEFAULT_COLOUR)
     scan, viewpoint = str(row.get("scan")), str(row.get("viewpoint"))
@@ -186,22 +216,27 @@ def _card(row: dict[str, Any], context: StepContext | None, views_dirs: list[Pat
     next_vp = row.get("next_viewpoint")
     for vp, ix in zip(candidates, candidate_views, strict=False):
         role = "target" if vp == next_vp else ""
-        figures.append(_figure(views_dirs, scan, viewpoint, int(ix), f"view {ix} → {str(vp)[:8]}", role))
+        figures.append(_figure(views_dirs, scan, viewpoint, int(ix), f"view {ix} → {str(vp)[:8]}", role,
+                                       images))
     if next_vp is None and agent is not None:
         # STOP: T is the agent's own view at the goal (DESIGN §5).
         figures.insert(
-            0, _figure(views_dirs, scan, viewpoint, int(agent), f"view {agent} (agent, goal)", "target")
+            0,
+            _figure(views_dirs, scan, viewpoint, int(agent), f"view {agent} (agent, goal)", "target", images),
         )
     elif agent is not None and agent != target:
         figures.insert(
-            0, _figure(views_dirs, scan, viewpoint, int(agent), f"view {agent} (agent heading)", "agent")
+            0,
+            _figure(views_dirs, scan, viewpoint, int(agent), f"view {agent} (agent heading)", "agent",
+                    images),
         )
     views = f"<div class='views'>{''.join(figures)}</div>" if figures else ""
     return f"<section class='card'>{head}{instr}{views}{_chips(row)}{_triplet(row)}</section>"
 
 
 def _fmt(value) -> str:
-    return "–" if value is None else f"{float(value):.0f}"
+    # round() to an int first: f"{-0.3:.0f}" is "-0"
+    return "–" if value is None else str(round(float(value)))
 
 
 def _summary_table(summary: dict[str, Any]) -> str:
@@ -263,18 +298,14 @@ def _mentions_section(mentions: dict[str, Any]) -> str:
     )
 
 
-def _panorama(panel: ViewpointPanel, views_dirs: list[Path]) -> str:
+def _panorama(panel: ViewpointPanel, views_dirs: list[Path], images: ReportImages) -> str:
     """The 36 views as a 3 × 12 panorama: looking up on top, level in the middle, down below."""
     rows = []
     for name, first in (("up +30°", 24), ("level 0°", 12), ("down −30°", 0)):
         cells = []
         for ix in range(first, first + 12):
             path = find_view(views_dirs, panel.scan, panel.viewpoint, ix) if views_dirs else None
-            body = (
-                f'<img alt="view {ix}" src="{image_data_uri(path, PANORAMA_THUMB)}">'
-                if path is not None
-                else '<div class="noimg">no image</div>'
-            )
+            body = images.tile(path, ix, PANORAMA_THUMB, "no image")
             labels = (panel.labels or {}).get(ix, [])
             caption = f"<b>{ix}</b> " + escape(
                 ", ".join(labels[:3]) or ("—" if panel.labels is not None else "")
@@ -294,12 +325,14 @@ def _panorama(panel: ViewpointPanel, views_dirs: list[Path]) -> str:
     headings = "".join(f"<th>{30 * (ix % 12)}°</th>" for ix in range(12))
     return (
         f"<h2>Viewpoint {escape(panel.viewpoint)} · scan {escape(panel.scan)}</h2><p>{escape(status)}</p>"
-        f"<div class='panel pano'><table><tr><th></th>{headings}</tr>{''.join(rows)}</table></div>"
+        f"<div class='panel pano'><table><colgroup><col class='rowname'>{'<col>' * 12}</colgroup>"
+        f"<tr><th></th>{headings}</tr>{''.join(rows)}</table></div>"
     )
 
 
-def render_report(inputs: ReportInputs) -> str:
-    """The whole page as one HTML string."""
+def render_report(inputs: ReportInputs, images: ReportImages | None = None) -> str:
+    """The whole page as one HTML string (``images`` collects the view images that could not be read)."""
+    images = images if images is not None else ReportImages()
     s = inputs.summary
     panels = []
     if s.get("categories"):
@@ -321,12 +354,12 @@ def render_report(inputs: ReportInputs) -> str:
     charts_html = "".join(f"<div class='panel'>{p}</div>" for p in panels)
     word = inputs.mentions["word"] if inputs.mentions else None
     cards = "".join(
-        _card(row, ctx, inputs.views_dirs, word)
+        _card(row, ctx, inputs.views_dirs, word, images)
         for row, ctx in zip(inputs.samples, inputs.contexts, strict=True)
     )
     notes = "".join(f"<p>{escape(n)}</p>" for n in inputs.notes or [])
     mentions = _mentions_section(inputs.mentions) if inputs.mentions else ""
-    panel = _panorama(inputs.panel, inputs.views_dirs) if inputs.panel else ""
+    panel = _panorama(inputs.panel, inputs.views_dirs, images) if inputs.panel else ""
     samples = (
         f"<h2>Sampled steps ({len(inputs.samples)})</h2>{notes}{cards}"
         if inputs.samples
@@ -336,12 +369,13 @@ def render_report(inputs: ReportInputs) -> str:
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
         f"<title>{escape(inputs.title)}</title><style>{CSS}</style></head><body>"
         f"<header><h1>{escape(inputs.title)}</h1><p>SyFiS dataset report · syfis inspect</p></header><main>"
-        f"<h2>Summary</h2><div class='grid'><div class='panel'>{_summary_table(s)}</div></div>"
+        f"<h2>Summary</h2><div class='grid'><div class='panel'>{_summary_table(s)}</div>"
+        f"{images.summary()}</div>"
         f"<h2>Distributions</h2><div class='grid'>{charts_html}</div>{mentions}{panel}{samples}"
         "</main></body></html>"
     )
 
 
-def write_report(path: str | Path, inputs: ReportInputs) -> Path:
+def write_report(path: str | Path, inputs: ReportInputs, images: ReportImages | None = None) -> Path:
     """Render and write atomically (temp name, then rename)."""
-    return write_text_atomic(render_report(inputs), path)
+    return write_text_atomic(render_report(inputs, images), path)

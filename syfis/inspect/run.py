@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rich.markup import escape
+
 from syfis.atomicfile import write_text_atomic
 from syfis.errors import SyfisError
 from syfis.inspect.context import InstructionIndex, StepContext
@@ -161,7 +163,7 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
     if request.json_file:
         console.print(f"numbers written to {request.json_file}")
     if request.html:
-        from syfis.inspect.html import ReportInputs, write_report
+        from syfis.inspect.html import ReportImages, ReportInputs, write_report
 
         dirs = views_dirs(request, index)
         notes = []
@@ -180,9 +182,16 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
             if panel is None:
                 notes.append(f"Viewpoint {viewpoint}: no step of the dataset and no view folder names it.")
         inputs = ReportInputs(title, summary, rows, contexts, dirs, mentions, notes, panel)
-        path = write_report(request.html, inputs)
+        images = ReportImages()
+        path = write_report(request.html, inputs, images)
         size = os.path.getsize(path)
         console.print(f"report written to {path} ({size / 1e6:.2f} MB, {len(rows)} step cards)")
+        if images.unreadable:
+            first = next(iter(sorted(images.unreadable)))
+            err_console.print(f"[yellow]warning:[/] {len(images.unreadable)} view image(s) could not be "
+                              f"decoded (e.g. {escape(first)}), shown as \"unreadable image\" and listed in "
+                              "the report's summary; check them with `syfis validate --images`",
+                              highlight=False, soft_wrap=True)
     console.print(f"[dim]inspected {table.num_rows:,} rows in {time.perf_counter() - started:.1f} s[/]")
     return ok
 
