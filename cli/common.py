@@ -15,8 +15,19 @@ from typer.core import TyperGroup
 
 from syfis.errors import SyfisError
 
-console = Console()
-err_console = Console(stderr=True)
+
+class MessageConsole(Console):
+    """A console that never cuts a text message: plain strings are printed soft-wrapped (a long path
+    stays one piece for a log, a terminal or a copy-paste); tables and other renderables still fit."""
+
+    def print(self, *objects, **kwargs) -> None:
+        if "soft_wrap" not in kwargs and objects and all(isinstance(o, str) for o in objects):
+            kwargs["soft_wrap"] = True
+        super().print(*objects, **kwargs)
+
+
+console = MessageConsole()
+err_console = MessageConsole(stderr=True)
 
 
 def tidy_help(command: click.Command, ctx: click.Context) -> None:

@@ -8,6 +8,27 @@ import typer
 
 from syfis.cli.common import console, err_console
 
+GROUP_AT = 3  # this many files failing for the same network reason are reported as one line
+
+
+def failure_lines(failures: list[str], reasons: list[str], base_url: str) -> list[str]:
+    """One line per failure, except that files failing for the same network reason (offline: every file)
+    are one line with their count and the first of them."""
+    from collections import Counter
+
+    common = {r for r, n in Counter(r for r in reasons if r).items() if n >= GROUP_AT}
+    lines, grouped = [], set()
+    for line, reason in zip(failures, reasons or [""] * len(failures), strict=True):
+        if reason not in common:
+            lines.append(line)
+        elif reason not in grouped:
+            grouped.add(reason)
+            n = reasons.count(reason)
+            lines.append(f"{n} files could not be fetched from {base_url}: {reason} (first: "
+                         f"{line.split(': ', 1)[0]}); check the network connection or --base-url, then run "
+                         "the same command again to resume")
+    return lines
+
 
 def register(app: typer.Typer) -> None:
     @app.command("download")
@@ -65,7 +86,7 @@ def register(app: typer.Typer) -> None:
                       soft_wrap=True, highlight=False)
         for name in result.derived:
             console.print(f"derived {name}")
-        for line in result.failures:
+        for line in failure_lines(result.failures, result.reasons, base_url):
             err_console.print(f"[bold red]error:[/] {escape(line)}", highlight=False, soft_wrap=True)
         if not result.ok:
             raise typer.Exit(1)

@@ -59,10 +59,18 @@ def load_checkpoint_file(path: str | Path, fmt: str, kind: str, how_to_make: str
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "", "checkpoint not found")
+    with path.open("rb") as f:
+        head = f.read(4)
+    # torch.save writes a zip archive (legacy files: a pickle, first byte 0x80); anything else would
+    # reach the unpickler and fail with a message about its opcodes ("invalid literal for int()")
+    if not (head.startswith(b"PK\x03\x04") or head[:1] == b"\x80"):
+        raise DataError(path, "", f"not a checkpoint file: it begins with {head!r}, a torch checkpoint "
+                        "is a zip archive (PK...)", how_to_make)
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:  # torch raises many types for a damaged file
-        raise DataError(path, "", f"cannot read checkpoint: {e}") from None
+        raise DataError(path, "", f"cannot read checkpoint, the file is damaged or truncated "
+                        f"({type(e).__name__}: {e})", f"copy it again, or {how_to_make}") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != fmt:
         raise DataError(path, "", f"not a syfis {kind} checkpoint", how_to_make)
     return ckpt

@@ -15,7 +15,7 @@ import os
 import urllib.error
 import urllib.request
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from syfis.atomicfile import write_text_atomic
@@ -35,6 +35,8 @@ OnBytes = Callable[[int], None]
 
 class DownloadError(SyfisError):
     """A file could not be fetched or failed its checksum."""
+
+    reason: str = ""  # the network's reason, when the connection failed
 
 
 @dataclass(frozen=True)
@@ -85,6 +87,10 @@ def select(files: Iterable[RemoteFile], datasets: Iterable[str]) -> list[RemoteF
 class _Interrupted(Exception):
     """The connection ended before the file was complete; the .part file keeps what arrived."""
 
+    def __init__(self, url: str, reason: str) -> None:
+        super().__init__(f"{url}: {reason}")
+        self.reason = reason
+
 
 def _transfer(url: str, part: Path, size: int, timeout: float, on_bytes: OnBytes | None) -> None:
     """Append the missing bytes of ``url`` to ``part`` (HTTP Range when some are already there)."""
@@ -98,10 +104,10 @@ def _transfer(url: str, part: Path, size: int, timeout: float, on_bytes: OnBytes
         if e.code == 416:  # nothing left to send: the .part is complete or longer than the file
             return
         if e.code >= 500:  # the server's trouble, usually passing
-            raise _Interrupted(f"{url}: HTTP {e.code} {e.reason}") from None
+            raise _Interrupted(url, f"HTTP {e.code} {e.reason}") from None
         raise DownloadError(f"{url}: HTTP {e.code} {e.reason}") from None
     except (urllib.error.URLError, OSError) as e:
-        raise _Interrupted(f"{url}: {getattr(e, 'reason', e)}") from None
+        raise _Interrupted(url, str(getattr(e, "reason", e))) from None
     with response:
         if offset and response.status != 206:
             offset = 0  # the server ignored the Range header: start over
@@ -118,12 +124,12 @@ def _transfer(url: str, part: Path, size: int, timeout: float, on_bytes: OnBytes
                     if on_bytes:
                         on_bytes(len(block))
             except (http.client.HTTPException, OSError) as e:
-                raise _Interrupted(f"{url}: connection lost after {offset + received} bytes ({e})") from None
+                raise _Interrupted(url, f"connection lost after {offset + received} bytes ({e})") from None
             finally:
                 out.flush()
                 os.fsync(out.fileno())
         if received < expected:
-            raise _Interrupted(f"{url}: connection closed after {offset + received} of {size} bytes")
+            raise _Interrupted(url, f"connection closed after {offset + received} of {size} bytes")
 
 
 def fetch(file: RemoteFile, root: Path, base_url: str = DEFAULT_BASE_URL, retries: int = 3,
@@ -155,8 +161,10 @@ def fetch(file: RemoteFile, root: Path, base_url: str = DEFAULT_BASE_URL, retrie
         except _Interrupted as e:
             if attempt == retries:
                 have = part.stat().st_size if part.exists() else 0
-                raise DownloadError(f"{file.dest}: {e}; {have} of {file.size} bytes kept in {part.name}, "
-                                    "run the same command again to resume") from None
+                error = DownloadError(f"{file.dest}: {e}; {have} of {file.size} bytes kept in {part.name}, "
+                                      "run the same command again to resume")
+                error.reason = e.reason  # what the CLI groups failures by (offline: all alike)
+                raise error from None
             resumed = True
     got_size = part.stat().st_size if part.exists() else 0
     got_sha = sha256_file(part) if part.exists() else "none"
@@ -174,6 +182,8 @@ class DownloadResult:
     counts: dict[str, int]
     failures: list[str]
     derived: list[str]
+    # the network reason of each failure that has one ("" for checksum and HTTP 4xx errors)
+    reasons: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -188,6 +198,7 @@ def download(files: list[RemoteFile], root: str | Path, base_url: str = DEFAULT_
     root.mkdir(parents=True, exist_ok=True)
     counts = {"present": 0, "downloaded": 0, "resumed": 0, "failed": 0}
     failures: list[str] = []
+    reasons: list[str] = []
     for file in files:
         if on_file:
             on_file(file)
@@ -196,10 +207,11 @@ def download(files: list[RemoteFile], root: str | Path, base_url: str = DEFAULT_
         except DownloadError as e:
             counts["failed"] += 1
             failures.append(str(e))
+            reasons.append(getattr(e, "reason", ""))
     derived = []
     if write_split_scans(root):
         derived.append("r2r/split_scans.json")
-    return DownloadResult(counts, failures, derived)
+    return DownloadResult(counts, failures, derived, reasons)
 
 
 def split_scans(root: Path) -> dict[str, list[str]] | None:

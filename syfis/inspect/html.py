@@ -243,7 +243,7 @@ def _summary_table(summary: dict[str, Any]) -> str:
     rows = [("rows (steps)", f"{summary.get('rows', 0):,}")]
     if "trajectories" in summary:
         rows.append(("trajectories", f"{summary['trajectories']:,}"))
-        rows.append(("steps per trajectory", f"{summary['steps_per_trajectory']:.2f}"))
+        rows.append(("rows (kept steps) per trajectory", f"{summary['rows_per_trajectory']:.2f}"))
     if "scans" in summary:
         rows.append(("scans", f"{summary['scans']:,}"))
     if "fallback" in summary:

@@ -92,7 +92,7 @@ def summarize(table, top: int = 15, drop_reasons: dict | None = None) -> dict[st
         keys = ["split", "traj_id"] if "split" in names else ["traj_id"]
         trajectories = table.select(keys).group_by(keys).aggregate([]).num_rows
         out["trajectories"] = trajectories
-        out["steps_per_trajectory"] = round(n / trajectories, 4) if trajectories else 0.0
+        out["rows_per_trajectory"] = round(n / trajectories, 4) if trajectories else 0.0
     if "scan" in names:
         out["scans"] = len(pc.unique(table.column("scan")))
 

@@ -20,7 +20,7 @@ def _pct(x: float) -> str:
 def summary_renderable(summary: dict[str, Any], title: str) -> Group:
     parts = []
     splits = Table(title=title, title_justify="left", show_edge=False)
-    for name in ("split", "rows", "trajectories", "steps/traj"):
+    for name in ("split", "rows", "trajectories", "rows/traj"):  # rows: the steps the build kept
         splits.add_column(name, justify="left" if name == "split" else "right")
     for split, entry in (summary.get("splits") or {}).items():
         trajs = entry.get("trajectories", 0)
@@ -32,7 +32,7 @@ def summary_renderable(summary: dict[str, Any], title: str) -> Group:
             "[b]all[/]",
             f"[b]{summary['rows']:,}[/]",
             f"[b]{summary.get('trajectories', 0):,}[/]",
-            f"{summary.get('steps_per_trajectory', 0):.2f}",
+            f"{summary.get('rows_per_trajectory', 0):.2f}",
         )
     parts.append(splits)
 
