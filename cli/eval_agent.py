@@ -46,7 +46,8 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(
             None, "--out", help="Write the agent's predictions (submission format) here."
         ),
-        metrics_out: Path = typer.Option(None, "--metrics-out", help="Write the metrics as JSON here."),
+        metrics_out: Path = typer.Option(None, "--json", "--metrics-out",
+                                         help="Also write the metrics to this JSON file."),
         allow_missing: bool = typer.Option(False, "--allow-missing",
                                            help="Score only the instructions the file predicts."),
         batch_size: int = typer.Option(32, "--batch-size"),

@@ -143,6 +143,23 @@ def test_piped_training_prints_plain_progress_lines_with_rate_and_eta(toy, tmp_p
     assert re.search(r"30/30 steps \(100%\), [\d.]+ steps/s, ETA 0:00:00", res.stdout)
 
 
+def test_piped_build_prints_landmark_and_shard_progress(tmp_path):
+    res = _syfis("build", "--split", "train", "--out", tmp_path / "out", "--threads", 1,
+                 "--progress-every", 0.01)
+    assert res.returncode == 0, res.stderr
+    views = re.findall(r"^annotations landmarks: ([\d,]+)/([\d,]+) views", res.stdout, re.M)
+    trajs = re.findall(r"^build train: ([\d,]+)/([\d,]+) trajectories \(\d+%\), (?:[\d.]+|-) "
+                       r"trajectories/s, ETA", res.stdout, re.M)
+    assert views and trajs, res.stdout
+    assert views[0][0] == "0" and views[-1][0] == views[-1][1] != "0"
+    assert trajs[0][0] == "0" and trajs[-1][0] == trajs[-1][1] != "0"
+
+
+def test_the_metrics_file_option_is_json_in_every_eval_verb(helps):
+    for verb in ("eval-translator", "eval-agent"):
+        assert re.search(r"--json\b.*<path>", helps[(verb,)]), verb
+
+
 def _start(args: list) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "syfis.cli.app", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV, cwd=REPO)
