@@ -7,24 +7,15 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, progress_option, setup_compute, threads_option
 
 
 @contextlib.contextmanager
 def _progress(description: str, total: int):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+    from syfis.progress import JobProgress
 
-    with Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        "trajectories",
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        console=console,
-    ) as bar:
-        task = bar.add_task(description, total=total)
-        yield lambda n: bar.advance(task, n)
+    with JobProgress(description, total, unit="trajectories", console=console) as bar:
+        yield bar.advance
 
 
 def _print_summary(entry: dict, split: str, out: Path) -> None:
@@ -129,8 +120,11 @@ def register(app: typer.Typer) -> None:
         allow_empty: bool = typer.Option(
             False, "--allow-empty", help="Accept a build that yields 0 rows (otherwise an error, exit 1)."
         ),
+        threads: int = threads_option(),
+        progress_every: float = progress_option(),
     ) -> None:
         """Build SyFiS for a split: landmark sets, triplets, sharded Parquet, meta/info.json, card."""
+        setup_compute(threads, progress_every)
         from syfis.builder import read_config_file, resolve_config, run_build
 
         detector_options = {
