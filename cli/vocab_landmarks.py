@@ -27,12 +27,13 @@ def register(vocab_app: typer.Typer) -> None:
         min_count: int = typer.Option(5, "--min-count", min=1, help="Minimum occurrences of a landmark."),
         reference: Path = typer.Option(None, "--reference",
                                        help="A label list to report the overlap with (e.g. faster_obj.txt)."),
-        spacy_model: str = typer.Option(None, "--spacy-model", help="spaCy pipeline to use."),
+        spacy_model: str = typer.Option(None, "--spacy-model", help="spaCy pipeline to use "
+                                        "(default en_core_web_sm if installed, else the re-upload)."),
     ) -> None:
         """Derive the CLIP landmark vocabulary from the nouns and noun phrases of R2R train instructions."""
         from syfis.atomicfile import write_text_atomic
         from syfis.landmarks import vocab_build
-        from syfis.nlp import DEFAULT_SPACY_MODEL, load_spacy
+        from syfis.nlp import load_spacy, model_origin, resolve_spacy_model
 
         if instructions is None:
             if data_dir is None:
@@ -44,7 +45,8 @@ def register(vocab_app: typer.Typer) -> None:
         texts = vocab_build.instructions_of(instructions)
         stop = vocab_build.read_stoplist(stoplist)
         head_stop = vocab_build.read_stoplist(head_stoplist)
-        nlp = load_spacy(spacy_model or DEFAULT_SPACY_MODEL, disable=("ner",))
+        spacy_model = resolve_spacy_model(spacy_model)
+        nlp = load_spacy(spacy_model, disable=("ner",))
         with console.status(f"parsing {len(texts)} instructions with spaCy"):
             forms = vocab_build.count_terms(texts, nlp, stop, head_stop)
         entries = vocab_build.select_entries(forms, min_count)
@@ -53,7 +55,8 @@ def register(vocab_app: typer.Typer) -> None:
                             "lower --min-count or give more instructions")
         header = [f"syfis landmark vocabulary ({len(entries)} landmarks): nouns and noun compounds of "
                   f"{instructions.name} with at least {min_count} occurrences.",
-                  "Made by `syfis vocab landmarks`; one landmark per line, synonyms after commas."]
+                  "Made by `syfis vocab landmarks`; one landmark per line, synonyms after commas.",
+                  f"spaCy model: {spacy_model} {nlp.meta.get('version', '')} ({model_origin(spacy_model)})."]
         write_text_atomic(vocab_build.format_vocabulary(entries, header), out)
         console.print(f"wrote {out}: {len(entries)} landmarks from {len(texts)} instructions "
                       f"(min count {min_count})", highlight=False)

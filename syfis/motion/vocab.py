@@ -30,19 +30,20 @@ def read_instructions(path: str | Path) -> list[str]:
     return texts
 
 
-def build_motion_vocab(instruction_file: str | Path, model: str, min_count: int = DEFAULT_MIN_COUNT,
+def build_motion_vocab(instruction_file: str | Path, model: str | None, min_count: int = DEFAULT_MIN_COUNT,
                        batch_size: int = 256, on_start: Callable[[int], None] | None = None,
                        progress: Callable[[int], None] | None = None) -> dict:
     """The dictionary document: phrases with counts per category and what made them.
 
     ``on_start`` gets the number of instructions before parsing starts; ``progress`` the number done.
     """
-    import spacy
+    from syfis.nlp import pipeline_provenance, resolve_spacy_model
 
     if min_count < 1:
         raise DataError(instruction_file, "", f"--min-count must be at least 1, got {min_count}")
     path = Path(instruction_file)
     texts = read_instructions(path)
+    model = resolve_spacy_model(model)
     nlp = load_motion_pipeline(model)
     if on_start is not None:
         on_start(len(texts))
@@ -54,9 +55,7 @@ def build_motion_vocab(instruction_file: str | Path, model: str, min_count: int 
             "file": path.name,
             "sha256": sha256_file(path),
             "instructions": extraction.texts,
-            "spacy_model": f"{nlp.meta.get('lang', 'xx')}_{nlp.meta.get('name', model)}",
-            "spacy_model_version": nlp.meta.get("version", "unknown"),
-            "spacy_version": spacy.__version__,
+            **pipeline_provenance(nlp, model),
             "min_count": min_count,
             "phrases_seen": len(extraction.counts),
         },
