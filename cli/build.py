@@ -121,7 +121,7 @@ def register(app: typer.Typer) -> None:
             None, "--hard-negatives", help="How many negatives are hard (T∩O) when enough exist (default 1)."
         ),
         template: str = typer.Option(
-            None, "--template", help='Sub-instruction template, default "{verb} {landmark}".'
+            None, "--template", help='Sub-instruction template, default "{verb} the {landmark}".'
         ),
         overwrite: bool = typer.Option(
             False, "--overwrite", help="Replace shards of this split from another build."

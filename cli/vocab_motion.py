@@ -26,6 +26,8 @@ def register(app: typer.Typer) -> None:
         min_count: int = typer.Option(5, "--min-count", help="Drop phrases seen fewer times than this."),
         batch_size: int = typer.Option(256, "--batch-size", help="Texts per nlp.pipe batch."),
         out: Path = typer.Option(Path("vocab/motion_verbs.json"), "--out", help="Dictionary to write."),
+        curation: Path = typer.Option(None, "--curation", help="Hand-made drops and spatial indicators "
+                                      "applied after the rule (default: vocab/motion_curation.json)."),
     ) -> None:
         """Extract motion phrases (verb + particle / preposition) per category from instructions."""
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
@@ -43,6 +45,7 @@ def register(app: typer.Typer) -> None:
                 source, spacy_model, min_count, batch_size,
                 on_start=lambda n: progress.update(task, total=n),
                 progress=lambda done: progress.update(task, completed=done) if done % 64 == 0 else None,
+                curation=curation,
             )
         write_json_atomic(doc, out)
         supplement_path = out.parent / SUPPLEMENT_FILE
@@ -55,7 +58,9 @@ def register(app: typer.Typer) -> None:
         for category, n, extra, verbs, paper in size_comparison(doc, supplement):
             table.add_row(category, str(n), str(extra) if supplement else "-", str(verbs), str(paper))
         console.print(table)
-        console.print(f"wrote {out}")
+        dropped = sum(len(v) for v in doc["dropped"].values())
+        console.print(f"wrote {out} ({dropped} phrases dropped by the rule or {src['curation']['file']}, "
+                      "listed under 'dropped')", highlight=False)
         for category, _n, _extra, verbs, _paper in size_comparison(doc, supplement):
             if verbs < MIN_DISTINCT_VERBS:
                 err_console.print(

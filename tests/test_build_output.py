@@ -46,7 +46,8 @@ def test_schema_and_row_invariants(sample_out):
         assert r["split"] == "train" and r["traj_id"] == r["path_id"]
         assert 0 <= r["agent_view"] < 36 and 0 <= r["target_view"] < 36
         assert (r["next_viewpoint"] is None) == (r["category"] == "STOP") == (r["step"] == r["num_steps"] - 1)
-        assert r["positive"] == f"{r['verb']} {r['landmark']}" and r["anchor"].endswith(f" {r['landmark']}")
+        assert r["positive"] == f"{r['verb']} the {r['landmark']}"
+        assert r["anchor"].endswith(f" the {r['landmark']}")
         assert r["anchor"] != r["positive"]
         assert r["landmark"] in (r["target_labels"][:1] if r["fallback"] else r["distinctive"][:1])
         texts = [n["text"] for n in r["negatives"]]

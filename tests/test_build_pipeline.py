@@ -124,8 +124,8 @@ def test_hand_made_rows(hand_build):
     # Step A -> B: E shares B's view 12, so O = labels(15) ∪ labels(18).
     assert (a["agent_view"], a["target_view"], a["category"]) == (12, 12, "FORWARD")
     assert (a["distinctive"], a["hard"], a["easy"]) == (["sofa"], ["lamp"], ["sink", "tv"])
-    assert a["landmark"] == "sofa" and a["positive"] == f"{a['verb']} sofa" and not a["fallback"]
-    assert a["anchor"].endswith(" sofa") and a["anchor"] != a["positive"]
+    assert a["landmark"] == "sofa" and a["positive"] == f"{a['verb']} the sofa" and not a["fallback"]
+    assert a["anchor"].endswith(" the sofa") and a["anchor"] != a["positive"]
     assert sorted((n["landmark"], n["kind"]) for n in a["negatives"]) == [
         ("lamp", "hard"),
         ("sink", "easy"),

@@ -91,7 +91,31 @@ def test_cli_writes_the_same_file_twice_and_compares_with_the_paper(tmp_path):
     assert "131" in result.output and "26" in result.output  # the paper's FORWARD and STOP sizes
     first = out.read_bytes()
     doc = json.loads(first)
-    assert doc["categories"]["LEFT"] == [{"phrase": "turn left", "verb": "turn", "count": 2}]
+    left = [{"phrase": "turn left", "verb": "turn", "count": 2, "spatial": "towards"}]
+    assert doc["categories"]["LEFT"] == left
+    stop = {e["phrase"]: e["spatial"] for e in doc["categories"]["STOP"]}
+    assert stop == {"stop at": "", "wait": "next to"}  # "stop at the door", "wait next to the door"
+    assert doc["source"]["curation"]["file"] == "motion_curation.json"
     assert doc["source"]["min_count"] == 1 and doc["source"]["instructions"] == 2
     assert run_cli("vocab", "motion", "--instructions", src, "--min-count", "1", "--out", out).exit_code == 0
     assert out.read_bytes() == first
+
+
+def test_the_curation_file_drops_and_overrides_and_a_rebuild_keeps_it(tmp_path):
+    src = _r2r(tmp_path / "R2R_train.json", [["Make left and walk past the sofa, then wait."]])
+    curation = tmp_path / "cur.json"
+    curation.write_text(json.dumps({"schema": "syfis.motion_curation/1", "drop": {"walk past": "testing"},
+                                    "spatial": {"wait": "beside"}}))
+    out = tmp_path / "v.json"
+    result = run_cli("vocab", "motion", "--instructions", src, "--min-count", "1", "--out", out,
+                     "--curation", curation)
+    assert result.exit_code == 0, result.output
+    doc = json.loads(out.read_text())
+    assert doc["categories"]["STOP"] == [{"phrase": "wait", "verb": "wait", "count": 1, "spatial": "beside"}]
+    assert doc["categories"]["FORWARD"] == []
+    dropped = [{"phrase": "walk past", "verb": "walk", "count": 1, "reason": "testing"}]
+    assert doc["dropped"]["FORWARD"] == dropped
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"schema": "syfis.motion_curation/1", "spatial": {"wait": "Next  To"}}))
+    result = run_cli("vocab", "motion", "--instructions", src, "--out", out, "--curation", bad)
+    assert result.exit_code == 1 and "'spatial' must be lowercase words" in result.output

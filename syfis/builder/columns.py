@@ -24,7 +24,9 @@ from syfis.builder.world import GraphIndex
 from syfis.errors import SyfisError
 
 SCHEMA_VERSION = "syfis.dataset/1"
-DEFAULT_TEMPLATE = "{verb} {landmark}"
+# {verb} is the motion indicator with its spatial indicator ("turn left towards"); the landmark labels are
+# bare common nouns, so the article belongs here (syfis.motion.phrasing).
+DEFAULT_TEMPLATE = "{verb} the {landmark}"
 
 NEGATIVE_TYPE = pa.struct([("text", pa.string()), ("landmark", pa.string()), ("kind", pa.string())])
 

@@ -178,7 +178,8 @@ def _phrase_index(config: BuildConfig) -> tuple[PhraseIndex, dict]:
     files = {main.name: sha256_file(main)}
     if (main.parent / SUPPLEMENT_FILE).is_file():
         files[SUPPLEMENT_FILE] = sha256_file(main.parent / SUPPLEMENT_FILE)
-    return PhraseIndex.build(CATEGORIES, book.phrases, book.verb_of), files
+    # A build draws motion indicators: each phrase with its spatial indicator ("turn left towards").
+    return PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of), files
 
 
 def _detector(config: BuildConfig, data, out: OutputDir):

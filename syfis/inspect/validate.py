@@ -29,7 +29,7 @@ from syfis.inspect.stats import CATEGORIES, NEGATIVE_KINDS
 # Schema versions of `syfis build` output that this validator understands.
 SUPPORTED_SCHEMA_VERSIONS = ("syfis.dataset/1",)
 NUM_VIEWS = 36
-DEFAULT_TEMPLATE = "{verb} {landmark}"
+DEFAULT_TEMPLATE = "{verb} the {landmark}"  # syfis.builder.columns.DEFAULT_TEMPLATE
 REBUILD_HINT = "rerun `syfis build` with the same --out; complete shards are kept, damaged ones rebuilt"
 
 

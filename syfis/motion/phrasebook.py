@@ -9,6 +9,7 @@ from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
 from syfis.jsonio import read_json
+from syfis.motion.phrasing import check_spatial, derive_spatial, indicator
 from syfis.motion.rules import CATEGORIES
 from syfis.resources import vocab_dir
 
@@ -29,6 +30,8 @@ class PhraseBook:
     verbs: dict[str, str]
     counts: dict[str, int] = field(default_factory=dict)
     source: dict = field(default_factory=dict)
+    # phrase -> its spatial indicator ("towards", "of", ""); see syfis.motion.phrasing.
+    spatial: dict[str, str] = field(default_factory=dict)
 
     @classmethod
     def load(cls, path: str | Path | None = None, supplement: str | Path | None = None) -> PhraseBook:
@@ -41,13 +44,14 @@ class PhraseBook:
         by_category: dict[str, set[str]] = {c: set() for c in CATEGORIES}
         verbs: dict[str, str] = {}
         counts: dict[str, int] = {}
+        spatial: dict[str, str] = {}
         data = read_json(path)
-        _merge(path, data, by_category, verbs, counts)
+        _merge(path, data, by_category, verbs, counts, spatial)
         source = dict(data.get("source", {})) if isinstance(data, dict) else {}
         if supplement.is_file():
-            _merge(supplement, read_json(supplement), by_category, verbs, counts)
+            _merge(supplement, read_json(supplement), by_category, verbs, counts, spatial)
             source["supplement"] = supplement.name
-        return cls({c: sorted(ps) for c, ps in by_category.items()}, verbs, counts, source)
+        return cls({c: sorted(ps) for c, ps in by_category.items()}, verbs, counts, source, spatial)
 
     def phrases(self, category: str) -> list[str]:
         if category not in self.by_category:
@@ -55,7 +59,19 @@ class PhraseBook:
         return self.by_category[category]
 
     def verb_of(self, phrase: str) -> str:
+        """The head verb of a phrase or of an indicator (:meth:`indicators`)."""
         return self.verbs.get(phrase) or phrase.split()[0]
+
+    def indicator(self, phrase: str, category: str) -> str:
+        """The phrase with its spatial indicator ("turn left towards"): what precedes the landmark."""
+        if phrase in self.spatial:
+            return indicator(phrase, self.spatial[phrase])
+        spatial = derive_spatial(phrase, category).spatial  # a file without the field: the rule's choice
+        return indicator(phrase, spatial or "")
+
+    def indicators(self, category: str) -> list[str]:
+        """The sorted distinct indicators of a category: the motion texts a build draws from."""
+        return sorted({self.indicator(p, category) for p in self.phrases(category)})
 
     def distinct_verbs(self, category: str) -> list[str]:
         return sorted({self.verb_of(p) for p in self.phrases(category)})
@@ -65,7 +81,7 @@ class PhraseBook:
 
 
 def _merge(file: Path, data: object, by_category: dict[str, set[str]], verbs: dict[str, str],
-           counts: dict[str, int]) -> None:
+           counts: dict[str, int], spatial: dict[str, str]) -> None:
     if not isinstance(data, dict) or not isinstance(data.get("categories"), dict):
         raise DataError(file, "", "expected an object with a 'categories' mapping",
                         "rebuild it with `syfis vocab motion`")
@@ -85,6 +101,8 @@ def _merge(file: Path, data: object, by_category: dict[str, set[str]], verbs: di
                     verbs[phrase] = entry["verb"]
                 if isinstance(entry.get("count"), int):
                     counts[phrase] = counts.get(phrase, 0) + entry["count"]
+                if "spatial" in entry:
+                    spatial[phrase] = check_spatial(entry["spatial"], file, f"category {category} entry {k}")
 
 
 def draw_phrase(rng: random.Random, phrases: Sequence[str], avoid: Collection[str] = (),
