@@ -3,9 +3,12 @@
     python benchmarks/eval_motion_fgr2r.py [--data-dir ../shared/data] [--png-dir DIR]
         [--out benchmarks/results/motion_agreement.json]
 
-Writes, for the reference rule, the paper rule at the defaults and the goal rule at the defaults, the
-first-move and any-move accuracy, per-class and macro recall and 6×6 confusion matrices; plus the
-first-move accuracy / macro recall of the paper rule over a grid of θh and θe.
+Writes, for every rule (reference, paper, goal, spoken; θh / θe at the defaults) and both labellers
+(``rules``: first-clause, the default; ``rules_first_word``: the earlier first-word labeller), the
+first-move and any-move accuracy, per-class and macro recall and 6×6 confusion matrices; the same
+first-move figures on two halves of val_seen split by scan (a check that a rule's lead is not one
+house's doing); and the first-move accuracy / macro recall of the paper rule over a grid of θh and θe
+(first-word labeller, as when the defaults were chosen).
 """
 
 from __future__ import annotations
@@ -15,11 +18,12 @@ import json
 import platform
 from pathlib import Path
 
+from syfis.atomicfile import write_text_atomic
 from syfis.datadir import DataDir
 from syfis.episodes import read_fgr2r
-from syfis.motion import MotionRule
-from syfis.motion.agreement import evaluate_agreement
-from syfis.motion.vocab import file_sha256, write_text_atomic
+from syfis.hashing import sha256_file
+from syfis.motion import RULES, MotionRule
+from syfis.motion.agreement import DEFAULT_LABELLER, evaluate_agreement
 
 REPO = Path(__file__).resolve().parents[1]
 THETA_H_GRID = (15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0)
@@ -39,37 +43,48 @@ def main() -> None:
     episodes, skipped = read_fgr2r(path)
     graphs = data.graphs()
 
-    def score(rule: MotionRule) -> dict:
-        return evaluate_agreement(episodes, graphs, rule, skipped).to_dict()
+    def score(rule: MotionRule, labeller: str = DEFAULT_LABELLER) -> dict:
+        return evaluate_agreement(episodes, graphs, rule, skipped, labeller=labeller).to_dict()
 
     defaults = MotionRule()
-    rules = {
-        "reference": MotionRule("reference"),
-        "paper": defaults,
-        "goal": MotionRule("goal", defaults.theta_h_deg, defaults.theta_e_deg),
-    }
+    rules = {name: MotionRule(name, defaults.theta_h_deg, defaults.theta_e_deg) for name in RULES}
     results = {name: score(rule) for name, rule in rules.items()}
+    first_word = {name: score(rule, "first-word") for name, rule in rules.items()}
+    scans = sorted({ep.scan for ep in episodes})
+    halves = {}
+    for half, keep in (("scans_even", set(scans[0::2])), ("scans_odd", set(scans[1::2]))):
+        part = [ep for ep in episodes if ep.scan in keep]
+        halves[half] = {"scans": len(keep), "episodes": len(part)}
+        for name, rule in rules.items():
+            first = evaluate_agreement(part, graphs, rule).to_dict()["first_move"]
+            halves[half][name] = {"accuracy": round(first["accuracy"], 4),
+                                  "macro_recall": round(first["macro_recall"], 4)}
     sweep = []
     for theta_h in THETA_H_GRID:
         for theta_e in THETA_E_GRID:
-            first = score(MotionRule("paper", theta_h, theta_e))["first_move"]
+            first = score(MotionRule("paper", theta_h, theta_e), "first-word")["first_move"]
             sweep.append({"theta_h_deg": theta_h, "theta_e_deg": theta_e,
                           "accuracy": round(first["accuracy"], 4),
                           "macro_recall": round(first["macro_recall"], 4)})
     report = {
         "benchmark": "motion_agreement",
         "file": path.name,
-        "sha256": file_sha256(path),
+        "sha256": sha256_file(path),
         "python": platform.python_version(),
         "skipped": [str(p.reason) + " @ " + p.record for p in skipped],
         "rules": results,
+        "rules_first_word": first_word,
+        "halves_first_move": halves,
         "paper_rule_sweep_first_move": sweep,
     }
     write_text_atomic(json.dumps(report, indent=1) + "\n", args.out)
-    for name, r in results.items():
-        f, a = r["first_move"], r["any_move"]
-        print(f"{name:9s} first move acc {f['accuracy']:.3f} macro {f['macro_recall']:.3f} | "
-              f"any move acc {a['accuracy']:.3f} macro {a['macro_recall']:.3f}")
+    for labels, table in (("first-clause", results), ("first-word", first_word)):
+        for name, r in table.items():
+            f, a = r["first_move"], r["any_move"]
+            print(f"{labels:12s} {name:9s} first move acc {f['accuracy']:.3f} "
+                  f"macro {f['macro_recall']:.3f} | "
+                  f"any move acc {a['accuracy']:.3f} macro {a['macro_recall']:.3f}")
+    print(json.dumps(halves))
     best = max(sweep, key=lambda s: (s["macro_recall"], s["accuracy"]))
     print(f"best paper-rule macro recall on the grid: {best}")
     if args.png_dir is not None:

@@ -17,7 +17,10 @@ def register(app: typer.Typer) -> None:
         fgr2r: Path = typer.Option(None, "--fgr2r",
                                    help="FG-R2R file (default: DIR/fgr2r/FGR2R_<split>.json)."),
         split: str = typer.Option("val_seen", "--split", help="FG-R2R split used when --fgr2r is not given."),
-        rule: str = typer.Option("paper", "--rule", help="Move-category rule: paper, reference or goal."),
+        rule: str = typer.Option("paper", "--rule",
+                                 help="Move-category rule: paper, reference, goal or spoken."),
+        labels: str = typer.Option("first-clause", "--labels", help="How a sub-instruction is labelled: "
+                                   "first-clause (skips 'the door on your left') or first-word."),
         theta_h: float = typer.Option(None, "--theta-h",
                                       help="Heading threshold θh in degrees (default 30, the paper's)."),
         theta_e: float = typer.Option(None, "--theta-e", help="Elevation threshold θe in degrees "
@@ -46,7 +49,7 @@ def register(app: typer.Typer) -> None:
             task = progress.add_task(f"scoring {path.name}", total=None)
             result = evaluate_fgr2r_file(path, data.graphs(), motion_rule,
                                          on_start=lambda n: progress.update(task, total=n),
-                                         progress=lambda: progress.advance(task))
+                                         progress=lambda: progress.advance(task), labeller=labels)
         report = result.to_dict()
         report["file"] = path.name
         _print_report(report, motion_rule)
@@ -75,7 +78,8 @@ def _print_report(report: dict, rule) -> None:
 
     from syfis.motion import CATEGORIES
 
-    console.print(f"rule {rule.describe()} on {report['file']}: {report['scored']} of "
+    console.print(f"rule {rule.describe()}, labels {report['labeller']}, on {report['file']}: "
+                  f"{report['scored']} of "
                   f"{report['sub_instructions']} sub-instructions name a direction; "
                   f"{report['skipped_instructions']} instructions skipped")
     summary = Table(title="agreement with human sub-instructions")

@@ -8,6 +8,12 @@ Rules:
   4…10 RIGHT, −10…−4 LEFT, ≥ 12 UP, ≤ −12 DOWN, otherwise FORWARD.
 - ``goal``: the ``paper`` rule, except that a FORWARD move that arrives at the goal is STOP — people
   name the last move by where it ends ("stop at the bed"), not by its direction.
+- ``spoken``: the ``paper`` thresholds on a whole path, read the way people describe it (docs/motion.md):
+  the heading is measured against the direction the agent last walked (at the start: the episode's
+  exact start heading), not the simulator's 30°-snapped view; a level move that leads onto a
+  staircase takes the staircase's UP / DOWN ("go up the stairs" is said before the first step); and a
+  level move into the goal is STOP ("… and stop at the bed"). No thresholds beyond θh and θe.
+  It needs the neighbouring moves, so it exists only for whole paths (:func:`path_categories`).
 
 The last viewpoint of a path is STOP.
 """
@@ -18,10 +24,14 @@ import math
 from dataclasses import dataclass
 
 from syfis.errors import SyfisError
+from syfis.geometry import relative_heading
 from syfis.graph import NavGraph, agent_views
 
 CATEGORIES = ("FORWARD", "LEFT", "RIGHT", "UP", "DOWN", "STOP")
-RULES = ("paper", "reference", "goal")
+RULES = ("paper", "reference", "goal", "spoken")
+# Rules that categorise one move on its own (what `syfis build` can use); the others need the whole path.
+PER_MOVE_RULES = ("paper", "reference", "goal")
+LEVEL = frozenset({"FORWARD", "LEFT", "RIGHT"})
 
 DEFAULT_THETA_H_DEG = 30.0
 # Chosen by agreement with FG-R2R val_seen (docs/motion.md, benchmarks/eval_motion_fgr2r.py).
@@ -83,6 +93,9 @@ def move_category(graph: NavGraph, viewpoint: str, next_viewpoint: str, agent_vi
 
     ``arrives_at_goal`` (``next_viewpoint`` ends the path) matters only to the ``goal`` rule.
     """
+    if rule.name not in PER_MOVE_RULES:
+        raise SyfisError(f"rule {rule.name!r} categorises whole paths (it looks at the previous and the next "
+                         f"move); per-move rules, as `syfis build` needs: {', '.join(PER_MOVE_RULES)}")
     cand = graph.candidate(viewpoint, next_viewpoint)
     if rule.name == "reference":
         return category_from_view_difference(cand.point_id, agent_view)
@@ -97,9 +110,29 @@ def path_categories(graph: NavGraph, path: list[str], start_heading: float,
     """One category per viewpoint of ``path``: the move leaving it, and STOP at the last one."""
     if not path:
         return []
+    if rule.name == "spoken":
+        return _spoken_categories(graph, path, start_heading, rule)
     views = agent_views(graph, path, start_heading)
     last = len(path) - 1
     out = [move_category(graph, a, b, views[i], rule, arrives_at_goal=i + 1 == last)
            for i, (a, b) in enumerate(zip(path, path[1:], strict=False))]
+    out.append("STOP")
+    return out
+
+
+def _spoken_categories(graph: NavGraph, path: list[str], start_heading: float, rule: MotionRule) -> list[str]:
+    """The ``spoken`` rule (see the module docstring); one category per viewpoint, STOP at the last."""
+    out = []
+    facing = start_heading  # the direction the agent last walked, exact (radians)
+    for a, b in zip(path, path[1:], strict=False):
+        cand = graph.candidate(a, b)
+        out.append(category_from_angles(relative_heading(cand.heading, facing), cand.elevation, rule))
+        facing = cand.heading
+    # A level move that leads onto stairs is named by the stairs: "go up the stairs" starts before them.
+    for i in range(len(out) - 1):
+        if out[i] in LEVEL and out[i + 1] in ("UP", "DOWN"):
+            out[i] = out[i + 1]
+    if out and out[-1] in LEVEL:
+        out[-1] = "STOP"  # the move into the goal is named by where it ends
     out.append("STOP")
     return out
