@@ -109,3 +109,14 @@ def test_val_seen_paper_rule_beats_reference(shared_data):
     assert paper["accuracy"] > reference["accuracy"] + 0.15
     assert paper["macro_recall"] > reference["macro_recall"] + 0.15
     assert paper["accuracy"] > 0.48  # at least the simple wrap-aware 30° rule
+
+
+def test_val_seen_spoken_rule_reaches_the_issue_targets(shared_data):
+    from syfis.graph import GraphStore
+
+    store = GraphStore(shared_data / "connectivity")
+    fg = shared_data / "fgr2r" / "FGR2R_val_seen.json"
+    spoken = evaluate_fgr2r_file(fg, store, MotionRule("spoken")).to_dict()["first_move"]
+    goal = evaluate_fgr2r_file(fg, store, MotionRule("goal")).to_dict()["first_move"]
+    assert spoken["accuracy"] >= 0.60 and spoken["macro_recall"] >= 0.58  # docs/motion.md
+    assert spoken["accuracy"] > goal["accuracy"] and spoken["macro_recall"] > goal["macro_recall"]
