@@ -30,7 +30,7 @@ from syfis.inspect.stats import CATEGORIES, NEGATIVE_KINDS
 # Schema versions of `syfis build` output that this validator understands (the format's own list).
 SUPPORTED_SCHEMA_VERSIONS = READABLE_SCHEMA_VERSIONS
 NUM_VIEWS = 36
-DEFAULT_TEMPLATE = "{verb} {landmark}"
+DEFAULT_TEMPLATE = "{verb} the {landmark}"  # syfis.builder.columns.DEFAULT_TEMPLATE
 REBUILD_HINT = "rerun `syfis build` with the same --out; complete shards are kept, damaged ones rebuilt"
 
 
