@@ -9,6 +9,7 @@ import typer
 
 from syfis.cli import (
     build,
+    derive,
     download,
     eval_agent,
     eval_motion,
@@ -38,7 +39,7 @@ vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                         help="Derive the vocabularies syfis ships in vocab/ (motion verbs, landmarks).")
 
 for module in (info, validate, download, eval_motion, landmarks, build, paths, inspect,
-               train_translator, eval_translator, train_agent, eval_agent):
+               train_translator, eval_translator, train_agent, eval_agent, derive):
     module.register(app)
 for module in (vocab_motion, vocab_landmarks):
     module.register(vocab_app)

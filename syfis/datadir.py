@@ -4,6 +4,9 @@
 DIR/connectivity/<scan>_connectivity.json   navigation graphs (required)
 DIR/r2r/R2R_<split>.json                    R2R-schema episodes
 DIR/fgr2r/FGR2R_<split>.json                FG-R2R (optional)
+DIR/r4r/R4R_<split>.json                    R4R (optional; `syfis derive r4r`)
+DIR/r4r/FGR4R_<split>.json                  FG-R2R chunks carried onto R4R (optional; with FG-R2R)
+DIR/r2r_last/R2R-Last_<split>.json          R2R-Last (optional; `syfis derive r2r-last`)
 DIR/reverie_bbox/<scan>_<viewpoint>.json    per-view object annotations (optional)
 DIR/views/<scan>/<viewpoint>/<ix>.(jpg|png) view images (optional; mp3d_views/views36 also searched)
 DIR/features/*.h5 | *.tsv                   per-view visual features (optional)
@@ -19,6 +22,8 @@ from syfis.errors import DataError
 from syfis.graph import GraphStore
 
 R2R_SPLITS = ("train", "val_seen", "val_unseen", "test")
+# the navigation benchmarks of the paper (Tables 2-3): R2R and the two derived from it
+DATASETS = ("r2r", "r4r", "r2r-last")
 
 
 @dataclass(frozen=True)
@@ -51,6 +56,33 @@ class DataDir:
 
     def fgr2r_file(self, split: str) -> Path:
         return self.root / "fgr2r" / f"FGR2R_{split}.json"
+
+    def r4r_file(self, split: str) -> Path:
+        return self.root / "r4r" / f"R4R_{split}.json"
+
+    def fgr4r_file(self, split: str) -> Path:
+        return self.root / "r4r" / f"FGR4R_{split}.json"
+
+    def r2r_last_file(self, split: str) -> Path:
+        return self.root / "r2r_last" / f"R2R-Last_{split}.json"
+
+    def episodes_file(self, dataset: str, split: str) -> Path:
+        """The episode file of ``dataset`` (one of :data:`DATASETS`) for ``split``."""
+        if dataset == "r2r":
+            return self.r2r_file(split)
+        if dataset == "r4r":
+            return self.r4r_file(split)
+        if dataset == "r2r-last":
+            return self.r2r_last_file(split)
+        raise DataError(self.root, "", f"unknown dataset {dataset!r}", f"choose one of {', '.join(DATASETS)}")
+
+    def fg_file(self, dataset: str, split: str) -> Path | None:
+        """The FG sub-instruction file of ``dataset`` (R2R-Last has none: one sentence, one chunk)."""
+        if dataset == "r2r":
+            return self.fgr2r_file(split)
+        if dataset == "r4r":
+            return self.fgr4r_file(split)
+        return None
 
     @property
     def annotations_dir(self) -> Path:

@@ -72,11 +72,22 @@ def default_manifest() -> list[RemoteFile]:
     return parse_manifest(MANIFEST_TSV, "syfis/download_manifest.py")
 
 
+DERIVED = {
+    "r4r": "syfis derive r4r --split SPLIT --data-dir DIR",
+    "r2r-last": "syfis derive r2r-last --split SPLIT --data-dir DIR",
+}
+
+
 def select(files: Iterable[RemoteFile], datasets: Iterable[str]) -> list[RemoteFile]:
     files = list(files)
     wanted = set(datasets)
     known = {f.dataset for f in files}
     unknown = wanted - known
+    derived = sorted(unknown & set(DERIVED))
+    if derived:
+        # nobody distributes them reliably; syfis builds them from R2R (docs/data.md)
+        raise DownloadError(f"{derived[0]} is not downloaded: syfis derives it from R2R. Download r2r, "
+                            f"then run `{DERIVED[derived[0]]}`")
     if unknown:
         raise DownloadError(f"unknown dataset {sorted(unknown)[0]!r}; available: {', '.join(sorted(known))}")
     return [f for f in files if f.dataset in wanted]

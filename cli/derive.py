@@ -1,0 +1,92 @@
+"""`syfis derive r4r|r2r-last` — build the paper's other two benchmarks from an R2R split."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from syfis.cli.common import SyfisGroup, console, open_data_dir
+
+DATA_HELP = "Data dir with r2r/ and connectivity/ (default: the built-in sample world)."
+
+
+def register(app: typer.Typer) -> None:
+    derive_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
+                             help="Derive R4R and R2R-Last from R2R (neither is downloaded: docs/data.md).")
+
+    @derive_app.command("r4r")
+    def r4r(
+        split: str = typer.Option(..., "--split", help="R2R split to join (train, val_seen, val_unseen)."),
+        data_dir: Path = typer.Option(None, "--data-dir", help=DATA_HELP),
+        out: Path = typer.Option(None, "--out", help="R4R file (default: DATA/r4r/R4R_<split>.json)."),
+        distance_threshold: float = typer.Option(
+            3.0, "--distance-threshold", help="Most metres from the first path's goal to the second's start."
+        ),
+        heading_threshold: float = typer.Option(
+            None, "--heading-threshold", help="Most radians of heading change at the join (off by default)."
+        ),
+        clean_join: bool = typer.Option(
+            False, "--clean-join", help="Join the instructions with one blank (the official code adds none)."
+        ),
+        fg_out: Path = typer.Option(
+            None, "--fg-out",
+            help="FG-R4R file (default: FGR4R_<split>.json beside --out; written when FG-R2R exists).",
+        ),
+    ) -> None:
+        """Room-for-Room: pairs of R2R paths joined by a shortest path, as the official generator."""
+        from syfis.derive.fg import fg_r4r_records, write_fg_r4r
+        from syfis.derive.r4r import derive_r4r, read_r2r_for_r4r, write_r4r
+        from syfis.episodes import read_fgr2r
+
+        data = open_data_dir(data_dir)
+        graphs = data.graphs()
+        source = data.r2r_file(split)
+        r2r = read_r2r_for_r4r(source, graphs)
+        result = derive_r4r(r2r, graphs, distance_threshold, heading_threshold, None if clean_join else "")
+        out = out or data.r4r_file(split)
+        write_r4r(result.records, out)
+        s = result.summary()
+        console.print(
+            f"{source.name}: {s['instructions']:,} instructions, {s['paths']:,} paths -> {out}\n"
+            f"mean distance {s['mean_distance']:.2f} m (shortest {s['mean_shortest_path_distance']:.2f} m), "
+            f"mean steps {s['mean_path_steps']:.2f} (shortest {s['mean_shortest_path_steps']:.2f}); pairs "
+            f"filtered: {s['distance_filtered']:,} by distance, {s['heading_filtered']:,} by heading, "
+            f"{s['unreachable']:,} unreachable",
+            highlight=False, soft_wrap=True,
+        )
+        fg_file = data.fgr2r_file(split)
+        if fg_file.is_file():
+            fg, _problems = read_fgr2r(fg_file)
+            records = fg_r4r_records(result.records, fg, {str(r["path_id"]): r["path"] for r in r2r})
+            target = fg_out or out.with_name(f"FG{out.name}")
+            write_fg_r4r(records, target)
+            console.print(f"FG-R2R chunks carried onto {len(records):,} paths -> {target}", highlight=False)
+
+    @derive_app.command("r2r-last")
+    def r2r_last(
+        split: str = typer.Option(..., "--split", help="R2R split (train, val_seen, val_unseen, test)."),
+        data_dir: Path = typer.Option(None, "--data-dir", help=DATA_HELP),
+        out: Path = typer.Option(
+            None, "--out", help="R2R-Last file to write (default: DATA/r2r_last/R2R-Last_<split>.json)."
+        ),
+    ) -> None:
+        """R2R-Last: every instruction replaced by its last sentence (instr_ids stay those of R2R)."""
+        from syfis.derive.r2r_last import derive_r2r_last, write_r2r_last
+        from syfis.episodes import parse_episodes
+        from syfis.errors import ProblemSink
+        from syfis.jsonio import read_json
+
+        data = open_data_dir(data_dir)
+        source = data.r2r_file(split)
+        r2r = read_json(source)
+        parse_episodes(r2r, source, ProblemSink(strict=True))
+        records = derive_r2r_last(r2r)
+        out = out or data.r2r_last_file(split)
+        write_r2r_last(records, out)
+        n = sum(len(r["instructions"]) for r in records)
+        short = sum(len(t.split()) < 3 for r in records for t in r["instructions"])
+        console.print(f"{source.name}: {n:,} instructions ({short:,} last sentences under 3 words) -> {out}",
+                      highlight=False, soft_wrap=True)
+
+    app.add_typer(derive_app, name="derive")
