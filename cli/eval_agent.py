@@ -30,7 +30,10 @@ def register(app: typer.Typer) -> None:
     @app.command("eval-agent")
     def eval_agent(
         checkpoint: Path = typer.Argument(None, help="Agent checkpoint (from `syfis train-agent`)."),
-        split: str = typer.Option("val_unseen", "--split", help="R2R split to evaluate on."),
+        split: str = typer.Option("val_unseen", "--split", help="Split to evaluate on."),
+        dataset: str = typer.Option(
+            None, "--dataset", help="r2r, r4r or r2r-last (default: the checkpoint's; r2r for --predictions)."
+        ),
         data_dir: Path = typer.Option(
             None, "--data-dir", help="Data dir (default: the built-in sample world with features)."
         ),
@@ -41,7 +44,7 @@ def register(app: typer.Typer) -> None:
             None, "--predictions", help="Score this submission file instead of running an agent."
         ),
         episodes_file: Path = typer.Option(
-            None, "--episodes", help="R2R-format episode file to score against (default: the split's)."
+            None, "--episodes", help="R2R-format episode file to evaluate on (default: the split's)."
         ),
         out: Path = typer.Option(
             None, "--out", help="Write the agent's predictions (submission format) here."
@@ -63,17 +66,21 @@ def register(app: typer.Typer) -> None:
             from syfis.episodes import read_episodes
             from syfis.metrics import score_predictions_file
 
-            file = episodes_file or data.r2r_file(split)
+            file = episodes_file or data.episodes_file(dataset or "r2r", split)
             episodes = read_episodes(file, require_path=True)
             metrics, _ = score_predictions_file(predictions, episodes, data.graphs(), allow_missing)
             print_metrics(f"{predictions.name} on {file.name}", metrics)
         else:
             from syfis.agent.evaluate import evaluate_checkpoint, write_predictions
 
-            metrics, preds, skips = evaluate_checkpoint(checkpoint, data.root, split, features, batch_size)
+            metrics, preds, skips = evaluate_checkpoint(
+                checkpoint, data.root, split, features, batch_size,
+                dataset=dataset, episodes_file=episodes_file,
+            )
             for line in skips.lines():
                 err_console.print(f"[yellow]{line}[/]", highlight=False)
-            print_metrics(f"{checkpoint.name} on {split}", metrics)
+            name = episodes_file.name if episodes_file is not None else f"{dataset or 'its dataset'} {split}"
+            print_metrics(f"{checkpoint.name} on {name}", metrics)
             if out is not None:
                 console.print(f"predictions: {write_predictions(out, preds)}")
         if metrics_out is not None:

@@ -32,6 +32,15 @@ def register(app: typer.Typer) -> None:
             False, "--blank-instructions", help="Replace every instruction by an empty one (ablation)."
         ),
         aug: list[Path] = typer.Option([], "--aug", help="Extra R2R-format episode files (augmentation)."),
+        dataset: str = typer.Option(
+            None, "--dataset",
+            help="r2r, r4r or r2r-last: episode files DATA/r2r|r4r|r2r_last/ and that benchmark's defaults "
+            "(R4R: 30 actions; R2R-Last: no SS). Default r2r.",
+        ),
+        episodes: Path = typer.Option(None, "--episodes", help="Training episodes (default: the dataset's)."),
+        val_episodes: Path = typer.Option(
+            None, "--val-episodes", help="Validation episode file (default: the dataset's --val-split file)."
+        ),
         val_split: str = typer.Option("val_unseen", "--val-split", help="Split evaluated periodically."),
         pretrained: Path = typer.Option(
             None, "--pretrained", help="PREVALENT / Recurrent-VLN-BERT pytorch_model.bin (paper preset)."
@@ -57,22 +66,26 @@ def register(app: typer.Typer) -> None:
         config = load_config(
             preset,
             config_file,
+            dataset,
             iters=iters,
             batch_size=batch_size,
             seed=seed,
             use_translator=translator is not None,
             blank_instructions=True if blank_instructions else None,
         )
-        train_files = [data.r2r_file("train"), *aug] if aug else []
+        train_file = episodes or data.episodes_file(config.dataset, "train")
+        train_files = [train_file, *aug] if aug or episodes else []
         setup = TrainSetup(
-            data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume
+            data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume,
+            val_file=val_episodes,
         )
         summary = train(config, setup)
         for line in summary["skipped"]:
             err_console.print(f"[yellow]{line}[/]", highlight=False)
         if summary["final"]:
             print_metrics(
-                f"{out.name} on {val_split} after {summary['iterations']} iterations", summary["final"]
+                f"{out.name} on {config.dataset} {val_split} after {summary['iterations']} iterations",
+                summary["final"],
             )
         console.print(
             f"run: {out} (latest.pt, best.pt, log.jsonl); {summary['train_episodes']} training "

@@ -84,6 +84,17 @@ class DataDir:
             return self.fgr4r_file(split)
         return None
 
+    def fg_beside(self, episodes: Path) -> Path | None:
+        """The FG file of an episode file: the dataset's own, else ``FG<name>`` in the same folder (what
+        `syfis derive r4r --out DIR/R4R_x.json` writes); None when there is none."""
+        for dataset in DATASETS:
+            for split in self.splits():
+                if Path(episodes) == self.episodes_file(dataset, split):
+                    fg = self.fg_file(dataset, split)
+                    return fg if fg is not None and fg.is_file() else None
+        beside = Path(episodes).with_name("FG" + Path(episodes).name)
+        return beside if beside.is_file() else None
+
     @property
     def annotations_dir(self) -> Path:
         return self.root / "reverie_bbox"

@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import ClassVar
 
 from syfis.configfile import DataclassConfig, load_preset_config
+from syfis.datadir import DATASETS
+from syfis.errors import DataError
 
 
 @dataclass(frozen=True)
@@ -31,7 +33,8 @@ class AgentConfig(DataclassConfig):
     max_instr_len: int = 80  # tokens including [CLS] and [SEP]
     # translator in the loop (paper §3.4): text input [X; X~'; X'']
     use_translator: bool = True
-    # navigation
+    # navigation; ``dataset`` picks the episode files (DataDir.episodes_file) and the defaults below
+    dataset: str = "r2r"
     max_actions: int = 15
     # training (paper: IL + A2C, lambda = 0.2, beta2 = 1 (SIG), beta3 = 0.1 (SS); AdamW lr 1e-5, batch 16)
     il_weight: float = 0.2  # lambda of L_nav = lambda * L_IL + L_RL
@@ -54,6 +57,8 @@ class AgentConfig(DataclassConfig):
     eval_max_episodes: int = 0  # 0 = the whole validation split
 
     def __post_init__(self) -> None:
+        if self.dataset not in DATASETS:
+            raise ValueError(f"dataset must be one of {', '.join(DATASETS)}, got {self.dataset!r}")
         if self.hidden % self.heads:
             raise ValueError(f"hidden ({self.hidden}) must be a multiple of heads ({self.heads})")
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):
@@ -88,6 +93,30 @@ PRESETS: dict[str, AgentConfig] = {
 }
 
 
-def load_config(preset: str = "small", path: str | Path | None = None, **overrides) -> AgentConfig:
-    """A preset, refined by a YAML/JSON file, refined by keyword overrides (None values ignored)."""
-    return load_preset_config(PRESETS, preset, path, **overrides)
+# What a benchmark changes in any preset (a config file or an explicit override still wins).
+DATASET_DEFAULTS: dict[str, dict[str, object]] = {
+    "r2r": {},
+    # R4R paths are about twice as long (12 vs 6 steps) and so are the joined instructions: HAMT's R4R
+    # fine-tuning (VLN-HAMT finetune_src/scripts/run_r4r.sh) uses maxAction 30 and maxInput 100
+    "r4r": {"max_actions": 30, "max_instr_len": 100},
+    # one sentence is one sub-instruction: the paper drops SS on R2R-Last (VLN-Trans §4.5)
+    "r2r-last": {"ss_weight": 0.0},
+}
+
+
+def load_config(preset: str = "small", path: str | Path | None = None, dataset: str | None = None,
+                **overrides) -> AgentConfig:
+    """A preset with the ``dataset``'s defaults, refined by a YAML/JSON file, refined by keyword overrides
+    (None values ignored). Without ``dataset``, a file's ``dataset`` key (else r2r) picks the defaults."""
+    presets = PRESETS
+    if preset in PRESETS:
+        if dataset is None and path is not None:
+            from syfis.configfile import read_config_file
+
+            dataset = read_config_file(path).get("dataset")
+        dataset = dataset or "r2r"
+        if dataset not in DATASET_DEFAULTS:
+            raise DataError("--dataset", str(dataset), "unknown dataset",
+                            f"choose one of {', '.join(DATASETS)}")
+        presets = {preset: PRESETS[preset].override(dataset=dataset, **DATASET_DEFAULTS[dataset])}
+    return load_preset_config(presets, preset, path, **overrides)

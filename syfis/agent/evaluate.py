@@ -29,8 +29,11 @@ def evaluate_checkpoint(
     features: str | Path | None = None,
     batch_size: int = 32,
     blank_instructions: bool | None = None,
+    dataset: str | None = None,
+    episodes_file: str | Path | None = None,
 ) -> tuple[dict[str, float], list[dict], SkipReport]:
-    """Metrics and predictions of a checkpoint on ``split`` (episodes without features are counted skips)."""
+    """Metrics and predictions of a checkpoint on ``split`` of ``dataset`` (default: the one it was trained
+    on), or on ``episodes_file``; episodes without features are counted skips."""
     ckpt = load_checkpoint(ckpt_path)
     agent, tokenizer, info = build_agent(ckpt, str(ckpt_path))
     agent.eval()
@@ -46,9 +49,11 @@ def evaluate_checkpoint(
         )
     graphs = data.graphs()
     skips = SkipReport()
-    episodes = load_split(data, split, store, skips, graphs)
+    dataset = dataset or agent.config.dataset
+    file = Path(episodes_file) if episodes_file is not None else data.episodes_file(dataset, split)
+    episodes = load_split(data, split, store, skips, graphs, dataset, file)
     if not episodes:
-        raise DataError(data.r2r_file(split), "", f"no episode of {split} can be navigated: {skips.lines()}")
+        raise DataError(file, "", f"no episode of {split} can be navigated: {skips.lines()}")
     translator_vocab = None
     if info is not None:
         from syfis.translator.tokenizer import Vocab
@@ -56,7 +61,13 @@ def evaluate_checkpoint(
         translator_vocab = Vocab(info.vocab)
     blank = agent.config.blank_instructions if blank_instructions is None else blank_instructions
     encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank, translator_vocab)
-    env = NavEnv(graphs, store, agent.config.max_actions)
+    # the action budget is the benchmark's (R4R: 30), not necessarily the one the agent was trained with
+    max_actions = agent.config.max_actions
+    if dataset != agent.config.dataset:
+        from syfis.agent.config import DATASET_DEFAULTS, AgentConfig
+
+        max_actions = int(DATASET_DEFAULTS[dataset].get("max_actions", AgentConfig.max_actions))
+    env = NavEnv(graphs, store, max_actions)
     with torch.no_grad():
         metrics, preds = evaluate(agent, episodes, env, encoder, batch_size, torch.device("cpu"))
     return metrics, preds, skips

@@ -58,12 +58,13 @@ class TrainSetup:
     data_dir: Path
     out_dir: Path
     features: Path | None = None  # default: the data dir's features/*.h5 (or *.tsv)
-    train_files: list[Path] = field(default_factory=list)  # default: r2r/R2R_train.json; more = augmentation
+    train_files: list[Path] = field(default_factory=list)  # default: the dataset's train file; more = aug
     val_split: str = "val_unseen"
     translator: Path | None = None  # a `syfis train-translator` checkpoint
     pretrained: Path | None = None  # PREVALENT / Recurrent-VLN-BERT pytorch_model.bin
     vocab_txt: Path | None = None  # the BERT vocab.txt of those weights
     resume: bool = False
+    val_file: Path | None = None  # default: the dataset's file of val_split
 
 
 def default_features(data: DataDir) -> Path:
@@ -172,15 +173,17 @@ def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer
 
 
 def load_split(
-    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs
+    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs, dataset: str = "r2r",
+    file: Path | None = None,
 ) -> list[NavEpisode]:
-    file = data.r2r_file(split)
+    """The navigable episodes of ``dataset``'s ``split`` (or of ``file``), with their FG chunks if any."""
+    file = Path(file) if file is not None else data.episodes_file(dataset, split)
     if not file.is_file():
-        raise DataError(
-            file, "", f"no R2R file for split {split!r}", f"splits here: {', '.join(data.splits())}"
-        )
-    fg = data.fgr2r_file(split)
-    episodes, _ = load_nav_episodes(file, graphs, features, fg if fg.is_file() else None, skips)
+        hint = f"splits here: {', '.join(data.splits())}"
+        if dataset != "r2r":
+            hint = f"derive it: syfis derive {dataset} --split {split} --data-dir {data.root}"
+        raise DataError(file, "", f"no {dataset} file for split {split!r}", hint)
+    episodes, _ = load_nav_episodes(file, graphs, features, data.fg_beside(file), skips)
     return episodes
 
 
@@ -221,17 +224,13 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
     feature_path = setup.features or default_features(data)
     features = open_features(feature_path)
     skips = SkipReport()
-    train_files = setup.train_files or [data.r2r_file("train")]
+    train_files = setup.train_files or [data.episodes_file(config.dataset, "train")]
     train_eps: list[NavEpisode] = []
     for f in train_files:
-        fg = data.fgr2r_file("train") if Path(f) == data.r2r_file("train") else None
-        eps, _ = load_nav_episodes(
-            f, graphs, features, fg if fg is not None and fg.is_file() else None, skips
-        )
-        train_eps.extend(eps)
+        train_eps.extend(load_split(data, "train", features, skips, graphs, config.dataset, Path(f)))
     if not train_eps:
         raise SyfisError(f"no trainable episodes in {', '.join(map(str, train_files))}: {skips.lines()}")
-    val_eps = load_split(data, setup.val_split, features, skips, graphs)
+    val_eps = load_split(data, setup.val_split, features, skips, graphs, config.dataset, setup.val_file)
     if config.eval_max_episodes:
         val_eps = val_eps[: config.eval_max_episodes]
 

@@ -64,4 +64,5 @@ def fg_r4r_records(r4r: list[dict], fg: list[FgEpisode], r2r_paths: dict[str, li
 
 
 def write_fg_r4r(records: list[dict], out: str | Path) -> Path:
-    return write_text_atomic(json.dumps(records, indent=2, sort_keys=True, separators=(",", ": ")), out)
+    # compact: nine joined instructions per path make an indented file ten times larger
+    return write_text_atomic(json.dumps(records, sort_keys=True), out)

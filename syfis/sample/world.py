@@ -5,6 +5,8 @@ The layout and every file format are those of the real data (``docs/sample_world
     connectivity/<scan>_connectivity.json, connectivity/scans.txt
     r2r/R2R_{train,val_seen,val_unseen,test}.json, r2r/split_scans.json
     fgr2r/FGR2R_{train,val_seen}.json
+    r4r/R4R_{train,val_seen,val_unseen}.json, r4r/FGR4R_{train,val_seen}.json   (`syfis derive r4r`)
+    r2r_last/R2R-Last_{train,val_seen,val_unseen,test}.json                   (`syfis derive r2r-last`)
     reverie_bbox/<scan>_<viewpoint>.json
     views/<scan>/<viewpoint>/<ix>.png          (images=True)
     features/sample_features.h5                (features=True)
@@ -26,12 +28,14 @@ from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
 from syfis.errors import SyfisError
 from syfis.sample.annotations import house_annotations, reverie_json
+from syfis.sample.derived import write_derived
 from syfis.sample.episodes import connectivity_records, episode_record, house_graph, sample_paths
 from syfis.sample.house import generate_house
 
-SAMPLE_WORLD_VERSION = 3  # bump whenever the generated files change, so cached worlds are rebuilt
+SAMPLE_WORLD_VERSION = 4  # bump whenever the generated files change, so cached worlds are rebuilt
 MARKER = "sample_world.json"
-_OUTPUTS = ("connectivity", "r2r", "fgr2r", "reverie_bbox", "views", "features", "plans", MARKER)
+_OUTPUTS = ("connectivity", "r2r", "fgr2r", "r4r", "r2r_last", "reverie_bbox", "views", "features", "plans",
+            MARKER)
 
 
 @dataclass(frozen=True)
@@ -159,6 +163,7 @@ def build_sample_world(
         "test": [h.scan for h in split_houses["test"]],
     }
     _dump(root / "r2r" / "split_scans.json", split_scans, "1")
+    write_derived(DataDir.open(root))  # R4R and R2R-Last, new files beside the R2R ones
     if images:
         from syfis.sample.render import write_view_images
 
