@@ -1,0 +1,82 @@
+"""R2R-Last: the sentence rule on hand-written cases and on real R2R text; the derive command."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from conftest import run_cli
+
+from syfis.datadir import DataDir
+from syfis.derive.r2r_last import derive_r2r_last, last_sentence, sentences
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("Walk forward. Turn left and stop. ", ["Walk forward.", "Turn left and stop."]),
+        ("Go up the stairs.Then wait.\n", ["Go up the stairs.", "Then wait."]),  # no blank
+        ("Exit left.turn right and go in. ", ["Exit left.", "turn right and go in."]),  # lower case after
+        ("Walk past the T.V. and stop. ", ["Walk past the T.V. and stop."]),  # dotted abbreviation
+        ("Pass the T.V. Then stop.", ["Pass the T.V.", "Then stop."]),
+        ("Walk 2.5 m ahead. Stop. ", ["Walk 2.5 m ahead.", "Stop."]),  # a decimal; "Stop." alone
+        ("Turn left. .", ["Turn left."]),  # a stray period is no sentence
+        ('Enter the door labeled "Shop". ', ['Enter the door labeled "Shop".']),
+        ('Go to the "Lounge." Then wait', ['Go to the "Lounge."', "Then wait"]),  # no final period
+        ("Go down... then stop.", ["Go down...", "then stop."]),
+        ("Why stop? Go on!", ["Why stop?", "Go on!"]),
+    ],
+)
+def test_sentence_rule(text, expected):
+    assert sentences(text) == expected
+    assert last_sentence(text) == expected[-1]
+
+
+def test_text_without_words_is_kept_stripped():
+    assert last_sentence(" . ") == "."
+
+
+def test_records_keep_ids_paths_and_order():
+    recs = [{"scan": "s", "path_id": 7, "path": ["a", "b"], "heading": 1.0, "distance": 2.0,
+             "instructions": ["Go. Stop here. ", "Walk on"]}]
+    out = derive_r2r_last(recs)
+    assert out == [{**recs[0], "instructions": ["Stop here.", "Walk on"]}]
+    assert recs[0]["instructions"] == ["Go. Stop here. ", "Walk on"]  # the input is not changed
+
+
+def test_cli_on_the_sample_world(sample_world, tmp_path):
+    out = tmp_path / "last.json"
+    result = run_cli("derive", "r2r-last", "--split", "val_seen", "--data-dir", sample_world.root,
+                     "--out", out)
+    assert result.exit_code == 0, result.output
+    r2r = json.loads(sample_world.r2r_file("val_seen").read_text())
+    last = json.loads(out.read_text())
+    assert [r["path_id"] for r in last] == [r["path_id"] for r in r2r]
+    assert [len(r["instructions"]) for r in last] == [len(r["instructions"]) for r in r2r]
+    # the world's own file is the same derivation
+    assert last == json.loads(sample_world.r2r_last_file("val_seen").read_text())
+
+
+@pytest.mark.shared_data
+def test_real_r2r_last(shared_data):
+    data = DataDir.open(shared_data)
+    short = {}
+    for split in ("train", "val_seen", "val_unseen"):
+        recs = derive_r2r_last(json.loads(data.r2r_file(split).read_text()))
+        short[split] = sum(len(t.split()) < 3 for r in recs for t in r["instructions"])
+    # last sentences under three words ("Wait there.", "Stop.", ...): 602 of 17,409 instructions
+    assert short == {"train": 496, "val_seen": 34, "val_unseen": 72}
+    train = {r["path_id"]: r for r in json.loads(data.r2r_file("train").read_text())}
+    val_seen = {r["path_id"]: r for r in json.loads(data.r2r_file("val_seen").read_text())}
+    checked = {  # (split records, path_id, instruction) -> its last sentence, read by hand
+        (0, 3158, 2): "Then go up the right hand side of the red steps and wait at the top.",  # "stairs.Then"
+        (0, 828, 2): "turn right and go into bedroom.",  # "hard left.turn right"
+        (0, 5960, 1): 'Walk through a ninety degree arc to the left and enter through the glass door labeled '
+                      '"Nerolie Shop".',
+        (1, 5057, 0): "Stop.",
+        (1, 2603, 1): "Wait here.",  # after a double blank
+        (1, 4599, 2): "Stop at the bottom of the stairs.",  # "patio.Stop"
+    }
+    for (which, pid, j), expected in checked.items():
+        text = (train, val_seen)[which][pid]["instructions"][j]
+        assert last_sentence(text) == expected, (pid, j, text)
