@@ -5,7 +5,7 @@ The sentence rule, decided on the 17,409 instructions of R2R train / val_seen / 
 
 - A sentence ends at a run of ``.``, ``!`` or ``?`` (with any closing quote or bracket after it) that is
   followed by whitespace, by the end of the text, or directly by a letter when the word before it has
-  two or more letters: annotators often left out the blank (``"on your right.Turn left"``, 38 times).
+  two or more letters: annotators often left out the blank (``"stairs.Then go up"``; 203 of the texts).
 - Dotted single letters (``T.V.``) are an abbreviation, not an end, unless a capital follows after a blank.
 - A piece without a letter or digit (a stray ``"."`` after the last sentence) is not a sentence.
 - ``"Stop."`` or ``"Wait there."`` is a sentence of its own: the last sentence can be that short.
