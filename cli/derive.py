@@ -11,6 +11,14 @@ from syfis.cli.common import SyfisGroup, console, open_data_dir
 DATA_HELP = "Data dir with r2r/ and connectivity/ (default: the built-in sample world)."
 
 
+def _open(data_dir: Path | None):
+    data = open_data_dir(data_dir)
+    if data_dir is None:
+        console.print(f"[yellow]No --data-dir given: deriving from the built-in sample world at {data.root} "
+                      "(which ships these files already).[/]", highlight=False, soft_wrap=True)
+    return data
+
+
 def register(app: typer.Typer) -> None:
     derive_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                              help="Derive R4R and R2R-Last from R2R (neither is downloaded: docs/data.md).")
@@ -39,7 +47,7 @@ def register(app: typer.Typer) -> None:
         from syfis.derive.r4r import derive_r4r, read_r2r_for_r4r, write_r4r
         from syfis.episodes import read_fgr2r
 
-        data = open_data_dir(data_dir)
+        data = _open(data_dir)
         graphs = data.graphs()
         source = data.r2r_file(split)
         r2r = read_r2r_for_r4r(source, graphs)
@@ -77,7 +85,7 @@ def register(app: typer.Typer) -> None:
         from syfis.errors import ProblemSink
         from syfis.jsonio import read_json
 
-        data = open_data_dir(data_dir)
+        data = _open(data_dir)
         source = data.r2r_file(split)
         r2r = read_json(source)
         parse_episodes(r2r, source, ProblemSink(strict=True))
