@@ -87,9 +87,10 @@ class DataDir:
     def fg_beside(self, episodes: Path) -> Path | None:
         """The FG file of an episode file: the dataset's own, else ``FG<name>`` in the same folder (what
         `syfis derive r4r --out DIR/R4R_x.json` writes); None when there is none."""
+        target = Path(episodes).resolve()
         for dataset in DATASETS:
             for split in self.splits():
-                if Path(episodes) == self.episodes_file(dataset, split):
+                if target == self.episodes_file(dataset, split).resolve():
                     fg = self.fg_file(dataset, split)
                     return fg if fg is not None and fg.is_file() else None
         beside = Path(episodes).with_name("FG" + Path(episodes).name)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -81,6 +83,8 @@ def test_r4r_episodes_carry_fg_chunks(sample_world_full):
     store = open_features(next(data.features_dir.glob("*.h5")))
     fg = data.fg_beside(data.r4r_file("train"))
     assert fg == data.fgr4r_file("train")
+    assert data.fg_beside(Path(os.path.relpath(data.r4r_file("train")))) == fg  # however it is spelled
+    assert data.fg_beside(data.r2r_last_file("train")) is None  # one sentence: no sub-instructions
     episodes, _ = load_nav_episodes(data.r4r_file("train"), graphs, store, fg)
     with_chunks = [ep for ep in episodes if ep.chunks]
     assert with_chunks
