@@ -226,3 +226,37 @@ def test_real_r4r_counts_match_the_official_code(shared_data):
     gap = float(np.linalg.norm(g.position(r2r[2015]["path"][-1]) - g.position(r2r[4651]["path"][0])))
     assert 3.0 < gap < 3.0001 and g.has_edge(r2r[2015]["path"][-1], r2r[4651]["path"][0])
     assert (2015, 4651) not in pairs and (4145, 3067) in pairs
+
+
+@pytest.mark.shared_data
+@pytest.mark.slow
+def test_real_r4r_records_equal_a_networkx_reference(shared_data):
+    """Every record and byte of val_seen / val_unseen against the official recipe run on networkx."""
+    nx = pytest.importorskip("networkx")
+    data = DataDir.open(shared_data)
+    graphs = data.graphs()
+    for split in ("val_seen", "val_unseen"):
+        r2r = json.loads(data.r2r_file(split).read_text())
+        expected = []
+        for scan in dict.fromkeys(r["scan"] for r in r2r):
+            graph = _networkx_graph(nx, json.loads(graphs.path_of(scan).read_text()))
+            dist, paths = {}, {}
+            for node in graph:
+                dist[node], paths[node] = nx.single_source_dijkstra(graph, node, weight="weight3d")
+            values = [r for r in r2r if r["scan"] == scan]
+            for a in values:
+                for b in values:
+                    gap = dist[a["path"][-1]][b["path"][0]]
+                    if gap > 3.0:
+                        continue
+                    expected.append({
+                        "path": a["path"][:-1] + paths[a["path"][-1]][b["path"][0]] + b["path"][1:],
+                        "distance": a["distance"] + gap + b["distance"],
+                        "instructions": [x + y for x in a["instructions"] for y in b["instructions"]],
+                        "heading": a["heading"], "path_id": len(expected), "scan": scan,
+                        "shortest_path_distance": dist[a["path"][0]][b["path"][-1]],
+                        "shortest_path": paths[a["path"][0]][b["path"][-1]],
+                        "first_path_id": a["path_id"], "second_path_id": b["path_id"],
+                    })
+        ours = derive_r4r(read_r2r_for_r4r(data.r2r_file(split), graphs), graphs).records
+        assert dump_r4r(ours) == dump_r4r(expected), split
