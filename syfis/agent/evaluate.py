@@ -33,15 +33,17 @@ def default_features(data: DataDir) -> Path:
 
 
 def load_split(
-    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs
+    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs, dataset: str = "r2r",
+    file: Path | None = None,
 ) -> list[NavEpisode]:
-    file = data.r2r_file(split)
+    """The navigable episodes of ``dataset``'s ``split`` (or of ``file``), with their FG chunks if any."""
+    file = Path(file) if file is not None else data.episodes_file(dataset, split)
     if not file.is_file():
-        raise DataError(
-            file, "", f"no R2R file for split {split!r}", f"splits here: {', '.join(data.splits())}"
-        )
-    fg = data.fgr2r_file(split)
-    episodes, _ = load_nav_episodes(file, graphs, features, fg if fg.is_file() else None, skips)
+        hint = f"splits here: {', '.join(data.splits())}"
+        if dataset != "r2r":
+            hint = f"derive it: syfis derive {dataset} --split {split} --data-dir {data.root}"
+        raise DataError(file, "", f"no {dataset} file for split {split!r}", hint)
+    episodes, _ = load_nav_episodes(file, graphs, features, data.fg_beside(file), skips)
     return episodes
 
 
@@ -95,8 +97,11 @@ def evaluate_checkpoint(
     features: str | Path | None = None,
     batch_size: int = 32,
     blank_instructions: bool | None = None,
+    dataset: str | None = None,
+    episodes_file: str | Path | None = None,
 ) -> tuple[dict[str, float], list[dict], SkipReport]:
-    """Metrics and predictions of a checkpoint on ``split`` (episodes without features are counted skips)."""
+    """Metrics and predictions of a checkpoint on ``split`` of ``dataset`` (default: the one it was trained
+    on), or on ``episodes_file``; episodes without features are counted skips."""
     ckpt = load_checkpoint(ckpt_path)
     agent, tokenizer, info = build_agent(ckpt, str(ckpt_path))
     agent.eval()
@@ -112,9 +117,11 @@ def evaluate_checkpoint(
         )
     graphs = data.graphs()
     skips = SkipReport()
-    episodes = load_split(data, split, store, skips, graphs)
+    dataset = dataset or agent.config.dataset
+    file = Path(episodes_file) if episodes_file is not None else data.episodes_file(dataset, split)
+    episodes = load_split(data, split, store, skips, graphs, dataset, file)
     if not episodes:
-        raise DataError(data.r2r_file(split), "", f"no episode of {split} can be navigated: {skips.lines()}")
+        raise DataError(file, "", f"no episode of {split} can be navigated: {skips.lines()}")
     translator_vocab = None
     if info is not None:
         from syfis.translator.tokenizer import Vocab
@@ -122,7 +129,13 @@ def evaluate_checkpoint(
         translator_vocab = Vocab(info.vocab)
     blank = agent.config.blank_instructions if blank_instructions is None else blank_instructions
     encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank, translator_vocab)
-    env = NavEnv(graphs, store, agent.config.max_actions)
+    # the action budget is the benchmark's (R4R: 30), not necessarily the one the agent was trained with
+    max_actions = agent.config.max_actions
+    if dataset != agent.config.dataset:
+        from syfis.agent.config import DATASET_DEFAULTS, AgentConfig
+
+        max_actions = int(DATASET_DEFAULTS[dataset].get("max_actions", AgentConfig.max_actions))
+    env = NavEnv(graphs, store, max_actions)
     with torch.no_grad():
         metrics, preds = evaluate(agent, episodes, env, encoder, batch_size, torch.device("cpu"))
     return metrics, preds, skips

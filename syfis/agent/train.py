@@ -41,7 +41,7 @@ from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
 from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
-from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
+from syfis.env import NavEnv, NavEpisode, SkipReport
 from syfis.errors import DataError, SyfisError
 from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
@@ -59,12 +59,13 @@ class TrainSetup:
     data_dir: Path
     out_dir: Path
     features: Path | None = None  # default: the data dir's features/*.h5 (or *.tsv)
-    train_files: list[Path] = field(default_factory=list)  # default: r2r/R2R_train.json; more = augmentation
+    train_files: list[Path] = field(default_factory=list)  # default: the dataset's train file; more = aug
     val_split: str = "val_unseen"
     translator: Path | None = None  # a `syfis train-translator` checkpoint
     pretrained: Path | None = None  # PREVALENT / Recurrent-VLN-BERT pytorch_model.bin
     vocab_txt: Path | None = None  # the BERT vocab.txt of those weights
     resume: bool = False
+    val_file: Path | None = None  # default: the dataset's file of val_split
 
 
 # --- data order -------------------------------------------------------------------------------------
@@ -162,17 +163,13 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
     feature_path = setup.features or default_features(data)
     features = open_features(feature_path)
     skips = SkipReport()
-    train_files = setup.train_files or [data.r2r_file("train")]
+    train_files = setup.train_files or [data.episodes_file(config.dataset, "train")]
     train_eps: list[NavEpisode] = []
     for f in train_files:
-        fg = data.fgr2r_file("train") if Path(f) == data.r2r_file("train") else None
-        eps, _ = load_nav_episodes(
-            f, graphs, features, fg if fg is not None and fg.is_file() else None, skips
-        )
-        train_eps.extend(eps)
+        train_eps.extend(load_split(data, "train", features, skips, graphs, config.dataset, Path(f)))
     if not train_eps:
         raise SyfisError(f"no trainable episodes in {', '.join(map(str, train_files))}: {skips.lines()}")
-    val_eps = load_split(data, setup.val_split, features, skips, graphs)
+    val_eps = load_split(data, setup.val_split, features, skips, graphs, config.dataset, setup.val_file)
     if config.eval_max_episodes:
         val_eps = val_eps[: config.eval_max_episodes]
 
