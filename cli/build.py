@@ -83,7 +83,10 @@ def register(app: typer.Typer) -> None:
             None, "--views", help="clip detector: <scan>/<viewpoint>/<ix>.jpg folder."
         ),
         image_embeddings: Path = typer.Option(
-            None, "--image-embeddings", help="clip detector: HDF5 embeddings."
+            None, "--image-embeddings", help="clip detector: precomputed view vectors (HDF5 or R2R TSV)."
+        ),
+        feature_stage: str = typer.Option(
+            None, "--feature-stage", help="clip detector: auto | joint | pre-ln-post | pre-proj."
         ),
         clip_model: str = typer.Option(None, "--clip-model", help="clip detector: open_clip model name."),
         clip_pretrained: str = typer.Option(
@@ -137,6 +140,7 @@ def register(app: typer.Typer) -> None:
                 "mapping": mapping,
                 "views": views,
                 "image_embeddings": image_embeddings,
+                "feature_stage": feature_stage,
                 "model": clip_model,
                 "pretrained": clip_pretrained,
                 "vocab": vocab,

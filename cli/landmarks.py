@@ -64,13 +64,19 @@ def register(app: typer.Typer) -> None:
         mapping: Path = typer.Option(None, "--mapping", help="TSV raw name -> clean name (annotations)."),
         views: Path = typer.Option(None, "--views", help="View images <scan>/<viewpoint>/<ix>.jpg|png."),
         image_embeddings: Path = typer.Option(None, "--image-embeddings",
-                                              help="Precomputed image embeddings HDF5 instead of images."),
+                                              help="Precomputed CLIP view vectors (HDF5 or R2R TSV) instead "
+                                              "of images."),
+        feature_stage: str = typer.Option("auto", "--feature-stage",
+                                          help="What --image-embeddings holds: auto, joint, pre-ln-post, "
+                                          "pre-proj."),
         write_embeddings: Path = typer.Option(None, "--write-embeddings",
                                               help="Also write the image embeddings computed to this HDF5."),
-        clip_model: str = typer.Option("ViT-B-32", "--clip-model",
-                                       help="open_clip model name, or a model config .json."),
-        clip_pretrained: str = typer.Option("openai", "--clip-pretrained",
-                                            help="Pretrained tag, checkpoint file, or 'none' (random)."),
+        clip_model: str = typer.Option(None, "--clip-model",
+                                       help="open_clip model name, or a model config .json "
+                                       "[default: ViT-B-32]."),
+        clip_pretrained: str = typer.Option(None, "--clip-pretrained",
+                                            help="Pretrained tag, checkpoint file, or 'none' (random) "
+                                            "[default: openai]."),
         vocab: Path = typer.Option(None, "--vocab", help="Label vocabulary (default: vocab/landmarks.txt)."),
         prompt: str = typer.Option("a photo of a {label}", "--prompt", help="Prompt template."),
         tau: float = typer.Option(0.01, "--tau", help="Softmax temperature τ."),
@@ -101,7 +107,7 @@ def register(app: typer.Typer) -> None:
                        "vocab": vocab or default_vocabulary_path(),
                        "prompt": prompt, "tau": tau, "top_k": top_k, "views": views,
                        "image_embeddings": image_embeddings, "write_embeddings": write_embeddings,
-                       "device": device, "fast_decode": fast_decode}
+                       "device": device, "fast_decode": fast_decode, "feature_stage": feature_stage}
         else:
             options = {}
         det = make_detector(detector, **options)

@@ -4,7 +4,8 @@ Every store maps a key ``"{scan}_{viewpoint}"`` to a ``(36, D)`` float32 array (
 view, DESIGN §2). Formats:
 
 - **HDF5** (the HAMT / DUET convention, and the CLIP image-embedding file the clip detector writes):
-  one dataset per key, shape ``(36, D_file)``; readers slice ``[:, :D]``.
+  one dataset per key, shape ``(36, D_file)``; readers slice ``[:, :D]``. The file's attributes (e.g. the
+  ``model`` / ``weights`` that made it) are its ``provenance``.
 - **R2R TSV** (``ResNet-152-imagenet.tsv``): tab-separated ``scanId, viewpointId, image_w, image_h, vfov,
   features`` with ``features`` the base64 of 36×D float32; no header (one is tolerated).
 
@@ -44,6 +45,8 @@ class FeatureStore:
     path: Path
     file_dim: int
     dim: int
+    # What the file says about how it was made (HDF5 file attributes); a TSV carries nothing.
+    provenance: dict[str, str] = {}
 
     def _check_dim(self, dim: int | None) -> int:
         if dim is None:
@@ -95,6 +98,7 @@ class HDF5Features(FeatureStore):
                     raise DataError(self.path, "", "the HDF5 file holds no feature datasets",
                                     'expected one (36, D) dataset per "{scan}_{viewpoint}" key')
                 shape = f[keys[0]].shape
+                self.provenance = {str(k): _attr_text(v) for k, v in f.attrs.items()}
         except OSError as e:
             raise DataError(self.path, "", f"cannot read as HDF5: {e}") from None
         if len(shape) != 2 or shape[0] != NUM_VIEWS:
@@ -209,6 +213,14 @@ class TSVFeatures(FeatureStore):
         return state
 
 
+def _attr_text(value) -> str:
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    if isinstance(value, np.ndarray) and value.shape == ():
+        value = value.item()
+    return str(value)
+
+
 def open_features(path: str | Path, dim: int | None = None) -> FeatureStore:
     """Open a feature file by its content (HDF5 signature) or else its suffix (``.tsv``).
 
@@ -217,7 +229,7 @@ def open_features(path: str | Path, dim: int | None = None) -> FeatureStore:
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "", "feature file not found",
-                        "pass --features with an HDF5 (.h5) or R2R TSV (.tsv) feature file")
+                        "give an HDF5 (.h5) or R2R TSV (.tsv) feature file")
     with open(path, "rb") as fh:
         head = fh.read(4096)
     if head.startswith(HDF5_SIGNATURE):

@@ -194,7 +194,7 @@ def test_embeddings_of_the_wrong_width_are_refused(tiny_model, tmp_path):
     emb = tmp_path / "wrong.h5"
     with h5py.File(emb, "w") as f:
         f["sx_v1"] = np.zeros((36, 512), np.float32)
-    with pytest.raises(DataError, match=r"shape \(36, 512\), expected \(36, 32\)"):
+    with pytest.raises(DataError, match=r"512-wide vectors, but syfis-test-tiny has embed width 32"):
         detect([("sx", "v1", 0)], clip(tiny_model, image_embeddings=emb), tmp_path / "t.parquet",
                progress=False)
 

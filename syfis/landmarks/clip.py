@@ -1,7 +1,9 @@
 """The CLIP detector: p(c) = softmax(cos(b, w_c) / τ) over the label vocabulary, top-k (DESIGN §4).
 
 Text embeddings are computed once per run; view images stream through a DataLoader (decoding in
-workers, batched inference, autocast on CUDA), or precomputed image embeddings are read from HDF5.
+workers, batched inference, autocast on CUDA), or precomputed view vectors are read from any feature
+file :func:`syfis.features.open_features` reads (HDF5 or the R2R TSV) and mapped into CLIP's joint space
+(:mod:`syfis.landmarks.clip_features`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ DEFAULT_TOP_K = 5
 MISSING_EMBEDDING = "missing embedding"
 # Embedding rows are flushed to a part file this often, so an interrupted run keeps what it computed.
 EMBEDDING_FLUSH_ROWS = 4096
+# Precomputed vectors are scored this many rows per matmul (the image batch size is far too small).
+FEATURE_SCORE_ROWS = 8192
 
 
 def default_vocabulary_path() -> Path:
@@ -46,11 +50,13 @@ def pick_device(device: str) -> str:
 class ClipDetector(Detector):
     name = "clip"
 
-    def __init__(self, model: str = DEFAULT_MODEL, pretrained: str | None = DEFAULT_PRETRAINED,
+    def __init__(self, model: str | None = None, pretrained: str | None = None,
                  vocab: str | Path | Vocabulary | list[str] | None = None, prompt: str = DEFAULT_PROMPT,
                  tau: float = DEFAULT_TAU, top_k: int | None = DEFAULT_TOP_K, views: str | Path | None = None,
                  image_embeddings: str | Path | None = None, write_embeddings: str | Path | None = None,
-                 device: str = "auto", fast_decode: bool = False, rank: int = 0, **unused) -> None:
+                 device: str = "auto", fast_decode: bool = False, feature_stage: str = "auto", rank: int = 0,
+                 **unused) -> None:
+        """``model``/``pretrained`` None mean the defaults (ViT-B-32 / openai), as not named by the user."""
         if isinstance(vocab, Vocabulary):
             self.vocab = vocab
         elif isinstance(vocab, list):
@@ -76,7 +82,13 @@ class ClipDetector(Detector):
         if image_embeddings is not None and write_embeddings is not None:
             raise SyfisError("--write-embeddings writes embeddings computed from images; with "
                              "--image-embeddings there is nothing new to write")
-        self.spec = clip_model.resolve(model, pretrained)
+        from syfis.landmarks.clip_features import check_stage
+
+        # A feature file that does not record its model is only read with a model the user named.
+        self.model_named = model is not None and pretrained is not None
+        self.spec = clip_model.resolve(DEFAULT_MODEL if model is None else model,
+                                       DEFAULT_PRETRAINED if pretrained is None else pretrained)
+        self.feature_stage = check_stage(feature_stage)
         self.prompt, self.tau, self.top_k = prompt, float(tau), int(top_k)
         self.views_dir = Path(views) if views is not None else None
         self.embeddings_path = Path(image_embeddings) if image_embeddings is not None else None
@@ -189,10 +201,15 @@ class ClipDetector(Detector):
             workers: int = 2) -> Iterator[DetectionChunk]:
         if not views:
             return
-        self.load()
         if self.embeddings_path is not None:
-            yield from self._run_embeddings(views, batch_size)
+            from syfis.landmarks.clip_features import open_clip_features
+
+            store = open_clip_features(self.embeddings_path, self.spec.name, self.spec.weights_id,
+                                       explicit=self.model_named)
+            self.load()
+            yield from self._run_embeddings(views, store, batch_size)
         else:
+            self.load()
             yield from self._run_images(views, batch_size, workers)
 
     def _run_images(self, views: list[ViewKey], batch_size: int, workers: int) -> Iterator[DetectionChunk]:
@@ -223,28 +240,29 @@ class ClipDetector(Detector):
             if writer is not None:
                 writer.write_part(pending)
 
-    def _run_embeddings(self, views: list[ViewKey], batch_size: int) -> Iterator[DetectionChunk]:
+    def _run_embeddings(self, views: list[ViewKey], store, batch_size: int) -> Iterator[DetectionChunk]:
         import numpy as np
         import torch
 
-        from syfis.landmarks.embeddings import EmbeddingReader, h5_key
+        from syfis.landmarks.clip_features import ClipFeatureReader
 
-        reader = EmbeddingReader(self.embeddings_path, self.embed_dim, self.spec.name, self.spec.weights_id)
-        try:
-            for start in range(0, len(views), batch_size):
-                chunk = DetectionChunk()
-                keys, rows = [], []
-                for view in views[start:start + batch_size]:
-                    row = reader.row(view)
-                    if row is None:
-                        where = f"{self.embeddings_path}[{h5_key(view[0], view[1])}][{view[2]}]"
-                        chunk.skipped.append((view, MISSING_EMBEDDING, where))
-                    else:
-                        keys.append(view)
-                        rows.append(row)
-                if rows:
-                    for view, det in zip(keys, self.score(torch.from_numpy(np.stack(rows))), strict=True):
-                        chunk.results[view] = det
-                yield chunk
-        finally:
-            reader.close()
+        reader = ClipFeatureReader(store, self.model, self.spec.name, stage=self.feature_stage)
+        rows_per_chunk = max(batch_size, FEATURE_SCORE_ROWS)
+        block_key, block = None, None
+        for start in range(0, len(views), rows_per_chunk):
+            chunk = DetectionChunk()
+            keys, rows = [], []
+            for view in views[start:start + rows_per_chunk]:
+                if (view[0], view[1]) != block_key:  # views come sorted: one read per viewpoint
+                    block_key, block = (view[0], view[1]), reader.block(view[0], view[1])
+                row = None if block is None else block[view[2]]
+                if row is None or np.isnan(row).any():
+                    where = f"{self.embeddings_path}[{view[0]}_{view[1]}][{view[2]}]"
+                    chunk.skipped.append((view, MISSING_EMBEDDING, where))
+                else:
+                    keys.append(view)
+                    rows.append(row)
+            if rows:
+                for view, det in zip(keys, self.score(torch.from_numpy(np.stack(rows))), strict=True):
+                    chunk.results[view] = det
+            yield chunk

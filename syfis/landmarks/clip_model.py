@@ -8,9 +8,14 @@ checkpoint file, or None / ``none`` for random weights (seeded, for benchmarks).
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import hashlib
 import json
+import os
+import socket
+import threading
+import urllib.parse
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -102,10 +107,75 @@ def resolve(model: str, pretrained: str | None) -> ClipSpec:
     return ClipSpec(name, pretrained, config_digest, pretrained)
 
 
+OFFLINE_HINT = "without network access, pass a local checkpoint file to --clip-pretrained"
+# A connection to the hub that does not open within this time counts as no network.
+NETWORK_PROBE_S = 1.5
+
+
+def _env_offline() -> bool:
+    return any(os.environ.get(name, "").strip().lower() in ("1", "true", "yes", "on")
+               for name in ("HF_HUB_OFFLINE", "TRANSFORMERS_OFFLINE"))
+
+
+def _hub_reachable(timeout: float = NETWORK_PROBE_S) -> bool:
+    """Whether a TCP connection to the hub opens in ``timeout`` s (DNS included: it runs in a thread)."""
+    endpoint = os.environ.get("HF_ENDPOINT", "https://huggingface.co")
+    parsed = urllib.parse.urlparse(endpoint)
+    host, port = parsed.hostname or "huggingface.co", parsed.port or (443 if parsed.scheme != "http" else 80)
+    ok = threading.Event()
+
+    def probe() -> None:
+        with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=timeout):
+            ok.set()
+
+    threading.Thread(target=probe, daemon=True).start()
+    return ok.wait(timeout)
+
+
+def _cached_weights(spec: ClipSpec) -> bool:
+    """Whether open_clip would find the weights of ``spec`` without downloading anything."""
+    import open_clip
+    from open_clip import pretrained as op
+
+    if spec.name.startswith("hf-hub:"):
+        repo, files = spec.name[len("hf-hub:"):], ["open_clip_config.json"]
+    else:
+        cfg = open_clip.get_pretrained_cfg(spec.name, spec.pretrained) or {}
+        if cfg.get("file"):
+            return Path(cfg["file"]).is_file()
+        hub = cfg.get("hf_hub", "")
+        if not hub:
+            url = cfg.get("url", "")
+            return bool(url) and (Path.home() / ".cache" / "clip" / os.path.basename(url)).is_file()
+        repo, filename = os.path.split(hub)
+        filename = filename or op.HF_WEIGHTS_NAME
+        files = [*op._get_safe_alternatives(filename), filename]
+    try:
+        from huggingface_hub import try_to_load_from_cache
+    except ImportError:
+        return False
+    return any(isinstance(try_to_load_from_cache(repo, f), str) for f in files)
+
+
+def check_weights_available(spec: ClipSpec) -> None:
+    """Fail at once (not after a minute of hub retries) when tagged weights cannot be had offline."""
+    if spec.pretrained is None and not spec.name.startswith("hf-hub:"):
+        return  # random weights
+    if spec.is_file or spec.name.startswith("local-dir:") or _cached_weights(spec):
+        return
+    reason = ("HF_HUB_OFFLINE is set" if _env_offline()
+              else None if _hub_reachable() else "the Hugging Face Hub cannot be reached")
+    if reason is not None:
+        raise SyfisError(f"open_clip {spec.name} weights {spec.weights_id!r} come from the Hugging Face Hub "
+                         f"on first use, are not in its local cache, and {reason} ({OFFLINE_HINT})")
+
+
 def load(spec: ClipSpec, device: str):
     """(model in eval mode, image preprocess, tokenizer)."""
     import open_clip
     import torch
+
+    check_weights_available(spec)
 
     if spec.pretrained is None:
         torch.manual_seed(0)  # random weights are only meaningful when reproducible
@@ -118,8 +188,7 @@ def load(spec: ClipSpec, device: str):
                             f"{type(e).__name__}: {str(e)[:300]}",
                             "is it an open_clip state dict of the same architecture?") from None
         raise SyfisError(f"cannot load open_clip {spec.name} with weights {spec.pretrained!r}: "
-                         f"{type(e).__name__}: {str(e)[:300]} (without network access, pass a local "
-                         f"checkpoint file to --clip-pretrained)") from None
+                         f"{type(e).__name__}: {str(e)[:300]} ({OFFLINE_HINT})") from None
     model.eval()
     tokenizer = open_clip.get_tokenizer(spec.name)
     return model, preprocess, tokenizer

@@ -1,8 +1,9 @@
-"""Per-view image embeddings in HDF5: key ``"{scan}_{viewpoint}"`` → float32 array (36, D).
+"""Writing per-view image embeddings as HDF5: key ``"{scan}_{viewpoint}"`` → float32 array (36, D).
 
 Rows of views that were never computed are NaN. The file's attributes name the model and weights that
 made it, so embeddings of another model are refused instead of scored against the wrong text tower.
-Writers append ``.npz`` parts beside the file and merge them (atomically) at the end of a run.
+Writers append ``.npz`` parts beside the file and merge them (atomically) at the end of a run. Reading
+goes through :func:`syfis.features.open_features` like every other feature file.
 """
 
 from __future__ import annotations
@@ -29,53 +30,6 @@ def parts_dir(path: Path) -> Path:
     return path.with_name(path.name + ".parts")
 
 
-class EmbeddingReader:
-    """Reads rows of an embeddings file, checking its width and provenance once."""
-
-    def __init__(self, path: str | Path, embed_dim: int, model: str, weights: str) -> None:
-        import h5py
-
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise DataError(self.path, "", "image-embeddings file not found")
-        try:
-            self.file = h5py.File(self.path, "r")
-        except OSError as e:
-            raise DataError(self.path, "", f"not a readable HDF5 file: {e}") from None
-        attrs = dict(self.file.attrs)
-        for attr, want in (("model", model), ("weights", weights)):
-            have = attrs.get(attr)
-            if have is not None and str(have) != want:
-                raise DataError(self.path, "", f"embeddings were made with {attr} {have!r}, but the detector "
-                                f"uses {want!r}", "pass the same --clip-model/--clip-pretrained as made them")
-        self.embed_dim = embed_dim
-        self._cache: tuple[str, np.ndarray | None] | None = None
-
-    def row(self, view: ViewKey) -> np.ndarray | None:
-        scan, vp, ix = view
-        key = h5_key(scan, vp)
-        if self._cache is None or self._cache[0] != key:
-            self._cache = (key, self._read(key))
-        block = self._cache[1]
-        if block is None:
-            return None
-        row = block[ix]
-        return None if np.isnan(row).any() else row
-
-    def _read(self, key: str) -> np.ndarray | None:
-        if key not in self.file:
-            return None
-        data = self.file[key]
-        if data.ndim != 2 or data.shape[0] != VIEWS or data.shape[1] != self.embed_dim:
-            raise DataError(self.path, key, f"embeddings have shape {tuple(data.shape)}, expected "
-                            f"({VIEWS}, {self.embed_dim}) for this model",
-                            "use embeddings made by the same open_clip model (--clip-model)")
-        return np.asarray(data, dtype=np.float32)
-
-    def close(self) -> None:
-        self.file.close()
-
-
 class EmbeddingWriter:
     """Collects computed embeddings into parts; ``merge`` folds them into the HDF5 file."""
 
@@ -84,7 +38,14 @@ class EmbeddingWriter:
         self.embed_dim, self.model, self.weights, self.rank = embed_dim, model, weights, rank
         if self.path.exists():
             # Validates width and provenance before any work is done.
-            EmbeddingReader(self.path, embed_dim, model, weights).close()
+            from syfis.features import open_features
+            from syfis.landmarks.clip_features import check_provenance
+
+            store = open_features(self.path)
+            check_provenance(store, model, weights, explicit=True)
+            if store.file_dim != embed_dim:
+                raise DataError(self.path, "", f"holds {store.file_dim}-wide embeddings, this model writes "
+                                f"{embed_dim}-wide ones", "write to another --write-embeddings file")
 
     def present(self) -> set[ViewKey]:
         """Views that already have an embedding in the file or in pending parts."""
