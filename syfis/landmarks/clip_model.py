@@ -8,14 +8,13 @@ checkpoint file, or None / ``none`` for random weights (seeded, for benchmarks).
 
 from __future__ import annotations
 
-import contextlib
 import difflib
 import hashlib
 import json
 import os
-import socket
 import threading
-import urllib.parse
+import urllib.error
+import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -118,15 +117,22 @@ def _env_offline() -> bool:
 
 
 def _hub_reachable(timeout: float = NETWORK_PROBE_S) -> bool:
-    """Whether a TCP connection to the hub opens in ``timeout`` s (DNS included: it runs in a thread)."""
+    """Whether the hub answers an HTTP request within ``timeout`` s (DNS included: it runs in a thread).
+
+    An answer, not an open TCP connection: sandboxes and captive networks accept connections that then
+    never reply, which is exactly where hub clients hang in retries.
+    """
     endpoint = os.environ.get("HF_ENDPOINT", "https://huggingface.co")
-    parsed = urllib.parse.urlparse(endpoint)
-    host, port = parsed.hostname or "huggingface.co", parsed.port or (443 if parsed.scheme != "http" else 80)
     ok = threading.Event()
 
     def probe() -> None:
-        with contextlib.suppress(OSError), socket.create_connection((host, port), timeout=timeout):
-            ok.set()
+        try:
+            with urllib.request.urlopen(urllib.request.Request(endpoint, method="HEAD"), timeout=timeout):
+                ok.set()
+        except urllib.error.HTTPError:
+            ok.set()  # the server answered, if only with an error status
+        except (OSError, ValueError):
+            pass
 
     threading.Thread(target=probe, daemon=True).start()
     return ok.wait(timeout)
