@@ -9,6 +9,7 @@ file :func:`syfis.features.open_features` reads (HDF5 or the R2R TSV) and mapped
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -168,9 +169,11 @@ class ClipDetector(Detector):
             b = F.normalize(image_embeddings.to(self.text.device).float(), dim=-1)
             probs = (b @ self.text.T / self.tau).softmax(dim=-1)
             values, indices = probs.topk(min(self.top_k, probs.shape[1]), dim=-1)
-        values, indices = values.cpu().tolist(), indices.cpu().tolist()
-        return [(tuple(self.labels[j] for j in idx), tuple(vals))
-                for vals, idx in zip(values, indices, strict=True)]
+        import numpy as np
+
+        # Through numpy: per-row Python work is only the two tuple() calls.
+        names = np.asarray(self.labels, dtype=object)[indices.cpu().numpy()].tolist()
+        return list(zip(map(tuple, names), map(tuple, values.cpu().numpy().tolist()), strict=True))
 
     # --- the Detector interface ----------------------------------------------------------------
 
@@ -248,21 +251,26 @@ class ClipDetector(Detector):
 
         reader = ClipFeatureReader(store, self.model, self.spec.name, stage=self.feature_stage)
         rows_per_chunk = max(batch_size, FEATURE_SCORE_ROWS)
-        block_key, block = None, None
         for start in range(0, len(views), rows_per_chunk):
             chunk = DetectionChunk()
-            keys, rows = [], []
-            for view in views[start:start + rows_per_chunk]:
-                if (view[0], view[1]) != block_key:  # views come sorted: one read per viewpoint
-                    block_key, block = (view[0], view[1]), reader.block(view[0], view[1])
-                row = None if block is None else block[view[2]]
-                if row is None or np.isnan(row).any():
-                    where = f"{self.embeddings_path}[{view[0]}_{view[1]}][{view[2]}]"
-                    chunk.skipped.append((view, MISSING_EMBEDDING, where))
-                else:
-                    keys.append(view)
-                    rows.append(row)
-            if rows:
-                for view, det in zip(keys, self.score(torch.from_numpy(np.stack(rows))), strict=True):
-                    chunk.results[view] = det
+            batch = views[start:start + rows_per_chunk]
+            keys, blocks = [], []
+            # Views come sorted: one read per viewpoint, and its rows taken in one indexing step.
+            for (scan, vp), group in itertools.groupby(batch, key=lambda v: (v[0], v[1])):
+                group = list(group)
+                block = reader.block(scan, vp)
+                ixs = np.fromiter((v[2] for v in group), dtype=np.int64, count=len(group))
+                rows = block[ixs] if block is not None else None
+                ok = ~np.isnan(rows).any(axis=1) if rows is not None else np.zeros(len(group), bool)
+                for view, good in zip(group, ok.tolist(), strict=True):
+                    if good:
+                        keys.append(view)
+                    else:
+                        chunk.skipped.append((view, MISSING_EMBEDDING,
+                                              f"{self.embeddings_path}[{scan}_{vp}][{view[2]}]"))
+                if rows is not None:
+                    blocks.append(rows[ok])
+            if keys:
+                scored = self.score(torch.from_numpy(np.concatenate(blocks)))
+                chunk.results.update(zip(keys, scored, strict=True))
             yield chunk

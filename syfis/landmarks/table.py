@@ -83,16 +83,29 @@ class LandmarkTable:
         import pyarrow as pa
 
         keys = sorted(self.rows)
-        labels = [list(self.rows[k][0]) for k in keys]
-        scores = [list(self.rows[k][1]) for k in keys]
+        detections = [self.rows[k] for k in keys]
+        labels = [d[0] for d in detections]
         arrays = [
             pa.array([k[0] for k in keys], pa.string()),
             pa.array([k[1] for k in keys], pa.string()),
             pa.array([k[2] for k in keys], pa.int16()),
-            pa.array(labels, pa.list_(pa.string())),
-            pa.array(scores, pa.list_(pa.float32())),
+            _list_array(labels, pa.string()),
+            _list_array([d[1] for d in detections], pa.float32()),
         ]
         return pa.Table.from_arrays(arrays, schema=table_schema(self.detector_id))
+
+
+def _list_array(lists: list[tuple], value_type):
+    """A list array from per-row tuples via one flat array and offsets (no per-row Arrow conversion)."""
+    import itertools
+
+    import numpy as np
+    import pyarrow as pa
+
+    offsets = np.zeros(len(lists) + 1, dtype=np.int32)
+    np.cumsum(np.fromiter(map(len, lists), dtype=np.int32, count=len(lists)), out=offsets[1:])
+    flat = pa.array(list(itertools.chain.from_iterable(lists)), value_type)
+    return pa.ListArray.from_arrays(pa.array(offsets), flat, type=pa.list_(value_type))
 
 
 def table_schema(detector_id: dict):
@@ -137,15 +150,40 @@ def _read_file(file: Path):
 
 
 def _rows_of(data, rows: dict[ViewKey, Detection], interned: dict[str, str]) -> None:
-    scans = data.column("scan").to_pylist()
-    vps = data.column("viewpoint").to_pylist()
-    ixs = data.column("ix").to_pylist()
-    labels = data.column("labels").to_pylist()
-    scores = data.column("scores").to_pylist()
-    for scan, vp, ix, labs, scs in zip(scans, vps, ixs, labels, scores, strict=True):
-        key = (interned.setdefault(scan, scan), sys.intern(vp), int(ix))
-        if key not in rows:
-            rows[key] = (tuple(interned.setdefault(x, x) for x in labs or ()), tuple(scs or ()))
+    """Add the rows of one file to ``rows`` (a view already there wins), strings shared across rows."""
+    import numpy as np
+    import pyarrow.compute as pc
+
+    def strings(column) -> list[str]:
+        # Dictionary-encode: each distinct string becomes one (interned) Python object.
+        if hasattr(column, "combine_chunks"):
+            column = column.combine_chunks()
+        encoded = pc.dictionary_encode(column)
+        words = [interned.setdefault(w, sys.intern(w)) for w in encoded.dictionary.to_pylist()]
+        return [words[i] for i in encoded.indices.to_numpy(zero_copy_only=False)]
+
+    def lists(column, convert) -> list[tuple]:
+        column = column.combine_chunks()
+        offsets = column.offsets.to_numpy()
+        values = convert(column.values)
+        # A null list reads as no labels.
+        valid = column.is_valid().to_numpy(zero_copy_only=False) if column.null_count else None
+        widths = np.diff(offsets)
+        if len(widths) and (widths == widths[0]).all() and valid is None and offsets[0] == 0:
+            k = int(widths[0])  # the usual case: k labels per view
+            return [tuple(values[i:i + k]) for i in range(0, k * len(widths), k)]
+        return [tuple(values[a:b]) if valid is None or valid[n] else ()
+                for n, (a, b) in enumerate(zip(offsets[:-1], offsets[1:], strict=True))]
+
+    def label_values(array) -> list[str]:
+        return strings(array) if len(array) else []
+
+    keys = zip(strings(data.column("scan")), strings(data.column("viewpoint")),
+               data.column("ix").to_numpy().tolist(), strict=True)
+    labels = lists(data.column("labels"), label_values)
+    scores = lists(data.column("scores"), lambda a: a.to_numpy(zero_copy_only=False).tolist())
+    for key, labs, scs in zip(keys, labels, scores, strict=True):
+        rows.setdefault(key, (labs, scs))
 
 
 def read_table_if_present(path: str | Path, expected_id: dict | None = None) -> LandmarkTable | None:
@@ -198,23 +236,42 @@ def write_part(path: str | Path, detector_id: dict, rows: dict[ViewKey, Detectio
     return part
 
 
-def compact(path: str | Path, detector_id: dict) -> LandmarkTable:
+def compact(path: str | Path, detector_id: dict) -> int:
     """Merge the main file and all parts into the main file (rows sorted by view), then drop the parts.
 
+    Done in Arrow (the rows never become Python objects); a view in several files keeps its first
+    copy, main file first, then parts in name order — the rule reading follows. Returns the row count.
     Crashing between the rename and the deletions leaves duplicates, which reading ignores.
     """
+    import numpy as np
+    import pyarrow as pa
+
     path = Path(path)
-    table = read_table_if_present(path, expected_id=detector_id) or LandmarkTable(detector_id)
     pending = _table_files(path)
-    if pending != [path]:
-        _write_atomic(table.to_arrow(), path)
-        for part in pending:
-            if part != path:
-                part.unlink(missing_ok=True)
-        pdir = parts_dir(path)
-        if pdir.is_dir() and not any(pdir.iterdir()):
-            pdir.rmdir()
-    return table
+    if pending == [path] or not pending:
+        return 0 if not pending else _read_file(path)[1].num_rows
+    pieces = []
+    for file in pending:
+        file_id, data = _read_file(file)
+        if file_id != detector_id:
+            raise DataError(file, "", "landmark table made by a different detector: "
+                            + describe_id_difference(file_id, detector_id),
+                            "use another --table for this detector, or delete the old table to recompute")
+        pieces.append(data.select(list(COLUMNS)).cast(table_schema(detector_id)))
+    merged = pa.concat_tables(pieces)
+    order = pa.array(np.arange(merged.num_rows))
+    first = (merged.select(["scan", "viewpoint", "ix"]).append_column("row", order)
+             .group_by(["scan", "viewpoint", "ix"]).aggregate([("row", "min")]))
+    merged = merged.take(first.column("row_min")).sort_by([("scan", "ascending"),
+                                                           ("viewpoint", "ascending"), ("ix", "ascending")])
+    _write_atomic(merged.replace_schema_metadata(table_schema(detector_id).metadata), path)
+    for part in pending:
+        if part != path:
+            part.unlink(missing_ok=True)
+    pdir = parts_dir(path)
+    if pdir.is_dir() and not any(pdir.iterdir()):
+        pdir.rmdir()
+    return merged.num_rows
 
 
 def iter_chunks(items: list, size: int) -> Iterator[list]:
