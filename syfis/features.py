@@ -46,7 +46,7 @@ class FeatureStore:
     file_dim: int
     dim: int
     # What the file says about how it was made (HDF5 file attributes); a TSV carries nothing.
-    provenance: dict[str, str] = {}
+    provenance: dict[str, str]
 
     def _check_dim(self, dim: int | None) -> int:
         if dim is None:
@@ -143,6 +143,7 @@ class TSVFeatures(FeatureStore):
 
     def __init__(self, path: str | Path, dim: int | None = None) -> None:
         self.path = Path(path)
+        self.provenance = {}
         self._map: mmap.mmap | None = None
         self._pid = -1
         self._offsets: dict[str, tuple[int, int]] = {}

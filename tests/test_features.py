@@ -130,3 +130,16 @@ def test_view_angle_table_matches_the_function():
     assert table.shape == (36, 36, 128) and not table.flags.writeable
     for agent, view in [(0, 0), (14, 24), (23, 0), (35, 7)]:
         np.testing.assert_array_equal(table[agent, view], view_angle_feature(view, agent))
+
+
+def test_hdf5_attributes_are_the_provenance_and_a_tsv_has_none(tmp_path):
+    import h5py
+
+    feats = _features()
+    h5, tsv = tmp_path / "f.h5", tmp_path / "f.tsv"
+    write_hdf5_features(h5, feats)
+    write_tsv_features(tsv, feats)
+    with h5py.File(h5, "a") as f:
+        f.attrs.update({"model": "ViT-B-32", "weights": b"openai", "embed_dim": 8})
+    assert open_features(h5).provenance == {"model": "ViT-B-32", "weights": "openai", "embed_dim": "8"}
+    assert open_features(tsv).provenance == {}
