@@ -152,7 +152,8 @@ def main() -> None:
     shutil.rmtree(out, ignore_errors=True)
     cmd = syfis("build", "--split", "aug", "--trajectories", str(paths), "--data-dir", str(args.data_dir),
                 *clip, "--landmark-table", str(table_all), "--out", str(out), "--workers", str(args.workers))
-    runs[f"aug_{args.num}_from_all_views_table"] = measured(cmd, work / "build_aug.log", out, "aug", args.workers)
+    name = f"aug_{args.num}_from_all_views_table"
+    runs[name] = measured(cmd, work / "build_aug.log", out, "aug", args.workers)
     out = work / "build_train"
     shutil.rmtree(out, ignore_errors=True)
     cmd = syfis("build", "--split", "train", "--data-dir", str(args.data_dir), *clip, "--out", str(out),
