@@ -58,6 +58,29 @@ def test_table_round_trip_lookup_and_none_versus_empty(tmp_path):
     assert table.lookup("s", "v", 5) is None  # never detected
 
 
+def test_compaction_keeps_the_first_copy_sorts_and_keeps_ragged_and_empty_rows(tmp_path):
+    import pyarrow.parquet as pq
+
+    from syfis.landmarks.table import compact
+
+    path, det_id = tmp_path / "t.parquet", {"detector": "x", "k": None}
+    write_part(path, det_id, {("s", "v", 9): (("door",), (0.5,)), ("a", "w", 0): ((), ())})
+    write_part(path, det_id, {("s", "v", 9): (("rug", "bed"), (0.4, 0.1)),
+                              ("s", "v", 2): (("bed", "sofa", "rug"), (0.3, 0.2, 0.1))})
+    assert compact(path, det_id) == 3
+    assert not parts_dir(path).exists()
+    data = pq.read_table(path)
+    assert data.column("scan").to_pylist() == ["a", "s", "s"] and data.column("ix").to_pylist() == [0, 2, 9]
+    table = LandmarkTable.read(path)
+    assert table.lookup("s", "v", 9) == (("door",), (0.5,))  # the earlier part wins
+    assert table.lookup("s", "v", 2) == (("bed", "sofa", "rug"), pytest.approx((0.3, 0.2, 0.1)))
+    assert table.lookup("a", "w", 0) == ((), ())
+    # A later part never overrides the merged file either.
+    write_part(path, det_id, {("s", "v", 2): (("window",), (0.9,))})
+    assert LandmarkTable.read(path).lookup("s", "v", 2)[0] == ("bed", "sofa", "rug")
+    assert compact(path, det_id) == 3 and LandmarkTable.read(path).lookup("s", "v", 2)[0][0] == "bed"
+
+
 def test_table_from_another_detector_is_an_error(tmp_path):
     path = tmp_path / "t.parquet"
     write_part(path, {"detector": "a", "k": 5}, {("s", "v", 0): (("x",), (1.0,))})

@@ -13,7 +13,7 @@ import json
 import numpy as np
 import pytest
 
-from syfis.errors import DataError
+from syfis.errors import DataError, SyfisError
 from syfis.features import write_hdf5_features, write_tsv_features
 from syfis.landmarks import LandmarkTable, make_detector
 
@@ -168,3 +168,18 @@ def test_a_file_recording_another_model_is_refused(tiny_proj, image_run, tmp_pat
     with pytest.raises(DataError, match="made with model 'ViT-B-32', but the detector uses "
                                         f"'{NAME}'"):
         detect([("x", "y", 0)], det, tmp_path / "t.parquet", progress=False)
+
+
+def test_an_explicit_stage_must_fit_the_width(tiny_proj, image_run, tmp_path):
+    from syfis.landmarks import detect
+
+    path = tmp_path / "joint.h5"
+    write_hdf5_features(path, image_run["vectors"]["joint"])
+    det = make_detector("clip", model=str(tiny_proj[0]), pretrained=str(tiny_proj[1]), vocab=VOCAB,
+                        image_embeddings=path, device="cpu", feature_stage="pre-proj")
+    with pytest.raises(DataError, match="--feature-stage pre-proj needs 48-wide vectors for "
+                                        f"{NAME}, the file holds 24-wide ones"):
+        detect([("x", "y", 0)], det, tmp_path / "t.parquet", progress=False)
+    with pytest.raises(SyfisError, match="--feature-stage 'post': expected one of auto, joint, pre-ln-post"):
+        make_detector("clip", model=str(tiny_proj[0]), pretrained=str(tiny_proj[1]), vocab=VOCAB,
+                      image_embeddings=path, feature_stage="post")

@@ -102,7 +102,10 @@ def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, 
         compact(table_path, detector_id)
     detector.finalize(ctx.is_main)
     ctx.barrier()
-    table = read_table_if_present(table_path, expected_id=detector_id) or LandmarkTable(detector_id)
+    if sum(rank_counts.get("computed", 0) for rank_counts, _ in gathered) == 0:
+        table = existing  # nothing new on any rank: what was read (main file + parts) is the table
+    else:
+        table = read_table_if_present(table_path, expected_id=detector_id) or LandmarkTable(detector_id)
 
     total = DetectionCounts(needed=len(wanted), cached=sum(1 for v in wanted if v in existing), computed=0)
     for rank_counts, rank_examples in gathered:
