@@ -73,10 +73,10 @@ def register(app: typer.Typer) -> None:
                                               help="Also write the image embeddings computed to this HDF5."),
         clip_model: str = typer.Option(None, "--clip-model",
                                        help="open_clip model name, or a model config .json "
-                                       "[default: ViT-B-32]."),
+                                       "(default: ViT-B-32)."),
         clip_pretrained: str = typer.Option(None, "--clip-pretrained",
                                             help="Pretrained tag, checkpoint file, or 'none' (random) "
-                                            "[default: openai]."),
+                                            "(default: openai)."),
         vocab: Path = typer.Option(None, "--vocab", help="Label vocabulary (default: vocab/landmarks.txt)."),
         prompt: str = typer.Option("a photo of a {label}", "--prompt", help="Prompt template."),
         tau: float = typer.Option(0.01, "--tau", help="Softmax temperature τ."),
