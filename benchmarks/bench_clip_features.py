@@ -114,7 +114,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data-dir", type=Path, default=REPO.parent / "shared" / "data")
     ap.add_argument("--work", type=Path, default=Path("/tmp/syfis-bench-clipfeat"))
-    ap.add_argument("--model", default="ViT-B-32")
+    ap.add_argument("--model", default="ViT-B-32", help="open_clip name or config .json (random weights)")
+    ap.add_argument("--width", type=int, default=WIDTH, help="vector width: the model's embed width")
     ap.add_argument("--num", type=int, default=1_076_818)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=RESULTS)
@@ -127,9 +128,9 @@ def main() -> None:
                     "targets": TARGETS, "model": f"{args.model} (random weights; the text tower's cost is "
                     "that of the real model)"}
 
-    features = work / f"clip_views_{WIDTH}.tsv"
+    features = work / f"clip_views_{args.width}.tsv"
     if not features.is_file():
-        result["feature_file"] = write_synthetic_features(data.connectivity_dir, features, WIDTH)
+        result["feature_file"] = write_synthetic_features(data.connectivity_dir, features, args.width)
     else:
         result["feature_file"] = {"bytes": features.stat().st_size, "reused": True}
 
