@@ -95,8 +95,9 @@ class ClipFeatureReader:
         if width not in (self.embed, self.visual):
             raise width_error(self.path, width, model_name, self.embed, self.visual)
         if stage == "auto":
+            # Where both widths are equal the file is taken as joint; --feature-stage says otherwise.
             stage = "joint" if width == self.embed else self._detect_stage()
-        elif (stage == "joint") != (width == self.embed) or (stage != "joint" and width != self.visual):
+        elif width != (self.embed if stage == "joint" else self.visual):
             want = self.embed if stage == "joint" else self.visual
             raise DataError(self.path, "", f"--feature-stage {stage} needs {want}-wide vectors for "
                             f"{model_name}, the file holds {width}-wide ones",
