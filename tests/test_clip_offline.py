@@ -66,3 +66,24 @@ def test_the_check_itself_takes_under_two_seconds(offline, monkeypatch, tmp_path
     with pytest.raises(SyfisError, match=HINT):
         clip_model.check_weights_available(spec)
     assert time.perf_counter() - start < CHECK_LIMIT_S
+
+
+def test_weights_in_the_local_hub_cache_are_used_offline(monkeypatch, tmp_path):
+    """A cached tag must still load offline: the check passes and only the hub request is skipped."""
+    import huggingface_hub.constants
+
+    from syfis.landmarks import clip_model
+
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    monkeypatch.setattr(huggingface_hub.constants, "HF_HUB_CACHE", str(tmp_path / "hub"))
+    # The hub cache layout: models--ORG--NAME/{refs/main, snapshots/REVISION/FILE}.
+    repo = tmp_path / "hub" / "models--timm--vit_base_patch32_clip_224.openai"
+    (repo / "refs").mkdir(parents=True)
+    (repo / "refs" / "main").write_text("0" * 40)
+    snapshot = repo / "snapshots" / ("0" * 40)
+    snapshot.mkdir(parents=True)
+    spec = clip_model.resolve("ViT-B-32", "openai")
+    with pytest.raises(clip_model.SyfisError, match="not in its local cache"):
+        clip_model.check_weights_available(spec)
+    (snapshot / "open_clip_pytorch_model.bin").write_bytes(b"weights")
+    clip_model.check_weights_available(spec)  # no error: open_clip will read the cached file

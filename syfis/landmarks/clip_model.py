@@ -154,8 +154,10 @@ def _cached_weights(spec: ClipSpec) -> bool:
             url = cfg.get("url", "")
             return bool(url) and (Path.home() / ".cache" / "clip" / os.path.basename(url)).is_file()
         repo, filename = os.path.split(hub)
-        filename = filename or op.HF_WEIGHTS_NAME
-        files = [*op._get_safe_alternatives(filename), filename]
+        filename = filename or getattr(op, "HF_WEIGHTS_NAME", "open_clip_pytorch_model.bin")
+        # open_clip prefers a .safetensors twin of the file when there is one.
+        alternatives = getattr(op, "_get_safe_alternatives", lambda _name: [])(filename)
+        files = [*alternatives, filename]
     try:
         from huggingface_hub import try_to_load_from_cache
     except ImportError:
