@@ -1,12 +1,15 @@
 """The CLIP detector: p(c) = softmax(cos(b, w_c) / τ) over the label vocabulary, top-k (docs/design.md §4).
 
 Text embeddings are computed once per run; view images stream through a DataLoader (decoding in
-workers, batched inference, autocast on CUDA), or precomputed image embeddings are read from HDF5.
+workers, batched inference, autocast on CUDA), or precomputed view vectors are read from any feature
+file :func:`syfis.features.open_features` reads (HDF5 or the R2R TSV) and mapped into CLIP's joint space
+(:mod:`syfis.landmarks.clip_features`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,6 +28,8 @@ DEFAULT_TOP_K = 5
 MISSING_EMBEDDING = "missing embedding"
 # Embedding rows are flushed to a part file this often, so an interrupted run keeps what it computed.
 EMBEDDING_FLUSH_ROWS = 4096
+# Precomputed vectors are scored this many rows per matmul (the image batch size is far too small).
+FEATURE_SCORE_ROWS = 8192
 
 
 def default_vocabulary_path() -> Path:
@@ -46,11 +51,13 @@ def pick_device(device: str) -> str:
 class ClipDetector(Detector):
     name = "clip"
 
-    def __init__(self, model: str = DEFAULT_MODEL, pretrained: str | None = DEFAULT_PRETRAINED,
+    def __init__(self, model: str | None = None, pretrained: str | None = None,
                  vocab: str | Path | Vocabulary | list[str] | None = None, prompt: str = DEFAULT_PROMPT,
                  tau: float = DEFAULT_TAU, top_k: int | None = DEFAULT_TOP_K, views: str | Path | None = None,
                  image_embeddings: str | Path | None = None, write_embeddings: str | Path | None = None,
-                 device: str = "auto", fast_decode: bool = False, rank: int = 0, **unused) -> None:
+                 device: str = "auto", fast_decode: bool = False, feature_stage: str = "auto", rank: int = 0,
+                 **unused) -> None:
+        """``model``/``pretrained`` None mean the defaults (ViT-B-32 / openai), as not named by the user."""
         if isinstance(vocab, Vocabulary):
             self.vocab = vocab
         elif isinstance(vocab, list):
@@ -76,7 +83,13 @@ class ClipDetector(Detector):
         if image_embeddings is not None and write_embeddings is not None:
             raise SyfisError("--write-embeddings writes embeddings computed from images; with "
                              "--image-embeddings there is nothing new to write")
-        self.spec = clip_model.resolve(model, pretrained)
+        from syfis.landmarks.clip_features import check_stage
+
+        # A feature file that does not record its model is only read with a model the user named.
+        self.model_named = model is not None and pretrained is not None
+        self.spec = clip_model.resolve(DEFAULT_MODEL if model is None else model,
+                                       DEFAULT_PRETRAINED if pretrained is None else pretrained)
+        self.feature_stage = check_stage(feature_stage)
         self.prompt, self.tau, self.top_k = prompt, float(tau), int(top_k)
         self.views_dir = Path(views) if views is not None else None
         self.embeddings_path = Path(image_embeddings) if image_embeddings is not None else None
@@ -156,9 +169,11 @@ class ClipDetector(Detector):
             b = F.normalize(image_embeddings.to(self.text.device).float(), dim=-1)
             probs = (b @ self.text.T / self.tau).softmax(dim=-1)
             values, indices = probs.topk(min(self.top_k, probs.shape[1]), dim=-1)
-        values, indices = values.cpu().tolist(), indices.cpu().tolist()
-        return [(tuple(self.labels[j] for j in idx), tuple(vals))
-                for vals, idx in zip(values, indices, strict=True)]
+        import numpy as np
+
+        # Through numpy: per-row Python work is only the two tuple() calls.
+        names = np.asarray(self.labels, dtype=object)[indices.cpu().numpy()].tolist()
+        return list(zip(map(tuple, names), map(tuple, values.cpu().numpy().tolist()), strict=True))
 
     # --- the Detector interface ----------------------------------------------------------------
 
@@ -189,10 +204,15 @@ class ClipDetector(Detector):
             workers: int = 2) -> Iterator[DetectionChunk]:
         if not views:
             return
-        self.load()
         if self.embeddings_path is not None:
-            yield from self._run_embeddings(views, batch_size)
+            from syfis.landmarks.clip_features import open_clip_features
+
+            store = open_clip_features(self.embeddings_path, self.spec.name, self.spec.weights_id,
+                                       explicit=self.model_named)
+            self.load()
+            yield from self._run_embeddings(views, store, batch_size)
         else:
+            self.load()
             yield from self._run_images(views, batch_size, workers)
 
     def _run_images(self, views: list[ViewKey], batch_size: int, workers: int) -> Iterator[DetectionChunk]:
@@ -223,28 +243,34 @@ class ClipDetector(Detector):
             if writer is not None:
                 writer.write_part(pending)
 
-    def _run_embeddings(self, views: list[ViewKey], batch_size: int) -> Iterator[DetectionChunk]:
+    def _run_embeddings(self, views: list[ViewKey], store, batch_size: int) -> Iterator[DetectionChunk]:
         import numpy as np
         import torch
 
-        from syfis.landmarks.embeddings import EmbeddingReader, h5_key
+        from syfis.landmarks.clip_features import ClipFeatureReader
 
-        reader = EmbeddingReader(self.embeddings_path, self.embed_dim, self.spec.name, self.spec.weights_id)
-        try:
-            for start in range(0, len(views), batch_size):
-                chunk = DetectionChunk()
-                keys, rows = [], []
-                for view in views[start:start + batch_size]:
-                    row = reader.row(view)
-                    if row is None:
-                        where = f"{self.embeddings_path}[{h5_key(view[0], view[1])}][{view[2]}]"
-                        chunk.skipped.append((view, MISSING_EMBEDDING, where))
-                    else:
+        reader = ClipFeatureReader(store, self.model, self.spec.name, stage=self.feature_stage)
+        rows_per_chunk = max(batch_size, FEATURE_SCORE_ROWS)
+        for start in range(0, len(views), rows_per_chunk):
+            chunk = DetectionChunk()
+            batch = views[start:start + rows_per_chunk]
+            keys, blocks = [], []
+            # Views come sorted: one read per viewpoint, and its rows taken in one indexing step.
+            for (scan, vp), group in itertools.groupby(batch, key=lambda v: (v[0], v[1])):
+                group = list(group)
+                block = reader.block(scan, vp)
+                ixs = np.fromiter((v[2] for v in group), dtype=np.int64, count=len(group))
+                rows = block[ixs] if block is not None else None
+                ok = ~np.isnan(rows).any(axis=1) if rows is not None else np.zeros(len(group), bool)
+                for view, good in zip(group, ok.tolist(), strict=True):
+                    if good:
                         keys.append(view)
-                        rows.append(row)
-                if rows:
-                    for view, det in zip(keys, self.score(torch.from_numpy(np.stack(rows))), strict=True):
-                        chunk.results[view] = det
-                yield chunk
-        finally:
-            reader.close()
+                    else:
+                        chunk.skipped.append((view, MISSING_EMBEDDING,
+                                              f"{self.embeddings_path}[{scan}_{vp}][{view[2]}]"))
+                if rows is not None:
+                    blocks.append(rows[ok])
+            if keys:
+                scored = self.score(torch.from_numpy(np.concatenate(blocks)))
+                chunk.results.update(zip(keys, scored, strict=True))
+            yield chunk
