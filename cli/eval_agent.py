@@ -52,8 +52,6 @@ def register(app: typer.Typer) -> None:
         batch_size: int = typer.Option(32, "--batch-size"),
     ) -> None:
         """NE, SR, SPL, OSR, nDTW, sDTW and CLS of an agent (or of a predictions file) on a split."""
-        import json
-
         from syfis.errors import SyfisError
 
         if (checkpoint is None) == (predictions is None):
@@ -78,4 +76,6 @@ def register(app: typer.Typer) -> None:
                 console.print(f"predictions: {write_predictions(out, preds)}")
         if metrics_out is not None:
             metrics_out.parent.mkdir(parents=True, exist_ok=True)
-            metrics_out.write_text(json.dumps(metrics, indent=1), encoding="utf-8")
+            from syfis.jsonio import dumps_finite
+
+            metrics_out.write_text(dumps_finite(metrics, indent=1), encoding="utf-8")

@@ -170,6 +170,28 @@ def parse_predictions(predictions: object, file: str = "<predictions>") -> dict[
     return out
 
 
+def check_moves(graph: NavGraph, visited: Sequence[str], file: str, where: str) -> None:
+    """Every move is along a graph edge, and no visited viewpoint is cut off, as the official R2R eval
+    requires (a "teleport" start -> goal would otherwise score SR 1, SPL 1; an edgeless viewpoint gives
+    NE = inf). Staying at a viewpoint (a turn in place) is a repeat, not a move."""
+    for k, vp in enumerate(visited):
+        if not graph.neighbors.get(vp):
+            raise DataError(
+                file,
+                f"{where} step {k}",
+                f"viewpoint {vp} has no navigable edge in scan {graph.scan}",
+                "an agent can neither reach nor leave it; predict viewpoints of the navigation graph",
+            )
+        prev = visited[k - 1] if k else vp
+        if vp != prev and not (graph.has_edge(prev, vp) or graph.has_edge(vp, prev)):
+            raise DataError(
+                file,
+                f"{where} step {k}",
+                f"{prev} -> {vp} is not an edge of scan {graph.scan} (a teleport)",
+                "consecutive viewpoints must be neighbours; list every viewpoint the agent passes",
+            )
+
+
 def _name_some(ids: Sequence[str], limit: int = 5) -> str:
     shown = ", ".join(sorted(ids)[:limit])
     return shown + (f", … ({len(ids)} in all)" if len(ids) > limit else "")
@@ -220,6 +242,7 @@ def score_predictions(
             raise DataError(
                 file, where, f"trajectory starts at {visited[0]} but the episode starts at {ep.path[0]}"
             )
+        check_moves(graph, visited, file, where)
         scores.append(score_trajectory(graph, ep.path, visited, instr_id))
     if not scores:
         raise DataError(file, "", "no predictions to score")

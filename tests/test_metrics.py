@@ -188,3 +188,39 @@ def test_real_stay_at_start(val_unseen):
     assert means["SR"] == pytest.approx(np.mean(np.array(ne) < 3))
     assert means["OSR"] == means["SR"] and means["SPL"] == means["SR"]
     assert means["nDTW"] == pytest.approx(np.mean(ndtw), rel=1e-9)
+
+
+def _graph_with_island(line_graph: NavGraph) -> NavGraph:
+    """The line graph plus F, an included viewpoint with no edge."""
+    ids = [*line_graph.ids, "F"]
+    positions = np.vstack([line_graph.positions, [[5, 5, 0]]])
+    return NavGraph("line", ids, positions, {**line_graph.neighbors, "F": []})
+
+
+def test_teleports_and_edgeless_viewpoints_are_refused(line_graph, tmp_path):
+    graphs = {"line": _graph_with_island(line_graph)}
+    good = {"instr_id": "7_1", "trajectory": [["A", 0, 0]]}
+    teleport = [{"instr_id": "7_0", "trajectory": [["A", 0, 0], ["D", 0, 0]]}, good]
+    with pytest.raises(DataError, match=r"instr_id 7_0 step 1.*A -> D is not an edge of scan line"):
+        score_predictions(teleport, _episodes(), graphs)
+    island = [{"instr_id": "7_0", "trajectory": [["A", 0, 0], ["B", 0, 0], ["F", 0, 0]]}, good]
+    with pytest.raises(DataError, match=r"instr_id 7_0 step 2.*viewpoint F has no navigable edge"):
+        score_predictions(island, _episodes(), graphs)
+    # turns in place (repeats) and walking back along edges stay allowed; hand-computed scores:
+    # 7_0 = A B B C E C D: length 2 + 3 + 1 + 1 + 4 = 11, SPL 9/11, nDTW exp(-1/12); 7_1 stays at A
+    valid = [
+        {"instr_id": "7_0", "trajectory": [[v, 0, 0] for v in ["A", "B", "B", "C", "E", "C", "D"]]},
+        good,
+    ]
+    means, _ = score_predictions(valid, _episodes(), graphs)
+    assert abs(means["SPL"] - (9 / 11) / 2) < 1e-9
+    assert abs(means["NE"] - 4.5) < 1e-9
+    assert abs(means["nDTW"] - (math.exp(-1 / 12) + math.exp(-16 / 12)) / 2) < 1e-9
+    assert abs(means["path_length"] - 5.5) < 1e-9
+
+
+def test_json_outputs_never_hold_infinity_or_nan():
+    from syfis.jsonio import dumps_finite
+
+    assert dumps_finite({"NE": math.inf, "x": [math.nan, 1.5]}) == '{"NE": null, "x": [null, 1.5]}'
+    json.loads(dumps_finite({"a": float("inf")}), parse_constant=lambda c: pytest.fail(c))

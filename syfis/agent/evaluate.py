@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import torch
@@ -15,11 +14,12 @@ from syfis.datadir import DataDir
 from syfis.env import NavEnv, SkipReport
 from syfis.errors import DataError
 from syfis.features import open_features
+from syfis.jsonio import dumps_finite
 
 
 def write_predictions(path: str | Path, predictions: list[dict]) -> Path:
     """The standard submission file, written to a temporary name and renamed."""
-    return write_text_atomic(json.dumps(predictions), path)
+    return write_text_atomic(dumps_finite(predictions), path)
 
 
 def evaluate_checkpoint(

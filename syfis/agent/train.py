@@ -16,7 +16,6 @@ Each rank takes a disjoint slice of every global batch; rank 0 evaluates, logs a
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -44,6 +43,7 @@ from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
 from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
 from syfis.errors import DataError, SyfisError
 from syfis.features import FeatureStore, open_features
+from syfis.jsonio import dumps_finite
 from syfis.metrics import score_trajectory, summarize
 
 LATEST = "latest.pt"
@@ -186,7 +186,7 @@ def load_split(
 
 def _log(out_dir: Path, record: dict) -> None:
     with open(out_dir / LOG, "a", encoding="utf-8") as fh:
-        fh.write(json.dumps(record) + "\n")
+        fh.write(dumps_finite(record) + "\n")
 
 
 def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict:
