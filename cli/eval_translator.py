@@ -20,6 +20,10 @@ def register(app: typer.Typer) -> None:
         max_examples: int = typer.Option(0, "--max-examples", help="Evenly thinned subset; 0 = all steps."),
         batch_size: int = typer.Option(64, "--batch-size"),
         json_out: Path = typer.Option(None, "--json", help="Also write the metrics to this JSON file."),
+        instructions: Path = typer.Option(
+            None, "--instructions",
+            help="R2R file whose words are checked against the translator's vocabulary "
+                 "(default: val_unseen of the data dir the dataset was built from)."),
     ) -> None:
         """Evaluate a translator checkpoint on a SyFiS split."""
         from rich.table import Table
@@ -27,7 +31,7 @@ def register(app: typer.Typer) -> None:
         from syfis.translator.evaluate_split import evaluate_checkpoint
 
         metrics, report = evaluate_checkpoint(checkpoint, data, split, features, max_examples=max_examples,
-                                              batch_size=batch_size)
+                                              batch_size=batch_size, instructions=instructions)
         for line in report.lines():
             console.print(f"[yellow]{line}[/]", highlight=False)
         table = Table(title=f"{checkpoint} on {split}")
@@ -36,6 +40,10 @@ def register(app: typer.Typer) -> None:
         for key, value in metrics.items():
             table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
         console.print(table)
+        if "unknown_rate" in metrics:
+            console.print(f"unknown to the translator: {100 * metrics['unknown_rate']:.2f} % of the "
+                          f"{metrics['instruction_words']} words of {metrics['instructions']}",
+                          highlight=False)
         if json_out is not None:
             json_out.parent.mkdir(parents=True, exist_ok=True)
             json_out.write_text(json.dumps(metrics, indent=2) + "\n")

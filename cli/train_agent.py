@@ -34,9 +34,15 @@ def register(app: typer.Typer) -> None:
         aug: list[Path] = typer.Option([], "--aug", help="Extra R2R-format episode files (augmentation)."),
         val_split: str = typer.Option("val_unseen", "--val-split", help="Split evaluated periodically."),
         pretrained: Path = typer.Option(
-            None, "--pretrained", help="PREVALENT / Recurrent-VLN-BERT pytorch_model.bin (paper preset)."
+            None, "--pretrained", help="PREVALENT pytorch_model.bin or an agent checkpoint to start from."
         ),
         vocab: Path = typer.Option(None, "--vocab", help="BERT vocab.txt of --pretrained (WordPiece)."),
+        strict_pretrained: bool = typer.Option(
+            False, "--strict-pretrained", help="Fail when a backbone tensor is not in --pretrained."
+        ),
+        freeze_translator: bool = typer.Option(
+            False, "--freeze-translator", help="Keep the pre-trained translator fixed (no gradient)."
+        ),
         batch_size: int = typer.Option(None, "--batch-size"),
         seed: int = typer.Option(None, "--seed"),
         threads: int = typer.Option(0, "--threads", help="torch CPU threads (0: torch's default)."),
@@ -62,10 +68,12 @@ def register(app: typer.Typer) -> None:
             seed=seed,
             use_translator=translator is not None,
             blank_instructions=True if blank_instructions else None,
+            freeze_translator=True if freeze_translator else None,
         )
         train_files = [data.r2r_file("train"), *aug] if aug else []
         setup = TrainSetup(
-            data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume
+            data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume,
+            strict_pretrained,
         )
         summary = train(config, setup)
         for line in summary["skipped"]:

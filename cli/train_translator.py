@@ -49,6 +49,11 @@ def register(app: typer.Typer) -> None:
                                           help="Zero the visual features: the language-only baseline."),
         workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
         device: str = typer.Option("cpu", "--device", help="torch device (cpu, cuda)."),
+        text_encoder: Path = typer.Option(
+            None, "--text-encoder",
+            help="Agent checkpoint (or PREVALENT pytorch_model.bin with --vocab) whose frozen language "
+                 "branch encodes the texts: needed for a translator the agent can use."),
+        vocab: Path = typer.Option(None, "--vocab", help="BERT vocab.txt of a pytorch_model.bin encoder."),
     ) -> None:
         """Pre-train the translator (SIG + DSL) on SyFiS shards.
 
@@ -61,5 +66,6 @@ def register(app: typer.Typer) -> None:
         config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
                              num_workers=workers)
         ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
-                     resume=resume, steps=steps, console=console, device=device)
+                     resume=resume, steps=steps, console=console, device=device,
+                     text_encoder=text_encoder, vocab_txt=vocab)
         console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}\ncurve: {out / 'curve.png'}")

@@ -137,9 +137,12 @@ def test_word_tokenizer_uses_bos_eos_as_cls_sep():
     assert tok.tokens[enc.ids[1]] == "walk" and enc.ids[3] == 1  # unknown word
 
 
-def _translator(hidden: int = 32) -> Translator:
+def _translator(hidden: int = 32, text_dim: int | None = 32) -> Translator:
+    """A translator that reads 32-dimensional token states (the agent's X), as pre-trained with
+    ``--text-encoder``."""
     return Translator(
-        TranslatorConfig(hidden=hidden, embed=16), TranslatorShape(vocab_size=20, feature_dim=8)
+        TranslatorConfig(hidden=hidden, embed=16),
+        TranslatorShape(vocab_size=20, feature_dim=8, text_dim=text_dim),
     )
 
 
@@ -149,12 +152,15 @@ def test_translator_is_in_the_loop():
     ids, mask, cand, cmask = _batch(agent)
     state, ctx = agent.encode_language(ids, mask)
     out = agent.step(state, ctx, torch.zeros(2, 128), cand, cmask)
-    # X~' is the translator's attention of the agent's own text states over the candidates
-    # (only the real candidate views: the last valid entry of a row is STOP)
+    # X~ is the translator's text LSTM over the agent's own token states X; X~' its attention over the
+    # candidates (only the real candidate views: the last valid entry of a row is STOP)
+    torch.testing.assert_close(ctx.translator_text, agent.translator.read_states(ctx.tokens))
     views = torch.tensor([[True, True, True, False], [True, False, False, False]])
-    expected = agent.translator.attend(ctx.tokens, ctx.mask, cand, views)
+    expected = agent.translator.attend(ctx.translator_text, ctx.mask, cand, views)
     torch.testing.assert_close(out.translated, expected)
-    assert not torch.allclose(out.translated, agent.translator.attend(ctx.tokens, ctx.mask, cand, cmask))
+    assert not torch.allclose(
+        out.translated, agent.translator.attend(ctx.translator_text, ctx.mask, cand, cmask)
+    )
     with torch.no_grad():
         for p in agent.translator.view_lstm.parameters():
             p.add_(0.3)
@@ -168,6 +174,42 @@ def test_translator_is_in_the_loop():
     assert bridged.step(s, c, torch.zeros(2, 128), cand, cmask).translated.shape == (2, 6, 16)
     with pytest.raises(ValueError, match="translator reads 136-dimensional candidate views"):
         NavigationAgent(TINY, vocab_size=20, feature_dim=FEAT + 1, translator=_translator())
+    # a translator of its own word vocabulary cannot read the instruction: refused
+    with pytest.raises(ValueError, match="--text-encoder"):
+        NavigationAgent(TINY, vocab_size=20, feature_dim=FEAT, translator=_translator(text_dim=None))
+
+
+def test_x_double_prime_is_the_split_head_scalar_times_x():
+    """Paper §3.4: X_m' = sigmoid(MLP(X~')) is one scalar per token, X'' = X_m' ⊙ X, and SS trains that
+    very head: its gradient reaches the head and the head's output changes the action logits."""
+    import torch.nn.functional as F
+
+    torch.manual_seed(0)
+    agent = NavigationAgent(TINY, vocab_size=20, feature_dim=FEAT, translator=_translator()).eval()
+    assert not hasattr(agent, "translation_gate")
+    ids, mask, cand, cmask = _batch(agent)
+    state, ctx = agent.encode_language(ids, mask)
+    out = agent.step(state, ctx, torch.zeros(2, 128), cand, cmask)
+    assert out.split_logits.shape == (2, 6)
+    probs = torch.sigmoid(out.split_logits)
+    assert ((probs > 0) & (probs < 1)).all()
+    torch.testing.assert_close(out.split_logits, agent.split_head(out.translated).squeeze(-1))
+    # SS (BCE against a 0/1 span) sends gradient into the split head
+    span = torch.zeros(2, 6)
+    span[:, 1:3] = 1.0
+    ss = F.binary_cross_entropy_with_logits(out.split_logits, span)
+    grads = torch.autograd.grad(ss, list(agent.split_head.parameters()))
+    assert all(float(g.abs().sum()) > 0 for g in grads)
+    # the X'' block of the text input is exactly X_m' * X: swap in a head whose output is known
+    with torch.no_grad():
+        last = agent.split_head[2]
+        last.weight.zero_()
+        last.bias.fill_(20.0)  # X_m' ~ 1: X'' = X
+        ones = agent.step(state, ctx, torch.zeros(2, 128), cand, cmask)
+        last.bias.fill_(-20.0)  # X_m' ~ 0: X'' = 0
+        zeros = agent.step(state, ctx, torch.zeros(2, 128), cand, cmask)
+    assert not torch.allclose(ones.logits[0], zeros.logits[0])  # the head's output reaches the policy
+    assert not torch.allclose(ones.logits[0], out.logits[0])
 
 
 def test_checkpoint_round_trip_and_mismatches(tmp_path):
@@ -204,3 +246,43 @@ def test_checkpoint_round_trip_and_mismatches(tmp_path):
     with pytest.raises(DataError, match="not a syfis agent checkpoint"):
         torch.save({"format": "other"}, tmp_path / "b.pt")
         load_checkpoint(tmp_path / "b.pt")
+
+
+def test_tf_layernorm_names_are_mapped_fresh_tensors_reported_and_strict_fails(tmp_path):
+    tokenizer = WordPieceTokenizer(["[PAD]", "[UNK]", "[CLS]", "[SEP]"] + [f"w{i}" for i in range(16)])
+    torch.manual_seed(3)
+    source = NavigationAgent(TINY, vocab_size=len(tokenizer), feature_dim=FEAT)
+    with torch.no_grad():  # LayerNorms away from their initialisation (weight 1, bias 0)
+        for name, p in source.named_parameters():
+            if ".LayerNorm." in name:
+                p.add_(torch.rand_like(p) + 0.5)
+    state = {}
+    for k, v in source.state_dict().items():
+        if not k.startswith("vln_bert."):
+            continue
+        k = "bert." + k[len("vln_bert.") :]
+        # TF-converted BERT: LayerNorm.gamma / LayerNorm.beta
+        k = k.replace(".LayerNorm.weight", ".LayerNorm.gamma").replace(".LayerNorm.bias", ".LayerNorm.beta")
+        state[k] = v
+    assert any(k.endswith("LayerNorm.gamma") for k in state)
+    path = tmp_path / "tf.bin"
+    torch.save(state, path)
+    agent = NavigationAgent(TINY, vocab_size=len(tokenizer), feature_dim=FEAT)
+    lines: list[str] = []
+    fresh, ignored = load_pretrained_weights(agent, path, tokenizer, report=lines.append)
+    assert ignored == [] and not any(k.startswith("vln_bert.") for k in fresh)
+    ln = agent.vln_bert.lalayer[0].attention.output.LayerNorm
+    torch.testing.assert_close(ln.weight, source.vln_bert.lalayer[0].attention.output.LayerNorm.weight)
+    assert not torch.equal(ln.weight, torch.ones_like(ln.weight))  # not left at its initialisation
+    # every tensor left fresh is reported, one line each
+    assert sorted(lines) == sorted(f"tf.bin: {k} left at its initialisation" for k in fresh)
+    assert "tf.bin: state_proj.weight left at its initialisation" in lines
+    # a backbone tensor missing from the file: reported, and fatal with strict
+    del state["bert.lalayer.1.output.dense.weight"]
+    torch.save(state, path)
+    lines.clear()
+    load_pretrained_weights(NavigationAgent(TINY, len(tokenizer), FEAT), path, tokenizer, report=lines.append)
+    assert "tf.bin: vln_bert.lalayer.1.output.dense.weight left at its initialisation" in lines
+    with pytest.raises(DataError, match=r"vln_bert\.lalayer\.1\.output\.dense\.weight.*1 backbone tensor"):
+        load_pretrained_weights(NavigationAgent(TINY, len(tokenizer), FEAT), path, tokenizer, strict=True,
+                                report=lines.append)

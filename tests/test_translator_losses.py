@@ -84,7 +84,6 @@ def test_attention_ignores_padded_candidates_and_padded_tokens():
     torch.testing.assert_close(out[0, :3], out2[0, :3], rtol=0, atol=0)
     assert out[0, 3:].abs().sum() == 0  # padded tokens give zeros
     assert model.generate_logits(out).shape == (1, 5, 10)
-    assert model.split_logits(out, text).shape == (1, 5)
 
 
 def test_attend_accepts_any_text_representation_and_blind_vision_ignores_features():

@@ -30,13 +30,16 @@ class TranslatorInfo:
     vocab: list[str]
     feature_dim: int
     source: str
+    text_dim: int | None = None  # the size of the token states its text LSTM reads (the agent's hidden)
+    tokenizer_digest: str = ""  # the tokenizer of its pre-training text encoder = its generation vocabulary
 
     def build(self):
         from syfis.translator.config import TranslatorConfig
         from syfis.translator.model import Translator, TranslatorShape
 
         cfg = TranslatorConfig.from_dict(self.config, source=f"translator config of {self.source}")
-        return Translator(cfg, TranslatorShape(vocab_size=len(self.vocab), feature_dim=self.feature_dim))
+        shape = TranslatorShape(len(self.vocab), self.feature_dim, self.text_dim)
+        return Translator(cfg, shape)
 
     def to_dict(self) -> dict:
         return {
@@ -44,17 +47,34 @@ class TranslatorInfo:
             "vocab": self.vocab,
             "feature_dim": self.feature_dim,
             "source": self.source,
+            "text_dim": self.text_dim,
+            "tokenizer_digest": self.tokenizer_digest,
         }
 
 
-def load_pretrained_translator(path: str | Path) -> tuple[torch.nn.Module, TranslatorInfo]:
-    """The pre-trained translator of a ``syfis train-translator`` checkpoint, with its weights loaded."""
+def load_pretrained_translator(path: str | Path) -> tuple[torch.nn.Module, TranslatorInfo, AgentTokenizer]:
+    """The pre-trained translator of a ``syfis train-translator --text-encoder`` checkpoint (weights
+    loaded, without its frozen text encoder: inside the agent it reads the agent's X) and the tokenizer
+    of that encoder, which the agent must use."""
+    from syfis.translator.checkpoint import load_checkpoint as load_translator_checkpoint
     from syfis.translator.checkpoint import load_translator
 
-    model, vocab, ckpt = load_translator(path)  # weights that do not fit are a DataError naming the tensor
+    ckpt = load_translator_checkpoint(path)
+    if not ckpt.get("text_encoder"):
+        raise DataError(
+            path,
+            "text_encoder",
+            "this translator was pre-trained on its own word vocabulary, which cannot spell many "
+            "instruction words (about 24 % of R2R's are unknown to it), so the agent cannot use it",
+            "pre-train it on the agent's token states: `syfis train-translator --text-encoder "
+            "BASELINE_AGENT/latest.pt` (or PREVALENT's pytorch_model.bin with --vocab vocab.txt)",
+        )
+    model, _, ckpt = load_translator(path, with_text_encoder=False)
     model.train()
-    info = TranslatorInfo(dict(ckpt["config"]), list(vocab.tokens), int(ckpt["features"]["dim"]), str(path))
-    return model, info
+    tokenizer = tokenizer_from_dict(ckpt["text_encoder"]["tokenizer"])
+    info = TranslatorInfo(dict(ckpt["config"]), list(ckpt["vocab"]), int(ckpt["features"]["dim"]), str(path),
+                          int(ckpt["text_encoder"]["config"]["hidden"]), tokenizer.digest())
+    return model, info, tokenizer
 
 
 def save_checkpoint(
@@ -101,7 +121,7 @@ def build_agent(
     return model, tokenizer, info
 
 
-def _unwrap_state_dict(obj: object, path: Path) -> dict:
+def unwrap_state_dict(obj: object, path: Path) -> dict:
     """Plain ``pytorch_model.bin`` or Recurrent-VLN-BERT snapshots (``{"vln_bert": {"state_dict": ...}}``)."""
     if isinstance(obj, dict) and "vln_bert" in obj and isinstance(obj["vln_bert"], dict):
         obj = obj["vln_bert"].get("state_dict", obj["vln_bert"])
@@ -113,11 +133,16 @@ def _unwrap_state_dict(obj: object, path: Path) -> dict:
 
 
 def map_pretrained_keys(state: dict) -> dict:
-    """PREVALENT names the backbone ``bert.*`` (or nothing); the agent calls it ``vln_bert.*``."""
+    """PREVALENT names the backbone ``bert.*`` (or nothing); the agent calls it ``vln_bert.*``.
+    TF-converted checkpoints call a LayerNorm's weight / bias ``gamma`` / ``beta``."""
     out = {}
     for key, value in state.items():
         if key.startswith("module."):
             key = key[len("module.") :]
+        if key.endswith(".gamma"):
+            key = key[: -len("gamma")] + "weight"
+        elif key.endswith(".beta"):
+            key = key[: -len("beta")] + "bias"
         if key.startswith("bert."):
             key = "vln_bert." + key[len("bert.") :]
         elif key.split(".")[0] in ("embeddings", "lalayer", "addlayer", "vision_encoder", "pooler"):
@@ -127,11 +152,18 @@ def map_pretrained_keys(state: dict) -> dict:
 
 
 def load_pretrained_weights(
-    model: NavigationAgent, path: str | Path, tokenizer: AgentTokenizer
+    model: NavigationAgent,
+    path: str | Path,
+    tokenizer: AgentTokenizer,
+    strict: bool = False,
+    report=print,
 ) -> tuple[list[str], list[str]]:
-    """Initialise from PREVALENT / Recurrent-VLN-BERT weights. Returns (fresh keys, ignored keys).
+    """Initialise from PREVALENT / Recurrent-VLN-BERT weights, or from a ``syfis train-agent``
+    checkpoint (the sample world's baseline agent, whose language branch the translator was pre-trained
+    on). Returns (fresh keys, ignored keys); every tensor left fresh is reported (one line each through
+    ``report``). With ``strict``, a backbone (``vln_bert.*``) tensor left fresh is an error.
 
-    Their word embeddings must have one row per token of ``tokenizer`` (the BERT vocab.txt).
+    The word embeddings must have one row per token of ``tokenizer``.
     """
     path = Path(path)
     if not path.is_file():
@@ -140,7 +172,13 @@ def load_pretrained_weights(
         raw = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as e:
         raise DataError(path, "", f"cannot read weights: {e}") from None
-    state = map_pretrained_keys(_unwrap_state_dict(raw, path))
+    if isinstance(raw, dict) and raw.get("format") == FORMAT:
+        if raw["tokenizer"]["digest"] != tokenizer.digest():
+            raise DataError(path, "tokenizer", "the agent checkpoint's vocabulary differs from this run's",
+                            "use the checkpoint's tokenizer (train-agent does so for --pretrained CKPT)")
+        state = dict(raw["model"])
+    else:
+        state = map_pretrained_keys(unwrap_state_dict(raw, path))
     emb = state.get("vln_bert.embeddings.word_embeddings.weight")
     if emb is not None and emb.shape[0] != len(tokenizer):
         raise DataError(
@@ -150,6 +188,21 @@ def load_pretrained_weights(
             f"{len(tokenizer)} tokens",
             "use the vocab.txt that belongs to these weights",
         )
+    # the translator comes from its own pre-training checkpoint, never from backbone weights
     state = {k: v for k, v in state.items() if not k.startswith("translator.")}
     fresh, ignored = load_state_checked(model, state, str(path), strict=False)
+    fresh = [k for k in fresh if not k.startswith("translator.")]
+    for key in fresh:
+        report(f"{path.name}: {key} left at its initialisation")
+    for key in ignored:
+        report(f"{path.name}: {key} not used by the agent")
+    backbone = [k for k in fresh if k.startswith("vln_bert.")]
+    if strict and backbone:
+        raise DataError(
+            path,
+            backbone[0],
+            f"{len(backbone)} backbone tensor(s) are not in the weights and would stay fresh "
+            f"(e.g. {', '.join(backbone[:3])})",
+            "pass weights of this architecture (same layer counts and names), or drop --strict-pretrained",
+        )
     return fresh, ignored

@@ -24,17 +24,23 @@ class AgentConfig(DataclassConfig):
     vl_layers: int = 4
     max_positions: int = 512
     type_vocab: int = 2
-    dropout: float = 0.1
+    dropout: float = 0.1  # BERT layers (PREVALENT's hidden_dropout_prob)
+    critic_dropout: float = 0.5  # Recurrent VLN-BERT's --dropout, used in its critic
     feat_dropout: float = 0.4  # on the visual part of the candidate features
     layer_norm_eps: float = 1e-12
     angle_dim: int = 128
     max_instr_len: int = 80  # tokens including [CLS] and [SEP]
     # translator in the loop (paper §3.4): text input [X; X~'; X'']
     use_translator: bool = True
+    freeze_translator: bool = False  # keep the pre-trained translator fixed (VLN-Trans-R2R: also β2 = β3 = 0)
     # navigation
     max_actions: int = 15
     # training (paper: IL + A2C, lambda = 0.2, beta2 = 1 (SIG), beta3 = 0.1 (SS); AdamW lr 1e-5, batch 16)
     il_weight: float = 0.2  # lambda of L_nav = lambda * L_IL + L_RL
+    # "batch": IL summed over steps and divided by the batch size (Recurrent VLN-BERT, the authors);
+    # "steps": mean over live steps (= "batch" / mean live steps per episode, ~6 on R2R: λ 0.2 there
+    # is λ ≈ 1.2 here)
+    il_norm: str = "batch"
     rl_weight: float = 1.0  # 0 = imitation only
     sig_weight: float = 1.0  # beta2
     ss_weight: float = 0.1  # beta3
@@ -42,7 +48,8 @@ class AgentConfig(DataclassConfig):
     entropy_weight: float = 0.01
     critic_weight: float = 0.5
     lr: float = 1e-5
-    weight_decay: float = 0.0
+    # Recurrent VLN-BERT builds torch.optim.AdamW(params, lr=args.lr): torch's default decay 0.01
+    weight_decay: float = 0.01
     batch_size: int = 16
     iters: int = 300000
     grad_clip: float = 40.0
@@ -56,6 +63,8 @@ class AgentConfig(DataclassConfig):
     def __post_init__(self) -> None:
         if self.hidden % self.heads:
             raise ValueError(f"hidden ({self.hidden}) must be a multiple of heads ({self.heads})")
+        if self.il_norm not in ("batch", "steps"):
+            raise ValueError(f"il_norm must be 'batch' or 'steps', not {self.il_norm!r}")
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
@@ -75,11 +84,13 @@ PRESETS: dict[str, AgentConfig] = {
         vl_layers=2,
         max_positions=128,
         dropout=0.1,
+        critic_dropout=0.1,
         feat_dropout=0.2,
         lr=5e-4,
+        weight_decay=0.0,
         batch_size=16,
         iters=300,
-        il_weight=1.0,
+        il_weight=0.2,  # with il_norm "batch" as in the paper: the paper's balance of IL vs SIG / SS
         rl_weight=0.0,
         log_every=20,
         eval_every=100,

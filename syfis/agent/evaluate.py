@@ -32,7 +32,7 @@ def evaluate_checkpoint(
 ) -> tuple[dict[str, float], list[dict], SkipReport]:
     """Metrics and predictions of a checkpoint on ``split`` (episodes without features are counted skips)."""
     ckpt = load_checkpoint(ckpt_path)
-    agent, tokenizer, info = build_agent(ckpt, str(ckpt_path))
+    agent, tokenizer, _ = build_agent(ckpt, str(ckpt_path))
     agent.eval()
     data = DataDir.open(data_dir)
     feature_path = Path(features) if features else default_features(data)
@@ -49,13 +49,8 @@ def evaluate_checkpoint(
     episodes = load_split(data, split, store, skips, graphs)
     if not episodes:
         raise DataError(data.r2r_file(split), "", f"no episode of {split} can be navigated: {skips.lines()}")
-    translator_vocab = None
-    if info is not None:
-        from syfis.translator.tokenizer import Vocab
-
-        translator_vocab = Vocab(info.vocab)
     blank = agent.config.blank_instructions if blank_instructions is None else blank_instructions
-    encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank, translator_vocab)
+    encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank)
     env = NavEnv(graphs, store, agent.config.max_actions)
     with torch.no_grad():
         metrics, preds = evaluate(agent, episodes, env, encoder, batch_size, torch.device("cpu"))

@@ -10,9 +10,11 @@ the critic is ``critic.state2value.{0,3}``.
 
 Per episode the language branch runs once: [CLS] w1..wn [SEP] -> pooled state s0 and token states X.
 Per step: the state (with the previous action's angle feature) and the candidates attend to the text
-(with the translator, text = [X; X~'; X''], X~' = translator.attend(X~, candidates) where X~ is the
-instruction through the translator's own pre-trained text LSTM (computed once per episode), and
-X'' = MLP(X~') ⊙ X),
+(with the translator, paper §3.4: text = [X; X~'; X'']; X~ = the translator's pre-trained text LSTM over
+the agent's token states X (once per episode; in pre-training the same LSTM read the same kind of
+states, see ``syfis.translator.text_encoder``), X~' = translator.attend(X~, candidates); the Sub-
+instruction Split head gives one scalar per token, X_m' = σ(MLP(X~')) ∈ (0, 1), and X'' = X_m' ⊙ X;
+the SS loss trains exactly that X_m'),
 then state + candidates self-attend; the state's attention scores over the candidates (mean over heads)
 are the action logits, and the state is updated from the pooled state token and the attended text ⊙
 attended candidates.
@@ -206,7 +208,7 @@ class Critic(nn.Module):
         super().__init__()
         width = 512 if c.hidden >= 512 else c.hidden
         self.state2value = nn.Sequential(
-            nn.Linear(c.hidden, width), nn.ReLU(), nn.Dropout(c.dropout), nn.Linear(width, 1)
+            nn.Linear(c.hidden, width), nn.ReLU(), nn.Dropout(c.critic_dropout), nn.Linear(width, 1)
         )
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
@@ -219,8 +221,7 @@ class TextContext:
 
     tokens: torch.Tensor  # (B, L-1, H): X, the token states without [CLS]
     mask: torch.Tensor  # (B, L-1) bool
-    # (B, L-1, Ht): the instruction as the translator's own (pre-trained) text LSTM encodes it, per X
-    # position; None = the translator reads the agent's X (projected) instead
+    # (B, L-1, Ht): X~, the translator's text LSTM over X; None without translator
     translator_text: torch.Tensor | None = None
 
 
@@ -229,7 +230,8 @@ class StepOutput:
     state: torch.Tensor  # (B, H) the updated recurrent state
     logits: torch.Tensor  # (B, K) action scores, -inf where masked
     translated: torch.Tensor | None  # (B, L-1, Ht) X~' (translator's space), None without translator
-    translator_text: torch.Tensor | None  # (B, L-1, Ht) X as the translator sees it
+    translator_text: torch.Tensor | None  # (B, L-1, Ht) X~, X as the translator's LSTM reads it
+    split_logits: torch.Tensor | None = None  # (B, L-1): X_m' = sigmoid(split_logits)
 
 
 class NavigationAgent(nn.Module):
@@ -258,38 +260,43 @@ class NavigationAgent(nn.Module):
                     f"the translator reads {translator.view_dim}-dimensional candidate views but the "
                     f"environment gives {feature_dim}"
                 )
+            if translator.shape.text_dim != c.hidden:
+                raise ValueError(
+                    "the translator must read the agent's token states: pre-train it with "
+                    f"`syfis train-translator --text-encoder AGENT_CKPT` (it reads "
+                    f"{translator.shape.text_dim or 'its own word'}-dimensional text input, the agent's "
+                    f"hidden size is {c.hidden})"
+                )
+            translator.text_encoder = None  # the agent gives the translator its own X
             # Identity at the paper's size (translator hidden = BERT hidden = 768).
-            self.text_to_translator = nn.Identity() if ht == c.hidden else nn.Linear(c.hidden, ht)
             self.translator_to_text = nn.Identity() if ht == c.hidden else nn.Linear(ht, c.hidden)
-            self.translation_gate = nn.Sequential(
-                nn.Linear(ht, c.hidden), nn.ReLU(), nn.Linear(c.hidden, c.hidden)
-            )
+            # the Sub-instruction Split head: X_m' = sigmoid(MLP(X~')), one scalar per token
+            self.split_head = nn.Sequential(nn.Linear(ht, ht), nn.ReLU(), nn.Linear(ht, 1))
+
+    def train(self, mode: bool = True) -> NavigationAgent:
+        super().train(mode)
+        if self.translator is not None and self.config.freeze_translator:
+            self.translator.train(False)  # a fixed translator: no dropout either
+        return self
+
+    def freeze_translator(self) -> None:
+        """Keep the pre-trained translator fixed (VLN-Trans-R2R, the paper's "without further training"
+        rows): its tensors get no gradient; the split head and the backbone still train."""
+        if self.translator is not None:
+            for p in self.translator.parameters():
+                p.requires_grad_(False)
+            self.translator.train(False)
 
     # --- language branch: once per episode --------------------------------------------------------
-    def encode_language(
-        self,
-        ids: torch.Tensor,
-        mask: torch.Tensor,
-        translator_words: torch.Tensor | None = None,
-        word_index: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, TextContext]:
-        """Token ids (B, L) with [CLS] first -> initial state (B, H) and the text context.
-
-        ``translator_words`` (B, W): the instruction's words in the translator's vocabulary, and
-        ``word_index`` (B, L-1): the word of each X position (-1 for [SEP] / padding). With them the
-        translator encodes the instruction with its own text LSTM, as in its pre-training, so its
-        pre-trained attention W and SIG / SS heads read the kind of states they were trained on.
-        """
+    def encode_language(self, ids: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, TextContext]:
+        """Token ids (B, L) with [CLS] first -> initial state (B, H) and the text context."""
         x = self.vln_bert.embeddings(ids)
         ext = extended_mask(mask, x.dtype)
         for layer in self.vln_bert.lalayer:
             x = layer(x, ext)
-        translator_text = None
-        if self.translator is not None and translator_words is not None and word_index is not None:
-            words = self.translator.encode_text(translator_words)  # (B, W, Ht)
-            idx = word_index.clamp(min=0)[..., None].expand(-1, -1, words.shape[-1])
-            translator_text = words.gather(1, idx) * (word_index >= 0)[..., None].to(words.dtype)
-        return self.vln_bert.pooler(x[:, 0]), TextContext(x[:, 1:], mask[:, 1:], translator_text)
+        tokens = x[:, 1:]
+        translator_text = self.translator.read_states(tokens) if self.translator is not None else None
+        return self.vln_bert.pooler(x[:, 0]), TextContext(tokens, mask[:, 1:], translator_text)
 
     # --- one navigation step ----------------------------------------------------------------------
     def step(
@@ -306,17 +313,16 @@ class NavigationAgent(nn.Module):
         cand_feats = torch.cat([self.drop_env(visual), angle], dim=-1)
 
         tokens, tmask = text.tokens, text.mask
-        translated = translator_text = None
+        translated = translator_text = split_logits = None
         if self.translator is not None:
-            translator_text = (
-                text.translator_text if text.translator_text is not None else self.text_to_translator(tokens)
-            )
+            translator_text = text.translator_text
             # the translator sees the real candidate views only (STOP is the last valid entry of a row),
             # as in its pre-training
             views_mask = cand_mask.clone()
             views_mask[torch.arange(cand_mask.shape[0]), cand_mask.sum(dim=1) - 1] = False
             translated = self.translator.attend(translator_text, tmask, cand_feats, views_mask)
-            gated = self.translation_gate(translated) * tokens  # X'' = MLP(X~') ⊙ X
+            split_logits = self.split_head(translated).squeeze(-1)  # (B, L-1)
+            gated = torch.sigmoid(split_logits)[..., None] * tokens  # X'' = X_m' ⊙ X
             tokens = torch.cat([tokens, self.translator_to_text(translated), gated], dim=1)
             tmask = torch.cat([tmask, tmask, tmask], dim=1)
 
@@ -334,7 +340,7 @@ class NavigationAgent(nn.Module):
         attended_vis = (logits.softmax(dim=-1)[..., None] * vis_embed).sum(dim=1)
         mixed = self.vis_lang_LayerNorm(attended_text * attended_vis)
         new_state = self.state_LayerNorm(self.state_proj(torch.cat([h, mixed], dim=-1)))
-        return StepOutput(new_state, logits, translated, translator_text)
+        return StepOutput(new_state, logits, translated, translator_text, split_logits)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

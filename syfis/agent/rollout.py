@@ -1,15 +1,17 @@
 """Rollouts of the agent in the environment: teacher forcing (IL + SIG + SS), sampling (A2C), greedy (eval).
 
 Losses (paper §3.4): ``L = λ·L_IL + L_RL + β2·SIG + β3·SS``.
-- ``L_IL``: cross-entropy of the action logits against the teacher action, mean over live steps.
+- ``L_IL``: cross-entropy of the action logits against the teacher action.
 - ``L_RL``: advantage actor-critic on a sampled rollout; reward per move = sign of the decrease of the
   distance to the goal, at STOP +2 if within 3 m else −2; discounted returns (γ); the critic regresses
   the returns; an entropy bonus keeps exploration.
+- ``L_IL``: with ``il_norm`` "batch" (the paper preset, as Recurrent VLN-BERT) summed over steps and
+  divided by the batch size; "steps": mean over live steps.
 - ``SIG``: the translator's generation head, at every token of the current sub-instruction, predicts the
-  next word of that sub-instruction (``<eos>`` after its last word), in the translator's vocabulary
-  (words outside it are not targets).
-- ``SS``: per-token BCE between the translator's sigmoid split head and the current sub-instruction's
-  span in the full instruction.
+  next token of that sub-instruction (``[SEP]`` after its last), in the agent's tokenizer (the
+  translator's generation vocabulary since its pre-training read the agent's token states).
+- ``SS``: per-token BCE between X_m' = σ(split head(X~')) — the scalar that makes X'' = X_m' ⊙ X — and
+  the current sub-instruction's span in the full instruction.
 SIG and SS are computed during the teacher-forced rollout, only for live steps on the reference path of
 instructions that have an FG-R2R alignment, never after an episode has ended.
 """
@@ -37,29 +39,25 @@ class TextBatch:
     mask: torch.Tensor  # (B, L) bool
     word_index: np.ndarray  # (B, L-1): word of each X position (-1 for [SEP] / padding)
     last_piece: np.ndarray  # (B, L-1) bool
-    # the instruction's words in the translator's vocabulary (B, W) and the word of each X position
-    # (B, L-1); None without a translator vocabulary
-    translator_words: torch.Tensor | None = None
-    word_index_t: torch.Tensor | None = None
+    x_ids: np.ndarray  # (B, L-1): the token id at each X position (padding: pad id)
 
 
 class EpisodeEncoder:
-    """Tokenizes episodes once (cached by instr_id); ``blank`` replaces every instruction by an empty one."""
+    """Tokenizes episodes once (cached by the instruction's words: an instr_id is not unique across
+    augmentation files or R2R-Last); ``blank`` replaces every instruction by an empty one."""
 
-    def __init__(
-        self, tokenizer: AgentTokenizer, max_len: int, blank: bool = False, translator_vocab=None
-    ) -> None:
+    def __init__(self, tokenizer: AgentTokenizer, max_len: int, blank: bool = False) -> None:
         self.tokenizer = tokenizer
         self.max_len = max_len
         self.blank = blank
-        self.translator_vocab = translator_vocab
-        self._cache: dict[str, Encoded] = {}
+        self._cache: dict[tuple[str, ...], Encoded] = {}
 
     def encode(self, ep: NavEpisode) -> Encoded:
-        enc = self._cache.get(ep.instr_id)
+        key = tuple(ep.words)
+        enc = self._cache.get(key)
         if enc is None:
             enc = self.tokenizer.encode([] if self.blank else ep.words, self.max_len)
-            self._cache[ep.instr_id] = enc
+            self._cache[key] = enc
         return enc
 
     def batch(self, episodes: list[NavEpisode], device: torch.device) -> TextBatch:
@@ -74,30 +72,18 @@ class EpisodeEncoder:
             mask[b, : len(e.ids)] = True
             word_index[b, : len(e.ids) - 1] = e.word_index[1:]
             last[b, : len(e.ids) - 1] = e.last_piece[1:]
-        translator_words = word_index_t = None
-        if self.translator_vocab is not None:
-            from syfis.translator.tokenizer import PAD_ID, UNK_ID
-
-            index = self.translator_vocab.index
-            words = [[] if self.blank else [index.get(w, UNK_ID) for w in ep.words] for ep in episodes]
-            tw = np.full((len(words), max([1] + [len(w) for w in words])), PAD_ID, dtype=np.int64)
-            for b, w in enumerate(words):
-                tw[b, : len(w)] = w
-            translator_words = torch.from_numpy(tw).to(device)
-            word_index_t = torch.from_numpy(word_index).to(device)
         return TextBatch(
-            torch.from_numpy(ids).to(device),
-            torch.from_numpy(mask).to(device),
-            word_index,
-            last,
-            translator_words,
-            word_index_t,
+            torch.from_numpy(ids).to(device), torch.from_numpy(mask).to(device), word_index, last, ids[:, 1:]
         )
 
     def sub_instruction_targets(
         self, ep: NavEpisode, b: int, text: TextBatch, path_index: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """(span 0/1, valid, SIG target ids) over X positions for one live step, or None without alignment."""
+        """(span 0/1, valid, SIG target ids) over X positions for one live step, or None without alignment.
+
+        SIG: at every token of the current sub-instruction, the next token of that sub-instruction
+        ([SEP] after its last), in the agent's tokenizer — the translator's generation vocabulary, as in
+        its pre-training; unknown tokens are not targets."""
         if self.blank:
             return None
         words_in_span = ep.sub_word_mask(path_index)
@@ -109,19 +95,14 @@ class EpisodeEncoder:
         if not span.any():
             return None
         sig = np.full(wi.shape, IGNORE, dtype=np.int64)
-        if self.translator_vocab is not None:
-            from syfis.translator.tokenizer import EOS_ID
-
-            index = self.translator_vocab.index
-            for p in np.flatnonzero(span > 0):
-                if not text.last_piece[b, p]:
-                    continue
-                nxt = wi[p] + 1
-                if nxt >= len(ep.words) or words_in_span[nxt] == 0:
-                    sig[p] = EOS_ID
-                else:
-                    # words the translator never saw are not targets (predicting <unk> teaches nothing)
-                    sig[p] = index.get(ep.words[nxt], IGNORE)
+        tok = self.tokenizer
+        for p in np.flatnonzero(span > 0):
+            nxt = p + 1
+            if nxt < len(wi) and wi[nxt] >= 0 and span[nxt] > 0:
+                target = int(text.x_ids[b, nxt])
+                sig[p] = IGNORE if target == tok.unk_id else target
+            else:
+                sig[p] = tok.sep_id
         return span, valid, sig
 
 
@@ -155,7 +136,7 @@ def teacher_rollout(
     """Follow the teacher; IL cross-entropy, and SIG + SS where the translator and alignments exist."""
     c = agent.config
     text = encoder.batch(episodes, device)
-    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
+    state, ctx = agent.encode_language(text.ids, text.mask)
     obs = env.reset(episodes)
     angle = _start_angle(len(episodes), device)
     il_terms, ss_terms, sig_terms = [], [], []
@@ -183,7 +164,10 @@ def teacher_rollout(
         obs = env.step(obs.teacher.clip(min=0))
     zero = state.sum() * 0.0
     res = RolloutResult()
-    res.losses["il"] = torch.stack(il_terms).sum() / max(il_count, 1)
+    # Recurrent VLN-BERT: per-step cross-entropy summed over steps, divided by the batch ("batch");
+    # "steps" averages over live steps instead (smaller by the mean episode length)
+    il_norm = len(episodes) if c.il_norm == "batch" else il_count
+    res.losses["il"] = torch.stack(il_terms).sum() / max(il_norm, 1)
     if agent.translator is not None:
         res.losses["ss"] = torch.stack(ss_terms).sum() / max(ss_count, 1) if ss_terms else zero
         res.losses["sig"] = torch.stack(sig_terms).sum() / max(sig_count, 1) if sig_terms else zero
@@ -212,13 +196,15 @@ def _sub_instruction_losses(
         if targets is None:
             continue
         span[b], valid[b], sig[b] = targets
-    split_logits = agent.translator.split_logits(out.translated, out.translator_text)
-    gen_logits = agent.translator.generate_logits(out.translated, out.translator_text)
     valid_t = torch.from_numpy(valid).to(device)
+    # SS trains the very X_m' = sigmoid(split_logits) that scales X into X''
     bce = F.binary_cross_entropy_with_logits(
-        split_logits, torch.from_numpy(span).to(device), reduction="none"
+        out.split_logits, torch.from_numpy(span).to(device), reduction="none"
     )
     ss = (bce * valid_t).sum()
+    if agent.config.freeze_translator:  # a fixed translator has nothing for SIG to train
+        return ss, int(valid.sum()), out.split_logits.sum() * 0.0, 0
+    gen_logits = agent.translator.generate_logits(out.translated, out.translator_text)
     sig_t = torch.from_numpy(sig).to(device)
     ce = F.cross_entropy(
         gen_logits.reshape(-1, gen_logits.shape[-1]), sig_t.reshape(-1), ignore_index=IGNORE, reduction="sum"
@@ -239,7 +225,7 @@ def sample_rollout(
     """Sample actions from the policy; A2C loss (policy + critic + entropy)."""
     c = agent.config
     text = encoder.batch(episodes, device)
-    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
+    state, ctx = agent.encode_language(text.ids, text.mask)
     obs = env.reset(episodes)
     batch = len(episodes)
     angle = _start_angle(batch, device)
@@ -300,13 +286,7 @@ def sample_rollout(
 
 
 def _head_params(agent: NavigationAgent) -> list[nn.Parameter]:
-    t = agent.translator
-    return (
-        list(t.generator.parameters())
-        + list(t.split_head.parameters())
-        + list(t.embedding.parameters())
-        + list(t.text_lstm.parameters())
-    )
+    return [p for p in agent.translator.generator.parameters() if p.requires_grad]
 
 
 @torch.no_grad()
@@ -320,7 +300,7 @@ def greedy_rollout(
     """The argmax policy; returns the submission records of the batch."""
     c = agent.config
     text = encoder.batch(episodes, device)
-    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
+    state, ctx = agent.encode_language(text.ids, text.mask)
     obs = env.reset(episodes)
     angle = _start_angle(len(episodes), device)
     while not env.done:

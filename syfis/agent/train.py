@@ -35,7 +35,7 @@ from syfis.agent.checkpoint import (
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, greedy_rollout, sample_rollout, teacher_rollout
-from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer
+from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
@@ -64,6 +64,7 @@ class TrainSetup:
     pretrained: Path | None = None  # PREVALENT / Recurrent-VLN-BERT pytorch_model.bin
     vocab_txt: Path | None = None  # the BERT vocab.txt of those weights
     resume: bool = False
+    strict_pretrained: bool = False  # a backbone tensor missing from --pretrained is an error
 
 
 def default_features(data: DataDir) -> Path:
@@ -164,8 +165,12 @@ def evaluate(
 
 
 def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer:
-    """A BERT vocab.txt WordPiece when given, else the project's word vocabulary of the training instructions
-    (the translator keeps its own vocabulary for SIG targets: instructions use words SyFiS never does)."""
+    """The tokenizer of ``--pretrained`` when it is an agent checkpoint, a BERT vocab.txt WordPiece when
+    given, else the project's word vocabulary of the training instructions."""
+    if setup.pretrained is not None and Path(setup.pretrained).is_file():
+        raw = torch.load(setup.pretrained, map_location="cpu", weights_only=False)
+        if isinstance(raw, dict) and raw.get("format") == "syfis-agent":
+            return tokenizer_from_dict(raw["tokenizer"])
     if setup.vocab_txt is not None:
         return WordPieceTokenizer.from_file(setup.vocab_txt)
     return WordTokenizer.build([ep.instruction for ep in train])
@@ -243,14 +248,14 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
     if resume_ckpt is not None:
         agent, tokenizer, translator_info = build_agent(resume_ckpt, str(out_dir / LATEST))
     else:
-        translator = None
+        translator = translator_tokenizer = None
         if config.use_translator:
             if setup.translator is None:
                 raise SyfisError(
                     "this config uses the translator (use_translator: true): pass --translator CKPT "
                     "(from `syfis train-translator`) or --no-translator"
                 )
-            translator, translator_info = load_pretrained_translator(setup.translator)
+            translator, translator_info, translator_tokenizer = load_pretrained_translator(setup.translator)
             if translator_info.feature_dim != features.dim:
                 raise DataError(
                     setup.translator,
@@ -261,9 +266,25 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                     "use the feature file the translator was trained with",
                 )
         tokenizer = make_tokenizer(setup, train_eps)
+        if translator_tokenizer is not None and translator_tokenizer.digest() != tokenizer.digest():
+            if setup.pretrained is not None or setup.vocab_txt is not None:
+                raise SyfisError(
+                    f"the translator {setup.translator} was pre-trained on the token states of another "
+                    "tokenizer than this run's (--pretrained / --vocab): pre-train it with "
+                    "--text-encoder set to the agent checkpoint (or weights) you initialise from"
+                )
+            tokenizer = translator_tokenizer  # its generation vocabulary is the agent's
         agent = NavigationAgent(config, len(tokenizer), feature_dim, translator)
         if setup.pretrained is not None:
-            load_pretrained_weights(agent, setup.pretrained, tokenizer)
+            load_pretrained_weights(
+                agent,
+                setup.pretrained,
+                tokenizer,
+                strict=setup.strict_pretrained,
+                report=(lambda line: print(line, flush=True)) if dist.main else (lambda line: None),
+            )
+    if config.freeze_translator:
+        agent.freeze_translator()
     agent.to(device)
     if agent.feature_dim != feature_dim:
         raise DataError(
@@ -272,7 +293,10 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             f"features are {features.dim}-dimensional but the checkpoint expects "
             f"{agent.feature_dim - config.angle_dim}",
         )
-    optimizer = torch.optim.AdamW(agent.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    # a frozen translator's tensors are not optimised at all
+    optimizer = torch.optim.AdamW(
+        [p for p in agent.parameters() if p.requires_grad], lr=config.lr, weight_decay=config.weight_decay
+    )
     start_iter, best_spl, history = 0, -1.0, []
     if resume_ckpt is not None:
         optimizer.load_state_dict(resume_ckpt["optimizer"])
@@ -285,12 +309,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
         loss_module = nn.parallel.DistributedDataParallel(loss_module, find_unused_parameters=True)
 
     env = NavEnv(graphs, features, config.max_actions)
-    translator_vocab = None
-    if agent.translator is not None and translator_info is not None:
-        from syfis.translator.tokenizer import Vocab
-
-        translator_vocab = Vocab(translator_info.vocab)
-    encoder = EpisodeEncoder(tokenizer, config.max_instr_len, config.blank_instructions, translator_vocab)
+    encoder = EpisodeEncoder(tokenizer, config.max_instr_len, config.blank_instructions)
     features_meta = {"dim": features.dim, "file_dim": features.file_dim, "path": str(feature_path)}
 
     def checkpoint(path: Path, iteration: int, gather: bool = True) -> None:
@@ -340,7 +359,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip > 0:
-                nn.utils.clip_grad_norm_(agent.parameters(), config.grad_clip)
+                nn.utils.clip_grad_norm_([p for p in agent.parameters() if p.requires_grad], config.grad_clip)
             optimizer.step()
             done = it + 1
             if dist.main and (done % config.log_every == 0 or done == config.iters):

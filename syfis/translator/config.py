@@ -35,6 +35,8 @@ class TranslatorConfig(DataclassConfig):
     alpha_sig: float = 1.0
     alpha_dsl: float = 1.0
     margin: float = 1.0
+    # DSL positives must hold a distinctive landmark (paper §3.3); ``fallback`` rows serve SIG only
+    dsl_fallback: bool = False
     # optimisation (paper: AdamW, lr 1e-5, batch 16)
     lr: float = 1e-5
     weight_decay: float = 0.01

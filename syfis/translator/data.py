@@ -19,7 +19,7 @@ import numpy as np
 
 from syfis.errors import DataError
 from syfis.features import FeatureStore, feature_key, view_angle_table
-from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID, Vocab
+from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID
 
 REQUIRED_COLUMNS = ("scan", "viewpoint", "step", "agent_view", "target_view", "verb", "landmark",
                     "positive", "anchor", "negatives", "candidate_views")
@@ -95,6 +95,7 @@ class SkipReport:
     counts: Counter = field(default_factory=Counter)
     examples: dict[str, list[str]] = field(default_factory=dict)
     kept: int = 0
+    fallback: int = 0  # kept steps whose positive has no distinctive landmark (SIG only by default)
 
     def add(self, reason: str, name: str) -> None:
         self.counts[reason] += 1
@@ -110,7 +111,8 @@ class SkipReport:
                 for reason, n in sorted(self.counts.items())]
 
     def to_dict(self) -> dict:
-        return {"kept": self.kept, "skipped": dict(self.counts), "skipped_examples": self.examples}
+        return {"kept": self.kept, "fallback": self.fallback, "skipped": dict(self.counts),
+                "skipped_examples": self.examples}
 
 
 def _row_name(row: dict) -> str:
@@ -118,15 +120,17 @@ def _row_name(row: dict) -> str:
     return f"{traj}/step {row['step']}"
 
 
-def build_examples(rows: list[dict], vocab: Vocab, features: FeatureStore,
+def build_examples(rows: list[dict], vocab, features: FeatureStore,
                    max_len: int = 32) -> tuple[list[Example], SkipReport]:
-    """Examples of the rows whose viewpoint has features; the others are counted and named."""
+    """Examples of the rows whose viewpoint has features; the others are counted and named.
+
+    ``vocab``: a :class:`Vocab` or a ``TextCodec`` (anything with ``encode(text) -> ids``)."""
     report = SkipReport()
     examples: list[Example] = []
     limit = max_len - 1  # room for BOS / EOS
 
     def ids(text: str | None) -> list[int]:
-        return vocab.encode_words(text)[:limit] if text else []
+        return vocab.encode(text)[:limit] if text else []
 
     for row in rows:
         name = _row_name(row)
@@ -149,6 +153,7 @@ def build_examples(rows: list[dict], vocab: Vocab, features: FeatureStore,
                                 verb=ids(row["verb"]), landmark=ids(row["landmark"]),
                                 fallback=bool(row.get("fallback"))))
     report.kept = len(examples)
+    report.fallback = sum(ex.fallback for ex in examples)
     return examples, report
 
 
@@ -192,20 +197,43 @@ class TranslatorDataset:
         return state
 
 
-def _pad(seqs: list[list[int]], length: int) -> np.ndarray:
-    out = np.full((len(seqs), length), PAD_ID, dtype=np.int64)
+def _pad(seqs: list[list[int]], length: int, pad: int = PAD_ID) -> np.ndarray:
+    out = np.full((len(seqs), length), pad, dtype=np.int64)
     for i, s in enumerate(seqs):
         out[i, : len(s)] = s
     return out
 
 
-def collate(items: list[dict]) -> dict:
+@dataclass(frozen=True)
+class Collate:
     """Pad a list of items into the tensors of one batch.
 
-    Texts are laid out per step as [positive, anchor?, negatives...]; only real texts are encoded.
+    Texts are laid out per step as [positive, anchor?, negatives...]; only real texts are encoded, each
+    as ``[bos] text`` (``[bos] text [eos]`` with ``close_text``: a BERT-style encoder reads
+    ``[CLS] ... [SEP]`` as the agent's instructions are encoded; the [eos] position then has no target).
     ``text_step`` maps each text to its step; ``anchor_row`` / ``negative_rows`` (-1 where absent) and
-    ``negative_mask`` say which texts form the DSL triples.
+    ``negative_mask`` say which texts form the DSL triples. A ``fallback`` step (its positive has no
+    distinctive landmark) forms none unless ``dsl_fallback``: the paper's positive is distinctive.
     """
+
+    pad: int = PAD_ID
+    bos: int = BOS_ID
+    eos: int = EOS_ID
+    close_text: bool = False
+    dsl_fallback: bool = False
+
+    def __call__(self, items: list[dict]) -> dict:
+        return _collate(items, self)
+
+
+collate = Collate()  # the words-mode layout with the paper's DSL positives
+
+
+def collate_for(vocab, close_text: bool, dsl_fallback: bool) -> Collate:
+    return Collate(vocab.pad_id, vocab.bos_id, vocab.eos_id, close_text, dsl_fallback)
+
+
+def _collate(items: list[dict], spec: Collate) -> dict:
     import torch
 
     b = len(items)
@@ -225,27 +253,30 @@ def collate(items: list[dict]) -> dict:
         feats[i, :n] = it["views"]
         cand_mask[i, :n] = True
         positive_rows.append(len(texts))
-        texts.append([BOS_ID] + ex.positive)
-        targets.append(ex.positive + [EOS_ID])
+        close = [spec.eos] if spec.close_text else []
+        texts.append([spec.bos] + ex.positive + close)
+        targets.append(ex.positive + [spec.eos])
         text_step.append(i)
         if ex.anchor:
             anchor_rows.append(len(texts))
-            texts.append([BOS_ID] + ex.anchor)
+            texts.append([spec.bos] + ex.anchor + close)
             text_step.append(i)
         else:
             anchor_rows.append(-1)
         for j, neg in enumerate(ex.negatives):
             negative_rows[i, j] = len(texts)
-            texts.append([BOS_ID] + neg)
+            texts.append([spec.bos] + neg + close)
             text_step.append(i)
     length = max(len(t) for t in texts)
-    tokens = _pad(texts, length)
+    tokens = _pad(texts, length, spec.pad)
     anchor = np.asarray(anchor_rows, dtype=np.int64)
     negative_mask = (negative_rows >= 0) & (anchor[:, None] >= 0)
+    if not spec.dsl_fallback:
+        negative_mask &= ~np.asarray([it["example"].fallback for it in items], dtype=bool)[:, None]
     return {
         "tokens": torch.from_numpy(tokens),
-        "token_mask": torch.from_numpy(tokens != PAD_ID),
-        "targets": torch.from_numpy(_pad(targets, length)),
+        "token_mask": torch.from_numpy(tokens != spec.pad),
+        "targets": torch.from_numpy(_pad(targets, length, spec.pad)),
         "text_step": torch.tensor(text_step, dtype=torch.long),
         "positive_rows": torch.tensor(positive_rows, dtype=torch.long),
         "anchor_rows": torch.from_numpy(anchor),
@@ -256,5 +287,6 @@ def collate(items: list[dict]) -> dict:
         "verbs": [it["example"].verb for it in items],
         "landmarks": [it["example"].landmark for it in items],
         "fallback": [it["example"].fallback for it in items],
+        "pad_id": spec.pad,
         "negative_kinds": [it["example"].negative_kinds for it in items],
     }

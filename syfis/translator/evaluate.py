@@ -10,7 +10,7 @@ import torch.nn.functional as F
 from syfis.translator.losses import triplet_distances
 from syfis.translator.model import Translator
 from syfis.translator.objective import ranking_correct, run_batch
-from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID
+from syfis.translator.tokenizer import PAD_ID
 
 
 def _contains(seq: list[int], sub: list[int]) -> bool:
@@ -22,27 +22,30 @@ def _contains(seq: list[int], sub: list[int]) -> bool:
 def greedy_continuations(model: Translator, prefixes: list[list[int]], cand_feats: torch.Tensor,
                          cand_mask: torch.Tensor, max_new: int = 8) -> list[list[int]]:
     """Greedy decoding from ``[BOS] + prefix`` for each step, until EOS or ``max_new`` tokens."""
+    pad_id, bos_id, eos_id = model.specials
+    # a states-mode translator reads [CLS] ... [SEP] texts as in its training: close each prefix
+    close = [eos_id] if model.reads_states else []
     view_states = model.encode_views(cand_feats)
-    seqs = [[BOS_ID] + p for p in prefixes]
+    seqs = [[bos_id] + p for p in prefixes]
     generated: list[list[int]] = [[] for _ in prefixes]
     done = [False] * len(prefixes)
     for _ in range(max_new):
-        length = max(len(s) for s in seqs)
-        tokens = torch.full((len(seqs), length), PAD_ID, dtype=torch.long)
+        length = max(len(s) for s in seqs) + len(close)
+        tokens = torch.full((len(seqs), length), pad_id, dtype=torch.long)
         for i, s in enumerate(seqs):
-            tokens[i, : len(s)] = torch.tensor(s)
+            tokens[i, : len(s) + len(close)] = torch.tensor(s + close)
         text_states = model.encode_text(tokens)
         attended, _ = model.attend_states(text_states, view_states, cand_mask)
         last = torch.tensor([len(s) - 1 for s in seqs])
         rows = torch.arange(len(seqs))
         logits = model.generate_logits(attended[rows, last][:, None], text_states[rows, last][:, None])
-        logits[..., PAD_ID] = float("-inf")
-        logits[..., BOS_ID] = float("-inf")
+        logits[..., pad_id] = float("-inf")
+        logits[..., bos_id] = float("-inf")
         next_ids = logits[:, 0].argmax(-1).tolist()
         for i, t in enumerate(next_ids):
             if done[i]:
                 continue
-            if t == EOS_ID:
+            if t == eos_id:
                 done[i] = True
             else:
                 generated[i].append(t)
@@ -69,9 +72,10 @@ def evaluate(model: Translator, batches, max_new: int = 8) -> dict:
     for batch in batches:
         out = run_batch(model, batch)
         targets = batch["targets"]
-        valid = targets != PAD_ID
+        pad = batch.get("pad_id", PAD_ID)
+        valid = targets != pad
         nll += F.cross_entropy(out.logits.reshape(-1, out.logits.shape[-1]), targets.reshape(-1),
-                               ignore_index=PAD_ID, reduction="sum").item()
+                               ignore_index=pad, reduction="sum").item()
         tokens += int(valid.sum())
         correct_tokens += int(((out.logits.argmax(-1) == targets) & valid).sum())
         ok, rankable = ranking_correct(out, batch)

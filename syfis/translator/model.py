@@ -3,13 +3,20 @@
 Shapes: B examples, L tokens, C candidate views, H hidden, D visual + angle feature size.
 
 - ``encode_text(tokens) -> X~``                       (B, L, H)
+- ``read_states(states) -> X~``                       (B, L, H): the text LSTM over token states
 - ``encode_views(cand_feats) -> V~``                  (B, C, H)
 - ``attend(text_states, text_mask, cand_feats, cand_mask) -> X~' = softmax(X~ W V~^T) V~``   (B, L, H)
 - ``generate_logits(attended, text_states) -> MLP(X~')``  (B, L, vocab): the SIG head
-- ``split_logits(attended, text_states)``             (B, L): the Sub-instruction Split head (apply sigmoid)
 
-The agent feeds its own instruction representation to ``attend`` (any (B, L, H) states), so the text
-LSTM is only one possible source of ``text_states``.
+Two text inputs (``TranslatorShape.text_dim``):
+
+- **states** (``text_dim`` set; what the agent needs): the LSTM reads BERT-style token states, in
+  pre-training those of a frozen :class:`~syfis.translator.text_encoder.TextEncoder` (the agent's
+  language branch), inside the agent the agent's own X. The vocabulary is the encoder's tokenizer.
+- **words** (``text_dim`` None): a private word embedding over the SyFiS texts' own vocabulary; for
+  studying the translator alone — it cannot spell many instruction words, so the agent refuses it.
+
+The Sub-instruction Split head (X_m' = σ(MLP(X~'))) belongs to the agent: SS is a fine-tuning loss.
 """
 
 from __future__ import annotations
@@ -20,13 +27,14 @@ import torch
 from torch import nn
 
 from syfis.translator.config import TranslatorConfig
-from syfis.translator.tokenizer import PAD_ID
+from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID
 
 
 @dataclass(frozen=True)
 class TranslatorShape:
     vocab_size: int
     feature_dim: int  # visual feature size, without the angle feature
+    text_dim: int | None = None  # size of the token states the LSTM reads; None = own word embedding
 
 
 class Translator(nn.Module):
@@ -36,8 +44,13 @@ class Translator(nn.Module):
         self.shape = shape
         h = config.hidden
         self.view_dim = shape.feature_dim + config.angle_dim
-        self.embedding = nn.Embedding(shape.vocab_size, config.embed, padding_idx=PAD_ID)
-        self.text_lstm = nn.LSTM(config.embed, h, batch_first=True)
+        self.text_encoder: nn.Module | None = None  # states mode: the frozen encoder of pre-training
+        self.specials = (PAD_ID, BOS_ID, EOS_ID)  # (pad, bos, eos) ids of the vocabulary
+        self.embedding: nn.Module | None = None
+        if shape.text_dim is None:
+            self.embedding = nn.Embedding(shape.vocab_size, config.embed, padding_idx=PAD_ID)
+        self.text_lstm = nn.LSTM(config.embed if shape.text_dim is None else shape.text_dim, h,
+                                 batch_first=True)
         self.visual_norm = nn.LayerNorm(shape.feature_dim) if config.visual_norm else nn.Identity()
         self.view_lstm = nn.LSTM(self.view_dim, h, batch_first=True)
         self.attention = nn.Linear(h, h, bias=False)  # the W of X~ W V~^T
@@ -45,7 +58,18 @@ class Translator(nn.Module):
         gen_in = h if config.generator_input == "attended" else 2 * h
         self.generator = nn.Sequential(nn.Linear(gen_in, h), nn.ReLU(), nn.Dropout(config.dropout),
                                        nn.Linear(h, shape.vocab_size))
-        self.split_head = nn.Linear(2 * h, 1)
+
+    @property
+    def reads_states(self) -> bool:
+        return self.shape.text_dim is not None
+
+    def attach_text_encoder(self, encoder: nn.Module, pad_id: int, bos_id: int, eos_id: int) -> None:
+        """States mode: texts given as token ids go through ``encoder`` (frozen) before the LSTM."""
+        if not self.reads_states or encoder.hidden != self.shape.text_dim:
+            raise ValueError(f"this translator reads {self.shape.text_dim}-dimensional states; the encoder "
+                             f"gives {encoder.hidden}")
+        self.text_encoder = encoder
+        self.specials = (pad_id, bos_id, eos_id)
 
     # --- encoders -----------------------------------------------------------------------------------
     def encode_text(self, tokens: torch.Tensor) -> torch.Tensor:
@@ -53,8 +77,16 @@ class Translator(nn.Module):
 
         The LSTM is unidirectional, so right padding never changes the states of valid tokens.
         """
-        states, _ = self.text_lstm(self.dropout(self.embedding(tokens)))
-        return states
+        if self.embedding is not None:
+            return self.read_states(self.embedding(tokens))
+        if self.text_encoder is None:
+            raise ValueError("this translator reads token states: attach its text encoder to encode ids")
+        return self.read_states(self.text_encoder(tokens))
+
+    def read_states(self, states: torch.Tensor) -> torch.Tensor:
+        """The text LSTM over token vectors (B, L, text_dim or embed) -> X~ (B, L, H)."""
+        out, _ = self.text_lstm(self.dropout(states))
+        return out
 
     def encode_views(self, cand_feats: torch.Tensor) -> torch.Tensor:
         """Candidate views (B, C, feature_dim + angle_dim), right-padded -> V~ (B, C, H)."""
@@ -93,10 +125,6 @@ class Translator(nn.Module):
                 raise ValueError("this translator's generator also reads the text states; pass text_states")
             x = torch.cat([attended, text_states], dim=-1)
         return self.generator(self.dropout(x))
-
-    def split_logits(self, attended: torch.Tensor, text_states: torch.Tensor) -> torch.Tensor:
-        """Per-token logits (B, L) of "this token belongs to the current sub-instruction"."""
-        return self.split_head(torch.cat([attended, text_states], dim=-1)).squeeze(-1)
 
     # --- pre-training forward ---------------------------------------------------------------------
     def forward(self, tokens: torch.Tensor, cand_feats: torch.Tensor, cand_mask: torch.Tensor,

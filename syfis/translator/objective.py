@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import torch
 
 from syfis.translator.losses import dsl_loss, masked_mean, sig_loss, triplet_distances
+from syfis.translator.tokenizer import PAD_ID
 
 
 @dataclass
@@ -32,7 +33,7 @@ def losses(out: BatchOutputs, batch: dict, alpha_sig: float, alpha_dsl: float,
            margin: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """(total, sig, dsl)."""
     targets = batch["targets"]
-    sig = sig_loss(out.logits, targets)
+    sig = sig_loss(out.logits, targets, batch.get("pad_id", PAD_ID))
     dsl = dsl_loss(out.anchor, out.positive, out.negatives, batch["negative_mask"], margin)
     return alpha_sig * sig + alpha_dsl * dsl, sig, dsl
 

@@ -14,6 +14,8 @@ def read_log(path: str | Path) -> tuple[list[dict], list[dict]]:
         if not line.strip():
             continue
         rec = json.loads(line)
+        if "step" not in rec:  # the run's data summary
+            continue
         if "eval" in rec:
             evals[(rec["step"], rec["eval"])] = rec
         else:

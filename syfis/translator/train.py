@@ -23,19 +23,27 @@ from syfis.determinism import stable_seed
 from syfis.distributed import barrier, cleanup, gather_rng_states, init_distributed
 from syfis.errors import DataError, SyfisError
 from syfis.features import open_features
-from syfis.translator.checkpoint import load_checkpoint, save_checkpoint
+from syfis.translator.checkpoint import checkpoint_vocab, load_checkpoint, save_checkpoint
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.data import (
     SkipReport,
     TranslatorDataset,
     build_examples,
     collate,
+    collate_for,
     read_rows,
     texts_of,
 )
 from syfis.translator.evaluate import evaluate
 from syfis.translator.model import Translator, TranslatorShape
 from syfis.translator.objective import losses, run_batch
+from syfis.translator.text_encoder import (
+    TextCodec,
+    load_text_encoder,
+    source_instructions,
+    text_encoder_from_info,
+    unknown_rate,
+)
 from syfis.translator.tokenizer import Vocab
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -73,11 +81,11 @@ class StepBatches:
             step += 1
 
 
-def _batches(dataset: TranslatorDataset, sampler, num_workers: int, seed: int):
+def _batches(dataset: TranslatorDataset, sampler, num_workers: int, seed: int, collate_fn=collate):
     from torch.utils.data import DataLoader
 
     # an explicit generator keeps DataLoader off the global RNG (dropout's), which exact resume relies on
-    return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate, num_workers=num_workers,
+    return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate_fn, num_workers=num_workers,
                       generator=torch.Generator().manual_seed(seed), persistent_workers=False)
 
 
@@ -91,8 +99,8 @@ def eval_batches(dataset: TranslatorDataset, batch_size: int, max_examples: int 
 
 
 def evaluate_dataset(model: Translator, dataset: TranslatorDataset, batch_size: int,
-                     max_examples: int = 0, num_workers: int = 0) -> dict:
-    loader = _batches(dataset, eval_batches(dataset, batch_size, max_examples), num_workers, 0)
+                     max_examples: int = 0, num_workers: int = 0, collate_fn=collate) -> dict:
+    loader = _batches(dataset, eval_batches(dataset, batch_size, max_examples), num_workers, 0, collate_fn)
     return evaluate(model, loader)
 
 
@@ -107,7 +115,7 @@ class _Log:
             fh.write(json.dumps(record) + "\n")
 
 
-def _load_split(data_dir: Path, split: str, vocab: Vocab | None, features, max_len: int):
+def _load_split(data_dir: Path, split: str, vocab, features, max_len: int):
     """``split`` may join several with commas ("train,aug"): their rows are concatenated in that order."""
     rows = [row for name in split.split(",") for row in read_rows(data_dir, name.strip())]
     if vocab is None:
@@ -127,8 +135,13 @@ def _print_report(console, split: str, report: SkipReport) -> None:
 def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, *,
           config: TranslatorConfig, split: str = "train", val_splits: tuple[str, ...] = (),
           resume: str | Path | None = None, steps: int | None = None, console=None,
-          device: str = "cpu", curve: bool = True) -> Path:
-    """Train (or resume) and return the path of the final checkpoint ``OUT/checkpoint.pt``."""
+          device: str = "cpu", curve: bool = True, text_encoder: str | Path | None = None,
+          vocab_txt: str | Path | None = None) -> Path:
+    """Train (or resume) and return the path of the final checkpoint ``OUT/checkpoint.pt``.
+
+    ``text_encoder``: an agent checkpoint or PREVALENT ``pytorch_model.bin`` (+ ``vocab_txt``) whose
+    frozen language branch encodes every text; the translator's LSTM reads those token states, as it
+    reads the agent's X inside the agent (``syfis.translator.text_encoder``)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     dist_info = init_distributed()
     console = console if dist_info.main else None
@@ -136,10 +149,17 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     # --- resume: the checkpoint's config, vocabulary and feature slice win --------------------------------
     ckpt = None
     vocab = None
+    encoder, enc_info = None, None
     if resume is not None:
         ckpt = load_checkpoint(resume)
         config = TranslatorConfig.from_dict(ckpt["config"], source=f"{resume} config")
-        vocab = Vocab(ckpt["vocab"])
+        vocab = checkpoint_vocab(ckpt)
+        enc_info = ckpt.get("text_encoder")
+        if enc_info:
+            encoder, _ = text_encoder_from_info(enc_info)  # weights: the checkpoint's text_encoder.*
+    elif text_encoder is not None:
+        encoder, tokenizer, enc_info = load_text_encoder(text_encoder, vocab_txt)
+        vocab = TextCodec(tokenizer)
     if steps is not None:
         config = config.override(steps=steps)
 
@@ -149,7 +169,8 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
         raise DataError(features_path, "", f"features have {features.dim} dimensions, the checkpoint "
                         f"{resume} was trained on {ckpt['features']['dim']}",
                         "resume with the same --features")
-    built_vocab, examples, report = _load_split(data_dir, split, None, features, config.max_len)
+    built_vocab, examples, report = _load_split(data_dir, split, vocab if encoder is not None else None,
+                                                features, config.max_len)
     if vocab is not None and built_vocab.digest() != vocab.digest():
         raise DataError(resume, "vocab", f"the checkpoint's vocabulary ({len(vocab)} tokens, digest "
                         f"{vocab.digest()}) is not the one split {split!r} of {data_dir} builds "
@@ -170,8 +191,16 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
 
     # --- model and optimizer ----------------------------------------------------------------------------
     torch.manual_seed(config.seed)
-    model = Translator(config, TranslatorShape(vocab_size=len(vocab), feature_dim=features.dim)).to(device)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    shape = TranslatorShape(vocab_size=len(vocab), feature_dim=features.dim,
+                            text_dim=encoder.hidden if encoder is not None else None)
+    model = Translator(config, shape)
+    if encoder is not None:
+        model.attach_text_encoder(encoder, vocab.pad_id, vocab.bos_id, vocab.eos_id)
+    model.to(device)
+    batch_collate = collate_for(vocab, close_text=encoder is not None, dsl_fallback=config.dsl_fallback)
+    # the frozen text encoder is not optimised
+    optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr,
+                                  weight_decay=config.weight_decay)
     step = 0
     if ckpt is not None:
         load_state_checked(model, ckpt["model"], str(resume), strict=True)
@@ -200,14 +229,15 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
         states = gather_rng_states(dist_info)
         if dist_info.main:
             save_checkpoint(ckpt_path, model=model, optimizer=optimizer, vocab=vocab, step=at_step,
-                            features=feature_info, rng=states,
+                            features=feature_info, rng=states, text_encoder=enc_info,
                             extra={"data": str(data_dir), "split": split, "skipped": report.to_dict()})
 
     def run_eval(at_step: int) -> None:
         if not dist_info.main or not val_sets:
             return
         for name, ds in val_sets.items():
-            metrics = evaluate_dataset(model, ds, config.batch_size, config.eval_max_examples)
+            metrics = evaluate_dataset(model, ds, config.batch_size, config.eval_max_examples,
+                                       collate_fn=batch_collate)
             log.write({"step": at_step, "eval": name, **metrics})
             if console is not None:
                 console.print(f"  step {at_step} {name}: token acc {metrics['sig_token_accuracy']:.3f} "
@@ -218,7 +248,11 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     # --- loop -------------------------------------------------------------------------------------------
     sampler = StepBatches(len(train_set), config.batch_size, config.seed, dist_info.rank, dist_info.world,
                           start_step=step)
-    loader = iter(_batches(train_set, sampler, config.num_workers, config.seed))
+    loader = iter(_batches(train_set, sampler, config.num_workers, config.seed, batch_collate))
+    data_record = data_summary(data_dir, vocab, report, config.dsl_fallback)
+    log.write({"data": data_record})
+    if console is not None:
+        console.print(data_line(data_record), highlight=False)
     progress = _progress(console)
     task = progress.add_task("train-translator", total=config.steps, completed=step, loss="")
     window = {"loss": 0.0, "sig": 0.0, "dsl": 0.0, "n": 0, "data_s": 0.0, "step_s": 0.0}
@@ -268,6 +302,29 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     return ckpt_path
 
 
+def data_summary(data_dir: Path, vocab, report: SkipReport, dsl_fallback: bool) -> dict:
+    """What the log says about the data: steps for SIG and for DSL (fallback rows are SIG-only unless
+    ``dsl_fallback``), and the share of R2R val_unseen instruction words the vocabulary cannot spell."""
+    out = {"sig_steps": report.kept, "fallback_steps": report.fallback,
+           "dsl_steps": report.kept - (0 if dsl_fallback else report.fallback),
+           "text_input": "states" if isinstance(vocab, TextCodec) else "words"}
+    found = source_instructions(data_dir)
+    if found is not None:
+        unknown, total = unknown_rate(vocab, found[1])
+        out |= {"instructions": str(found[0]), "instruction_words": total,
+                "unknown_rate": unknown / max(total, 1)}
+    return out
+
+
+def data_line(record: dict) -> str:
+    line = (f"SIG on {record['sig_steps']} steps, DSL on {record['dsl_steps']} "
+            f"({record['fallback_steps']} fallback steps)")
+    if "unknown_rate" in record:
+        line += (f"; {100 * record['unknown_rate']:.2f} % of the {record['instruction_words']} words of "
+                 f"{record['instructions']} are unknown to the translator")
+    return line
+
+
 def _progress(console):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
@@ -296,12 +353,15 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--resume")
     p.add_argument("--blind-vision", action="store_true")
     p.add_argument("--no-curve", action="store_true", help="do not draw curve.png at the end")
+    p.add_argument("--text-encoder", help="agent checkpoint or pytorch_model.bin whose language branch "
+                   "encodes the texts")
+    p.add_argument("--vocab", help="BERT vocab.txt of a pytorch_model.bin --text-encoder")
     args = p.parse_args(argv)
     config = load_config(args.preset, args.config, blind_vision=True if args.blind_vision else None)
     try:
         train(args.data, args.features, args.out, config=config, split=args.split,
               val_splits=tuple(args.val_split), resume=args.resume, steps=args.steps, console=Console(),
-              curve=not args.no_curve)
+              curve=not args.no_curve, text_encoder=args.text_encoder, vocab_txt=args.vocab)
     finally:
         cleanup()
 

@@ -1,0 +1,192 @@
+"""The text representation the translator reads: the agent's language branch (BERT-style), frozen.
+
+The paper feeds the translator "the pre-trained BERT representation" in pre-training and inside the
+agent alike. syfis does the same: ``syfis train-translator --text-encoder CKPT`` encodes every SyFiS text
+with the language branch (word + position embeddings and ``lalayer`` BERT layers) of
+
+- a ``syfis train-agent`` checkpoint (the sample world: a baseline agent trained first), or
+- PREVALENT / Recurrent-VLN-BERT ``pytorch_model.bin`` with its BERT ``vocab.txt`` (paper size),
+
+and the translator's text LSTM reads those token states. Inside the agent the LSTM reads the agent's own
+token states X, which the same weights produce when the agent is initialised from that checkpoint. The
+encoder's tokenizer is also the generation head's vocabulary, so every SIG target is a token the agent
+can spell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from syfis.agent.config import PRESETS, AgentConfig
+from syfis.agent.model import BertEmbeddings, BertLayer, extended_mask
+from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
+from syfis.env import instruction_words
+from syfis.errors import DataError
+
+PREFIXES = ("vln_bert.embeddings.", "vln_bert.lalayer.")
+
+
+class TextEncoder(nn.Module):
+    """[CLS] w1..wn [SEP] ids (B, L) -> token states (B, L, H); always frozen and in eval mode."""
+
+    def __init__(self, config: AgentConfig, vocab_size: int, pad_id: int) -> None:
+        super().__init__()
+        self.config = config
+        self.pad_id = pad_id
+        self.hidden = config.hidden
+        self.embeddings = BertEmbeddings(config, vocab_size)
+        self.lalayer = nn.ModuleList(BertLayer(config) for _ in range(config.la_layers))
+        for p in self.parameters():
+            p.requires_grad_(False)
+        super().train(False)
+
+    def train(self, mode: bool = True) -> TextEncoder:
+        return super().train(False)  # a fixed representation: no dropout, ever
+
+    @torch.no_grad()
+    def forward(self, ids: torch.Tensor) -> torch.Tensor:
+        x = self.embeddings(ids)
+        ext = extended_mask(ids != self.pad_id, x.dtype)
+        for layer in self.lalayer:
+            x = layer(x, ext)
+        return x
+
+
+@dataclass(frozen=True)
+class TextCodec:
+    """Texts -> token ids of one tokenizer, with the ids that play BOS / EOS / PAD."""
+
+    tokenizer: AgentTokenizer
+
+    @property
+    def pad_id(self) -> int:
+        return self.tokenizer.pad_id
+
+    @property
+    def bos_id(self) -> int:
+        return self.tokenizer.cls_id
+
+    @property
+    def eos_id(self) -> int:
+        return self.tokenizer.sep_id
+
+    @property
+    def unk_id(self) -> int:
+        return self.tokenizer.unk_id
+
+    def encode(self, text: str) -> list[int]:
+        return [i for w in instruction_words(text) for i in self.tokenizer.pieces(w)]
+
+    def digest(self) -> str:
+        return self.tokenizer.digest()
+
+    @property
+    def tokens(self) -> list[str]:
+        return self.tokenizer.tokens
+
+    def __len__(self) -> int:
+        return len(self.tokenizer)
+
+
+def unknown_rate(codec, texts: list[str]) -> tuple[int, int]:
+    """(words the translator's vocabulary can only spell with an unknown token, words) over ``texts``:
+    the share of the instructions it cannot represent. ``codec``: a ``TextCodec`` or a ``Vocab``."""
+    unknown = total = 0
+    for text in texts:
+        for w in instruction_words(text):
+            total += 1
+            unknown += int(codec.unk_id in codec.encode(w))
+    return unknown, total
+
+
+def source_instructions(data_dir: str | Path, split: str = "val_unseen") -> tuple[Path, list[str]] | None:
+    """The R2R instructions of ``split`` in the data dir a SyFiS dataset was built from (its
+    ``meta/info.json``), or None when that is not known or not there."""
+    from syfis.datadir import DataDir
+    from syfis.episodes import read_episodes
+    from syfis.jsonio import read_json
+
+    info_path = Path(data_dir) / "meta" / "info.json"
+    if not info_path.is_file():
+        return None
+    for built in (read_json(info_path).get("splits") or {}).values():
+        root = ((built or {}).get("inputs") or {}).get("data_dir") or ((built or {}).get("config") or {}).get(
+            "data_dir")
+        if not isinstance(root, str) or not Path(root).is_dir():
+            continue
+        try:
+            file = DataDir.open(root).r2r_file(split)
+        except Exception:  # a data dir that moved or lost its r2r/ folder: nothing to measure
+            continue
+        if file.is_file():
+            return file, [t for ep in read_episodes(file) for t in ep.instructions]
+    return None
+
+
+def _from_agent_checkpoint(raw: dict, path: Path) -> tuple[AgentConfig, AgentTokenizer, dict]:
+    config = AgentConfig.from_dict(raw["config"], source=f"{path} config")
+    return config, tokenizer_from_dict(raw["tokenizer"]), raw["model"]
+
+
+def _from_prevalent(raw: object, path: Path, vocab_txt: Path | None) -> tuple[AgentConfig, AgentTokenizer,
+                                                                               dict]:
+    from syfis.agent.checkpoint import map_pretrained_keys, unwrap_state_dict
+
+    if vocab_txt is None:
+        raise DataError(path, "", "BERT-style weights need their vocab.txt", "pass --vocab vocab.txt")
+    state = map_pretrained_keys(unwrap_state_dict(raw, path))
+    tokenizer = WordPieceTokenizer.from_file(vocab_txt)
+    emb = state.get("vln_bert.embeddings.word_embeddings.weight")
+    if emb is None:
+        raise DataError(path, "vln_bert.embeddings.word_embeddings.weight", "no word embeddings",
+                        "pass PREVALENT's pytorch_model.bin")
+    layers = {int(k.split(".")[2]) for k in state if k.startswith("vln_bert.lalayer.")}
+    config = PRESETS["paper"].override(hidden=int(emb.shape[1]), la_layers=len(layers) or 9)
+    return config, tokenizer, state
+
+
+def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
+                      ) -> tuple[TextEncoder, AgentTokenizer, dict]:
+    """The frozen language branch of an agent checkpoint or of PREVALENT weights; every tensor of the
+    encoder must come from the file (a partly fresh text representation is refused).
+
+    Returns (encoder, its tokenizer, a description saved in the translator checkpoint)."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "", "text encoder weights not found",
+                        "pass an agent checkpoint (`syfis train-agent`) or PREVALENT's pytorch_model.bin")
+    try:
+        raw = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise DataError(path, "", f"cannot read weights: {e}") from None
+    if isinstance(raw, dict) and raw.get("format") == "syfis-agent":
+        config, tokenizer, state = _from_agent_checkpoint(raw, path)
+    else:
+        config, tokenizer, state = _from_prevalent(raw, path, Path(vocab_txt) if vocab_txt else None)
+    encoder = TextEncoder(config, len(tokenizer), tokenizer.pad_id)
+    own = encoder.state_dict()
+    picked = {}
+    for key in own:
+        src = "vln_bert." + key
+        if src not in state:
+            raise DataError(path, src, "the text encoder's tensor is missing from the weights",
+                            "pass a checkpoint holding the agent's whole language branch")
+        if tuple(state[src].shape) != tuple(own[key].shape):
+            raise DataError(path, src, f"tensor has shape {tuple(state[src].shape)}, the encoder's is "
+                            f"{tuple(own[key].shape)}", "pass the vocab.txt that belongs to these weights")
+        picked[key] = state[src]
+    encoder.load_state_dict(picked, strict=True)
+    info = {"config": config.to_dict(), "tokenizer": tokenizer.to_dict(), "source": str(path)}
+    return encoder, tokenizer, info
+
+
+def text_encoder_from_info(info: dict) -> tuple[TextEncoder, AgentTokenizer]:
+    """An (unloaded) encoder of the shape a translator checkpoint describes; its weights are in the
+    translator's state dict under ``text_encoder.*``."""
+    config = AgentConfig.from_dict(info["config"], source="text encoder config")
+    tokenizer = tokenizer_from_dict(info["tokenizer"])
+    return TextEncoder(config, len(tokenizer), tokenizer.pad_id), tokenizer
