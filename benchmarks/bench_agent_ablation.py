@@ -135,8 +135,11 @@ def plan(args: argparse.Namespace) -> dict[str, list[tuple[Path, list[str], list
                 "--config", str(tcfg), "--steps", str(args.translator_steps), "--out", str(tr),
                 "--text-encoder", str(base / "latest.pt")), [base / "DONE"]))
         for name, row in ROWS.items():
+            if args.rows and name not in args.rows:
+                continue
             out = w / f"{SLUG[name]}_s{seed}"
-            over = {"seed": seed, "eval_every": args.eval_every, "checkpoint_every": args.iters}
+            over = {"seed": seed, "eval_every": args.finetune_eval_every or args.eval_every,
+                    "checkpoint_every": args.iters}
             extra: list[str] = []
             needs = [base / "DONE"]
             if row is not None:
@@ -197,6 +200,8 @@ def cmd_report(args: argparse.Namespace) -> None:
     rows: dict[str, dict] = {}
     curves: dict[str, dict[int, list[float]]] = {}
     for name in ["stage 1: baseline from scratch", *ROWS]:
+        if pargs.get("rows") and name in ROWS and name not in pargs["rows"]:
+            continue
         per_seed = {}
         for seed in seeds:
             run = w / (f"base_s{seed}" if name.startswith("stage 1") else f"{SLUG[name]}_s{seed}")
@@ -281,7 +286,9 @@ def main() -> None:
     r.add_argument("--translator-steps", type=int, default=200)
     r.add_argument("--iters", type=int, default=100, help="further iterations of every row")
     r.add_argument("--eval-every", type=int, default=50)
+    r.add_argument("--finetune-eval-every", type=int, default=0, help="default: --eval-every")
     r.add_argument("--jobs", type=int, default=2)
+    r.add_argument("--rows", nargs="*", default=None, help="row names to run (default: all)")
     q = sub.add_parser("report")
     q.add_argument("--work", required=True)
     q.add_argument("--out", default=None)

@@ -17,11 +17,12 @@ from test_env import tiny_world
 from syfis.agent.checkpoint import load_checkpoint, load_pretrained_translator
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
+from syfis.agent.tokenizer import WordTokenizer
 from syfis.agent.train import Dist, TrainSetup, batch_indices, train
 from syfis.translator.checkpoint import save_checkpoint as save_translator
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.model import Translator, TranslatorShape
-from syfis.translator.tokenizer import Vocab
+from syfis.translator.text_encoder import TextCodec, TextEncoder
 
 torch.set_num_threads(1)
 
@@ -41,29 +42,52 @@ TINY = dict(
 )
 
 
+def states_translator(tokenizer: WordTokenizer, hidden: int = 32) -> tuple[Translator, dict]:
+    """A translator as ``train-translator --text-encoder`` makes it: it reads TINY agents' token states
+    and its frozen text encoder travels in its checkpoint."""
+    config = AgentConfig(**TINY)
+    translator = Translator(
+        TranslatorConfig(hidden=hidden, embed=16), TranslatorShape(len(tokenizer), feature_dim=8, text_dim=32)
+    )
+    encoder = TextEncoder(config, len(tokenizer), tokenizer.pad_id)
+    translator.attach_text_encoder(encoder, tokenizer.pad_id, tokenizer.cls_id, tokenizer.sep_id)
+    return translator, {"config": config.to_dict(), "tokenizer": tokenizer.to_dict(), "source": "fixture"}
+
+
 @pytest.fixture(scope="module")
 def world(tmp_path_factory):
     root = tmp_path_factory.mktemp("agent")
     data = tiny_world(root / "data")
-    vocab = Vocab.build(["walk forward past the sofa . turn right and stop at the lamp go up then back left"])
+    tokenizer = WordTokenizer.build(
+        ["walk forward past the sofa . turn right and stop at the lamp go up then back left"]
+    )
     torch.manual_seed(1)
-    translator = Translator(TranslatorConfig(hidden=32, embed=16), TranslatorShape(len(vocab), feature_dim=8))
+    translator, info = states_translator(tokenizer)
     ckpt = save_translator(
         root / "translator.pt",
         model=translator,
         optimizer=None,
-        vocab=vocab,
+        vocab=TextCodec(tokenizer),
         step=7,
         features={"dim": 8, "file_dim": 8, "path": "tiny.h5"},
+        text_encoder=info,
     )
     return root, data, ckpt
 
 
+def _translator_tensors(ckpt_path) -> dict:
+    """The translator's own tensors in its checkpoint (its text encoder stays behind: inside the agent
+    it reads the agent's X)."""
+    state = torch.load(ckpt_path, weights_only=False)["model"]
+    return {k: v for k, v in state.items() if not k.startswith("text_encoder.")}
+
+
 def test_pretrained_translator_is_the_one_loaded(world):
     root, data, ckpt_path = world
-    reference = torch.load(ckpt_path, weights_only=False)["model"]
-    translator, info = load_pretrained_translator(ckpt_path)
-    agent = NavigationAgent(AgentConfig(**{k: v for k, v in TINY.items()}), 20, 136, translator)
+    reference = _translator_tensors(ckpt_path)
+    assert len(reference) < len(torch.load(ckpt_path, weights_only=False)["model"])
+    translator, info, tokenizer = load_pretrained_translator(ckpt_path)
+    agent = NavigationAgent(AgentConfig(**{k: v for k, v in TINY.items()}), len(tokenizer), 136, translator)
     agent_state = agent.state_dict()
     assert {k[len("translator.") :] for k in agent_state if k.startswith("translator.")} == set(reference)
     for key, value in reference.items():
@@ -204,64 +228,129 @@ def test_ddp_two_gloo_processes(world, tmp_path):
 
 def test_sub_instruction_targets(world):
     from syfis.agent.rollout import EpisodeEncoder
-    from syfis.agent.tokenizer import WordTokenizer
     from syfis.env import IGNORE, load_nav_episodes
     from syfis.features import open_features
-    from syfis.translator.tokenizer import EOS_ID
 
     root, data, ckpt_path = world
     features = open_features(data.features_dir / "tiny.h5")
     eps, _ = load_nav_episodes(data.r2r_file("train"), data.graphs(), features, data.fgr2r_file("train"))
-    tvocab = Vocab(torch.load(ckpt_path, weights_only=False)["vocab"])
     tok = WordTokenizer.build([e.instruction for e in eps])
-    encoder = EpisodeEncoder(tok, 80, translator_vocab=tvocab)
+    encoder = EpisodeEncoder(tok, 80)
     text = encoder.batch(eps[:1], torch.device("cpu"))
     span, valid, sig = encoder.sub_instruction_targets(eps[0], 0, text, path_index=0)
     words = eps[0].words  # walk forward past the sofa . turn right and stop at the lamp .
     n = len(words)
     assert valid.tolist() == [True] * n + [False]  # [SEP] is not a token of the instruction
     assert span.tolist() == [1.0] * 6 + [0.0] * (n - 6 + 1)
-    ids = [tvocab.index[w] for w in words[1:6]]
-    assert sig.tolist() == ids + [EOS_ID] + [IGNORE] * (n - 6 + 1)
+    # SIG: the next token of the sub-instruction in the agent's own vocabulary, [SEP] after its last
+    ids = [tok.vocab.index[w] for w in words[1:6]]
+    assert sig.tolist() == ids + [tok.sep_id] + [IGNORE] * (n - 6 + 1)
     # the goal viewpoint: the second sub-instruction
     span, _, sig = encoder.sub_instruction_targets(eps[0], 0, text, path_index=3)
     assert span.tolist() == [0.0] * 6 + [1.0] * (n - 6) + [0.0]
     # blanked instructions and instructions without FG-R2R alignment have no targets
     assert encoder.sub_instruction_targets(eps[2], 0, encoder.batch(eps[2:3], torch.device("cpu")), 0) is None
-    blank = EpisodeEncoder(tok, 80, blank=True, translator_vocab=tvocab)
+    blank = EpisodeEncoder(tok, 80, blank=True)
     assert blank.sub_instruction_targets(eps[0], 0, blank.batch(eps[:1], torch.device("cpu")), 0) is None
 
 
-def test_translator_reads_its_own_text_states_in_the_loop(world):
-    """The pre-trained translator encodes the instruction with its own text LSTM (as in its pre-training),
-    so its attention W and SIG / SS heads read the states they were trained on, not the agent's X."""
+def test_encoder_cache_is_keyed_by_the_instruction_not_its_id(world):
+    """Augmentation files and R2R-Last reuse instr_ids: two instructions sharing one id keep their own
+    tokens and SS / SIG labels."""
+    import dataclasses
+
     from syfis.agent.rollout import EpisodeEncoder
-    from syfis.agent.tokenizer import WordTokenizer
+    from syfis.env import load_nav_episodes
+    from syfis.features import open_features
+
+    root, data, _ = world
+    features = open_features(data.features_dir / "tiny.h5")
+    eps, _ = load_nav_episodes(data.r2r_file("train"), data.graphs(), features, data.fgr2r_file("train"))
+    tok = WordTokenizer.build([e.instruction for e in eps])
+    first = eps[0]
+    other_words = ["turn", "right", "and", "stop", "at", "the", "lamp", "."]
+    twin = dataclasses.replace(first, instruction=" ".join(other_words), words=other_words,
+                               chunks=[], word_labels=[])
+    assert twin.instr_id == first.instr_id and twin.words != first.words
+    encoder = EpisodeEncoder(tok, 80)
+    a = encoder.batch([first], torch.device("cpu"))
+    b = encoder.batch([twin], torch.device("cpu"))
+    expected = [tok.cls_id] + [tok.vocab.index[w] for w in other_words] + [tok.sep_id]
+    assert b.ids[0].tolist() == expected
+    assert a.ids.shape[1] == len(first.words) + 2
+    assert encoder.sub_instruction_targets(first, 0, a, 0) is not None
+    assert encoder.sub_instruction_targets(twin, 0, b, 0) is None  # the twin has no alignment
+
+
+def test_frozen_translator_gets_no_gradient_and_no_optimizer_slot(world):
+    root, data, ckpt_path = world
+    reference = _translator_tensors(ckpt_path)
+    out = root / "frozen"
+    summary = train(
+        AgentConfig(**{**TINY, "iters": 2, "eval_every": 0, "freeze_translator": True, "lr": 1e-2}),
+        TrainSetup(data.root, out, translator=ckpt_path),
+        progress=False,
+    )
+    agent = summary["model"]
+    assert all(not p.requires_grad and p.grad is None for p in agent.translator.parameters())
+    assert not agent.translator.training  # no dropout either
+    ckpt = load_checkpoint(out / "latest.pt")
+    n_trainable = sum(1 for p in agent.parameters() if p.requires_grad)
+    assert len(ckpt["optimizer"]["param_groups"][0]["params"]) == n_trainable
+    for key, value in reference.items():
+        assert torch.equal(ckpt["model"]["translator." + key], value), key
+    # the split head and the backbone did learn
+    fresh = root / "fresh"
+    moving = train(
+        AgentConfig(**{**TINY, "iters": 2, "eval_every": 0, "lr": 1e-2}),
+        TrainSetup(data.root, fresh, translator=ckpt_path),
+        progress=False,
+    )["model"]
+    assert any(
+        not torch.equal(moving.state_dict()["translator." + k], v) for k, v in reference.items()
+    )
+    assert not torch.equal(agent.split_head[0].weight, moving.split_head[0].weight)
+
+
+def test_cli_freeze_translator_flag(world, tmp_path):
+    root, data, ckpt_path = world
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text("".join(f"{k}: {v}\n" for k, v in {**TINY, "iters": 1, "eval_every": 0}.items()))
+    out = tmp_path / "run"
+    result = run_cli("train-agent", "--data-dir", data.root, "--config", cfg, "--out", out,
+                     "--translator", ckpt_path, "--freeze-translator")
+    assert result.exit_code == 0, result.output
+    assert load_checkpoint(out / "latest.pt")["config"]["freeze_translator"] is True
+
+
+def test_words_mode_translator_is_refused(world, tmp_path):
+    from syfis.translator.tokenizer import Vocab
+
+    root, data, _ = world
+    vocab = Vocab.build(["walk forward past the sofa"])
+    words = Translator(TranslatorConfig(hidden=32, embed=16), TranslatorShape(len(vocab), feature_dim=8))
+    path = save_translator(tmp_path / "words.pt", model=words, optimizer=None, vocab=vocab, step=1,
+                           features={"dim": 8, "file_dim": 8, "path": "tiny.h5"})
+    with pytest.raises(Exception, match="--text-encoder"):
+        load_pretrained_translator(path)
+
+
+def test_il_is_summed_over_steps_and_divided_by_the_batch(world):
+    """Recurrent VLN-BERT's normalisation: "batch" = "steps" x (live steps / batch size)."""
+    from syfis.agent.rollout import EpisodeEncoder, teacher_rollout
     from syfis.env import NavEnv, load_nav_episodes
     from syfis.features import open_features
 
-    root, data, ckpt_path = world
+    root, data, _ = world
     features = open_features(data.features_dir / "tiny.h5")
     eps, _ = load_nav_episodes(data.r2r_file("train"), data.graphs(), features, data.fgr2r_file("train"))
-    translator, info = load_pretrained_translator(ckpt_path)
-    tvocab = Vocab(info.vocab)
     tok = WordTokenizer.build([e.instruction for e in eps])
-    config = AgentConfig(**{**TINY, "hidden": translator.config.hidden})
-    agent = NavigationAgent(config, len(tok), features.dim + config.angle_dim, translator).eval()
-    encoder = EpisodeEncoder(tok, 80, translator_vocab=tvocab)
-    text = encoder.batch(eps[:2], torch.device("cpu"))
-    state, ctx = agent.encode_language(text.ids, text.mask, text.translator_words, text.word_index_t)
-    for b in range(2):
-        words = torch.tensor([[tvocab.index.get(w, 1) for w in eps[b].words]])
-        expected = translator.encode_text(words)[0]
-        n = len(eps[b].words)
-        torch.testing.assert_close(ctx.translator_text[b, :n], expected)  # one X position per word here
-        assert float(ctx.translator_text[b, n:].detach().abs().sum()) == 0.0  # [SEP] and padding
     env = NavEnv(data.graphs(), features)
-    obs = env.reset(eps[:2])
-    out = agent.step(state, ctx, torch.zeros(2, 128), torch.from_numpy(obs.cand_feats),
-                     torch.from_numpy(obs.cand_mask))
-    torch.testing.assert_close(out.translator_text, ctx.translator_text)
-    # without the translator's vocabulary the agent's own X is what the translator reads
-    _, bare = agent.encode_language(text.ids, text.mask)
-    assert bare.translator_text is None
+    results = {}
+    for norm in ("batch", "steps"):
+        torch.manual_seed(0)
+        agent = NavigationAgent(AgentConfig(**{**TINY, "il_norm": norm}), len(tok), 136).eval()
+        results[norm] = teacher_rollout(agent, env, eps[:2], EpisodeEncoder(tok, 80), torch.device("cpu"))
+    steps = results["batch"].stats["il_steps"]
+    assert steps > 2
+    torch.testing.assert_close(results["batch"].losses["il"], results["steps"].losses["il"] * steps / 2)
