@@ -56,11 +56,9 @@ def speed(args: argparse.Namespace) -> dict:
     episodes, _ = load_nav_episodes(data.r2r_file("train"), graphs, features, data.fgr2r_file("train"))
     tokenizer = WordTokenizer.build([ep.instruction for ep in episodes])
     config = PRESETS["paper"].override(batch_size=args.batch_size)
-    translator = Translator(TranslatorConfig(), TranslatorShape(len(tokenizer), features.dim))
+    translator = Translator(TranslatorConfig(), TranslatorShape(len(tokenizer), features.dim, text_dim=768))
     agent = NavigationAgent(config, len(tokenizer), features.dim + config.angle_dim, translator)
-    from syfis.translator.tokenizer import Vocab
-
-    encoder = EpisodeEncoder(tokenizer, config.max_instr_len, translator_vocab=Vocab(tokenizer.tokens))
+    encoder = EpisodeEncoder(tokenizer, config.max_instr_len)
     env = NavEnv(graphs, features, config.max_actions)
     loss_module = NavigationLoss(agent)
     optimizer = torch.optim.AdamW(agent.parameters(), lr=config.lr)
