@@ -182,6 +182,18 @@ def test_cli_train_eval_and_score(world, tmp_path):
     preds.write_text(json.dumps(records + [{"instr_id": "99_0", "trajectory": [["a00", 0, 0]]}]))
     result = run_cli("eval-agent", "--predictions", preds, "--data-dir", data.root, "--allow-missing")
     assert result.exit_code == 1 and "99_0" in result.output
+    # a teleport (two consecutive viewpoints that are not an edge) is refused in one line naming both
+    from syfis.episodes import read_episodes
+
+    ep = next(e for e in read_episodes(data.r2r_file("val_unseen")) if "4_0" in e.instr_ids)
+    graph = data.graphs()[ep.scan]
+    start = ep.path[0]
+    far = next(v for v in graph.viewpoints if v != start and graph.neighbors[v]
+               and not graph.has_edge(start, v) and not graph.has_edge(v, start))
+    preds.write_text(json.dumps([{"instr_id": "4_0", "trajectory": [[start, 0, 0], [far, 0, 0]]}]))
+    result = run_cli("eval-agent", "--predictions", preds, "--data-dir", data.root, "--allow-missing")
+    assert result.exit_code == 1
+    assert "instr_id 4_0" in result.output and f"{start} -> {far} is not an edge" in result.output
 
 
 def test_ddp_two_gloo_processes(world, tmp_path):
