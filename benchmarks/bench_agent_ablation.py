@@ -50,8 +50,10 @@ def cli(*args: str) -> list[str]:
 
 
 def write_json(path: Path, obj: dict) -> Path:
+    from syfis.jsonio import dumps_finite
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(obj, indent=1) + "\n")
+    path.write_text(dumps_finite(obj, indent=1) + "\n")
     return path
 
 
@@ -183,6 +185,16 @@ def read_log(path: Path) -> tuple[list[dict], list[dict]]:
     return train, evals
 
 
+def _seconds(run: Path) -> float | None:
+    """Wall time of a run: the driver's marker, else the run's own last logged training time."""
+    done = run / "DONE"
+    try:
+        return float(done.read_text())
+    except (OSError, ValueError):
+        train, _ = read_log(run / "log.jsonl")
+        return train[-1]["time"] if train else None
+
+
 def mean_se(values: list[float]) -> tuple[float, float]:
     n = len(values)
     mean = sum(values) / n
@@ -205,14 +217,13 @@ def cmd_report(args: argparse.Namespace) -> None:
         per_seed = {}
         for seed in seeds:
             run = w / (f"base_s{seed}" if name.startswith("stage 1") else f"{SLUG[name]}_s{seed}")
-            if not (run / "log.jsonl").is_file():
+            if not (run / "latest.pt").is_file():  # written at the end of a run only
                 continue
             train, evals = read_log(run / "log.jsonl")
             if not evals:
                 continue
-            done = run / "DONE"
             per_seed[seed] = {"final": evals[-1], "curve": [(e["iter"], e["SR"], e["SPL"]) for e in evals],
-                              "seconds": float(done.read_text()) if done.exists() else None,
+                              "seconds": _seconds(run),
                               "last_train": train[-1] if train else None}
             for it, sr, _ in per_seed[seed]["curve"]:
                 curves.setdefault(name, {}).setdefault(it, []).append(sr)
