@@ -127,7 +127,10 @@ def plan(args: argparse.Namespace) -> dict[str, list[tuple[Path, list[str], list
                          {"seed": seed, "eval_every": args.eval_every, "checkpoint_every": args.base_iters})
         stages["baseline"].append((base / "DONE", cli("train-agent", *data, "--out", str(base), "--config",
                                                       str(cfg), "--iters", str(args.base_iters)), []))
+        wanted = {row["pre"] for name, row in ROWS.items() if row and (not args.rows or name in args.rows)}
         for pre, dsl in (("sig", 0.0), ("sigdsl", 1.0)):
+            if pre not in wanted:
+                continue
             tr = w / f"tr_{pre}_s{seed}"
             tcfg = write_json(w / "cfg" / f"tr_{pre}_s{seed}.json",
                               {"seed": seed, "alpha_dsl": dsl, "eval_every": 0, "generator_input": "attended",
