@@ -207,8 +207,9 @@ def mean_se(values: list[float]) -> tuple[float, float]:
     return mean, math.sqrt(var / n)
 
 
-def cmd_report(args: argparse.Namespace) -> None:
-    w = Path(args.work)
+def summarize(w: Path, reference: dict | None = None) -> tuple[dict, dict, dict]:
+    """(rows, SR curves, plan) of one work folder; rows are compared with its own baseline row, or with
+    ``reference`` (another folder's baseline) when it has none."""
     planned = json.loads((w / "plan.json").read_text())
     pargs = planned["args"]
     seeds = pargs["seeds"]
@@ -240,12 +241,32 @@ def cmd_report(args: argparse.Namespace) -> None:
             summary[metric] = {"mean": m, "se": se, "per_seed": values}
         summary["runs"] = per_seed
         rows[name] = summary
-    base = rows.get("baseline")
-    for summary in rows.values():
-        if base is not None:
-            d = summary["SR"]["mean"] - base["SR"]["mean"]
-            se = math.sqrt(summary["SR"]["se"] ** 2 + base["SR"]["se"] ** 2)
-            summary["SR_minus_baseline"] = {"diff": d, "se": se}
+    base = rows.get("baseline", reference)
+    for name, summary in rows.items():
+        if base is None or name.startswith("stage 1"):
+            continue
+        for metric in ("SR", "SPL"):
+            d = summary[metric]["mean"] - base[metric]["mean"]
+            se = math.sqrt(summary[metric]["se"] ** 2 + base[metric]["se"] ** 2)
+            # paired by seed: every row of a seed starts from that seed's baseline weights
+            common = [s for s in summary["runs"] if s in base["runs"]]
+            paired = [summary["runs"][s]["final"][metric] - base["runs"][s]["final"][metric] for s in common]
+            pm, pse = mean_se(paired) if paired else (float("nan"), float("nan"))
+            summary[f"{metric}_minus_baseline"] = {"diff": d, "se_unpaired": se, "paired_mean": pm,
+                                                   "paired_se": pse, "paired_per_seed": paired}
+    return rows, curves, planned
+
+
+def cmd_report(args: argparse.Namespace) -> None:
+    rows, curves, planned = summarize(Path(args.work))
+    pargs = planned["args"]
+    follow_ups = {}
+    for item in args.follow_up:
+        label, _, folder = item.partition("=")
+        f_rows, _, f_plan = summarize(Path(folder), rows.get("baseline"))
+        f_rows.pop("stage 1: baseline from scratch", None)  # the same stage-1 runs as the main table
+        follow_ups[label] = {"args": f_plan["args"], "commands": f_plan["commands"], "rows": f_rows}
+        _print_rows(label, f_rows)
     result = {
         "what": "VLN-Trans ablation (paper Table 4) on the sample world's held-out houses (val_unseen); "
                 "small preset, imitation only; mean ± standard error over seeds",
@@ -254,13 +275,23 @@ def cmd_report(args: argparse.Namespace) -> None:
         "args": pargs,
         "commands": planned["commands"],
         "rows": rows,
+        "follow_ups": follow_ups,
     }
     out = Path(args.out) if args.out else RESULTS / "agent_ablation.json"
     write_json(out, result)
     _plot(curves, out.with_suffix(".png"))
+    _print_rows("main", rows)
+
+
+def _print_rows(label: str, rows: dict) -> None:
+    print(f"--- {label}")
     for name, s in rows.items():
-        print(f"{name:40s} SR {100 * s['SR']['mean']:5.1f} ± {100 * s['SR']['se']:4.1f}  "
-              f"SPL {100 * s['SPL']['mean']:5.1f} ± {100 * s['SPL']['se']:4.1f}  seeds {s['seeds']}")
+        line = (f"{name:40s} SR {100 * s['SR']['mean']:5.1f} ± {100 * s['SR']['se']:4.1f}  "
+                f"SPL {100 * s['SPL']['mean']:5.1f} ± {100 * s['SPL']['se']:4.1f}  seeds {s['seeds']}")
+        if "SR_minus_baseline" in s:
+            d = s["SR_minus_baseline"]
+            line += f"  ΔSR paired {100 * d['paired_mean']:+.1f} ± {100 * d['paired_se']:.1f}"
+        print(line)
 
 
 def _plot(curves: dict[str, dict[int, list[float]]], path: Path) -> None:
@@ -306,6 +337,7 @@ def main() -> None:
     q = sub.add_parser("report")
     q.add_argument("--work", required=True)
     q.add_argument("--out", default=None)
+    q.add_argument("--follow-up", nargs="*", default=[], help="LABEL=WORK folders reported alongside")
     args = p.parse_args()
     if args.cmd == "run":
         if args.features is None:
