@@ -52,9 +52,15 @@ def register(app: typer.Typer) -> None:
         ),
         val_split: str = typer.Option("val_unseen", "--val-split", help="Split evaluated periodically."),
         pretrained: Path = typer.Option(
-            None, "--pretrained", help="PREVALENT / Recurrent-VLN-BERT pytorch_model.bin (paper preset)."
+            None, "--pretrained", help="PREVALENT pytorch_model.bin or an agent checkpoint to start from."
         ),
         vocab: Path = typer.Option(None, "--vocab", help="BERT vocab.txt of --pretrained (WordPiece)."),
+        strict_pretrained: bool = typer.Option(
+            False, "--strict-pretrained", help="Fail when a backbone tensor is not in --pretrained."
+        ),
+        freeze_translator: bool = typer.Option(
+            False, "--freeze-translator", help="Keep the pre-trained translator fixed (no gradient)."
+        ),
         batch_size: int = typer.Option(None, "--batch-size"),
         seed: int = typer.Option(None, "--seed"),
         threads: int = threads_option(),
@@ -79,12 +85,13 @@ def register(app: typer.Typer) -> None:
             seed=seed,
             use_translator=translator is not None,
             blank_instructions=True if blank_instructions else None,
+            freeze_translator=True if freeze_translator else None,
         )
         train_file = episodes or data.episodes_file(config.dataset, "train")
         train_files = [train_file, *aug] if aug or episodes else []
         setup = TrainSetup(
             data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume,
-            val_file=val_episodes,
+            val_file=val_episodes, strict_pretrained=strict_pretrained,
         )
         summary = train(config, setup)
         for line in summary["skipped"]:

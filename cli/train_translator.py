@@ -51,6 +51,11 @@ def register(app: typer.Typer) -> None:
         no_curve: bool = typer.Option(False, "--no-curve", help="Do not draw curve.png at the end."),
         threads: int = threads_option(),
         progress_every: float = progress_option(),
+        text_encoder: Path = typer.Option(
+            None, "--text-encoder",
+            help="Agent checkpoint (or PREVALENT pytorch_model.bin with --vocab) whose frozen language "
+                 "branch encodes the texts: needed for a translator the agent can use."),
+        vocab: Path = typer.Option(None, "--vocab", help="BERT vocab.txt of a pytorch_model.bin encoder."),
     ) -> None:
         """Pre-train the translator (SIG + DSL) on SyFiS shards.
 
@@ -72,6 +77,7 @@ def register(app: typer.Typer) -> None:
         config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
                              num_workers=workers)
         ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
-                     resume=resume_from, steps=steps, console=console, device=device, curve=not no_curve)
+                     resume=resume_from, steps=steps, console=console, device=device, curve=not no_curve,
+                     text_encoder=text_encoder, vocab_txt=vocab)
         curve = "" if no_curve else f"\ncurve: {out / 'curve.png'}"
         console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}{curve}")

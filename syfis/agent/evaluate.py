@@ -6,7 +6,6 @@ Stands on its own: training imports these functions (``evaluate``, ``predict``, 
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from syfis.datadir import DataDir
 from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
 from syfis.errors import DataError
 from syfis.features import FeatureStore, open_features
+from syfis.jsonio import dumps_finite
 from syfis.metrics import score_trajectory, summarize
 
 
@@ -87,7 +87,7 @@ def evaluate(
 
 def write_predictions(path: str | Path, predictions: list[dict]) -> Path:
     """The standard submission file, written to a temporary name and renamed."""
-    return write_text_atomic(json.dumps(predictions), path)
+    return write_text_atomic(dumps_finite(predictions), path)
 
 
 def evaluate_checkpoint(
@@ -103,7 +103,7 @@ def evaluate_checkpoint(
     """Metrics and predictions of a checkpoint on ``split`` of ``dataset`` (default: the one it was trained
     on), or on ``episodes_file``; episodes without features are counted skips."""
     ckpt = load_checkpoint(ckpt_path)
-    agent, tokenizer, info = build_agent(ckpt, str(ckpt_path))
+    agent, tokenizer, _ = build_agent(ckpt, str(ckpt_path))
     agent.eval()
     data = DataDir.open(data_dir)
     feature_path = Path(features) if features else default_features(data)
@@ -122,13 +122,8 @@ def evaluate_checkpoint(
     episodes = load_split(data, split, store, skips, graphs, dataset, file)
     if not episodes:
         raise DataError(file, "", f"no episode of {split} can be navigated: {skips.lines()}")
-    translator_vocab = None
-    if info is not None:
-        from syfis.translator.tokenizer import Vocab
-
-        translator_vocab = Vocab(info.vocab)
     blank = agent.config.blank_instructions if blank_instructions is None else blank_instructions
-    encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank, translator_vocab)
+    encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank)
     # the action budget is the benchmark's (R4R: 30), not necessarily the one the agent was trained with
     max_actions = agent.config.max_actions
     if dataset != agent.config.dataset:
