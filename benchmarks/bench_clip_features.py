@@ -12,7 +12,7 @@ Not a test: run on demand, `nice`d. Issue 13 item 4.
    vocabulary once (timed apart), then labels **all views of all scans** from the file (index the TSV,
    read each viewpoint's 36 vectors, one batched matmul against the label matrix, softmax, top-5, write
    the landmark table), and separately the views an R2R train build needs, into a fresh table;
-   wall, CPU and peak RSS of this process are recorded;
+   each in a spawned child process, whose wall, CPU and peak RSS are recorded;
 3. samples 1,076,818 trajectories with ``syfis paths`` (untimed) and times ``syfis build`` of them from
    the all-views table (``--detector clip --image-embeddings FILE``: every needed view is already in
    the table, so nothing is recomputed), in a subprocess (wall, CPU, peak memory: see bench_build.py);
@@ -79,10 +79,20 @@ def rss_bytes() -> int:
     return int(line.split()[1]) * 1024
 
 
-def label(views: list, features: Path, model: str, table: Path) -> dict:
-    """Load + text tower, then detect ``views`` from ``features`` into a fresh ``table``; timings."""
-    from syfis.landmarks import detect, make_detector
+def label(which: str, data_dir: Path, features: Path, model: str, table: Path) -> dict:
+    """Load + text tower, then detect ``which`` views ("train" or "all") from ``features`` into a fresh
+    ``table``; timings. Runs in a spawned child, so its peak RSS is its own and the builds this script
+    starts later do not inherit a large parent's pages in their ``ru_maxrss``."""
+    import torch
 
+    from syfis.datadir import DataDir
+    from syfis.episodes import read_episodes
+    from syfis.landmarks import all_views, detect, make_detector, views_needed
+
+    data = DataDir.open(data_dir)
+    graphs = data.graphs()
+    views = (views_needed(graphs, read_episodes(data.r2r_file("train"))) if which == "train"
+             else all_views(graphs))
     shutil.rmtree(table.with_name(table.name + ".parts"), ignore_errors=True)
     table.unlink(missing_ok=True)
     det = make_detector("clip", model=model, pretrained="none", image_embeddings=features, device="cpu")
@@ -95,21 +105,25 @@ def label(views: list, features: Path, model: str, table: Path) -> dict:
     wall = time.perf_counter() - t1
     assert counts["computed"] == len(views), dict(counts)
     return {"views": len(views), "viewpoints": len({(s, v) for s, v, _ in views}),
+            "torch_threads": torch.get_num_threads(),
             "model_load_and_text_tower": load,
             "label_wall_s": round(wall, 2), "label_cpu_s": round(cpu_s() - c1, 2),
             "views_per_s": round(len(views) / wall), "table_rows": len(result),
             "table_bytes": table.stat().st_size,
-            "rss_before_load_bytes": rss0, "rss_after_load_bytes": rss1,
+            "rss_before_load_bytes": rss0, "rss_after_load_bytes": rss1, "rss_at_end_bytes": rss_bytes(),
             "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
             "counts": {k: v for k, v in counts.items()}}
 
 
-def main() -> None:
-    import torch
+def in_child(*args) -> dict:
+    import multiprocessing
 
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(label, args)
+
+
+def main() -> None:
     from syfis.datadir import DataDir
-    from syfis.episodes import read_episodes
-    from syfis.landmarks import all_views, views_needed
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data-dir", type=Path, default=REPO.parent / "shared" / "data")
@@ -123,8 +137,7 @@ def main() -> None:
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
     data = DataDir.open(args.data_dir)
-    result: dict = {"machine": {"cpus": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-                                "load_avg_at_start": os.getloadavg()},
+    result: dict = {"machine": {"cpus": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
                     "targets": TARGETS, "model": f"{args.model} (random weights; the text tower's cost is "
                     "that of the real model)"}
 
@@ -134,12 +147,11 @@ def main() -> None:
     else:
         result["feature_file"] = {"bytes": features.stat().st_size, "reused": True}
 
-    graphs = data.graphs()
-    train_views = views_needed(graphs, read_episodes(data.r2r_file("train")))
-    result["label_r2r_train_views"] = label(train_views, features, args.model, work / "train_views.parquet")
+    result["label_r2r_train_views"] = in_child("train", args.data_dir, features, args.model,
+                                               work / "train_views.parquet")
     print(json.dumps(result["label_r2r_train_views"]), flush=True)
     table_all = work / "all_views.parquet"
-    result["label_all_views"] = label(all_views(graphs), features, args.model, table_all)
+    result["label_all_views"] = in_child("all", args.data_dir, features, args.model, table_all)
     print(json.dumps(result["label_all_views"]), flush=True)
 
     paths = work / f"aug_paths_{args.num}.json"
