@@ -1,0 +1,36 @@
+"""The rows of the sample-world build are pinned: a refactoring of the builder must not move them.
+
+The digests were computed from the builder as it was before the streaming rewrite (issue 12), with
+default options: each shard's rows as JSON (``to_pylist``, sorted keys) hashed with SHA-256. A change
+that is meant to change rows (e.g. new sub-instruction wording) updates them deliberately.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import pyarrow.parquet as pq
+import pytest
+from conftest import run_cli
+
+PINNED = {
+    "train": (1705, "98297cc3f955dece7e37f00dc68a12d2250b7318426ce0717177049461373dd9"),
+    "val_unseen": (642, "2ea83c888f53a59fee1e5fa3f2ae437c60785b55d401c49a8c17f2a0e238af39"),
+}
+
+
+def rows_digest(path) -> tuple[int, str]:
+    rows = pq.read_table(path).to_pylist()
+    return len(rows), hashlib.sha256(json.dumps(rows, sort_keys=True, default=str).encode()).hexdigest()
+
+
+@pytest.mark.parametrize("split", sorted(PINNED))
+def test_sample_world_rows_are_pinned(tmp_path, split):
+    out = tmp_path / "out"
+    result = run_cli("build", "--split", split, "--out", out)
+    assert result.exit_code == 0, result.output
+    shards = sorted((out / "data").glob(f"{split}-*.parquet"))
+    assert [s.name for s in shards] == [f"{split}-00000-of-00001.parquet"]
+    assert pq.read_schema(shards[0]).names[:3] == ["split", "scan", "path_id"]
+    assert rows_digest(shards[0]) == PINNED[split]
