@@ -130,47 +130,19 @@ def register(app: typer.Typer) -> None:
         """Build SyFiS for a split: landmark sets, triplets, sharded Parquet, meta/info.json, card."""
         from syfis.builder import read_config_file, resolve_config, run_build
 
-        detector_options = {
-            k: str(v) if isinstance(v, Path) else v
-            for k, v in {
-                "annotations": annotations,
-                "mapping": mapping,
-                "views": views,
-                "image_embeddings": image_embeddings,
-                "model": clip_model,
-                "pretrained": clip_pretrained,
-                "vocab": vocab,
-                "prompt": prompt,
-                "tau": tau,
-                "top_k": top_k,
-                "device": device,
-            }.items()
-            if v is not None
+        # Keys are the flag names, as in a --config file; None = not given on the command line.
+        flags = {
+            "split": split, "data_dir": data_dir, "trajectories": trajectories, "detector": detector,
+            "annotations": annotations, "mapping": mapping, "views": views,
+            "image_embeddings": image_embeddings, "clip_model": clip_model,
+            "clip_pretrained": clip_pretrained,
+            "vocab": vocab, "prompt": prompt, "tau": tau, "top_k": top_k, "device": device,
+            "landmark_table": landmark_table, "out": out, "workers": workers, "num_shards": num_shards,
+            "shard_index": shard_index, "seed": seed, "motion_rule": motion_rule, "theta_h": theta_h,
+            "theta_e": theta_e, "phrases": phrases, "no_distinctive": no_distinctive, "negatives": negatives,
+            "hard_negatives": hard_negatives, "template": template, "overwrite": overwrite or None,
         }
         file_options = read_config_file(config) if config is not None else {}
-        cli = {
-            "split": split,
-            "data_dir": data_dir,
-            "trajectories": trajectories,
-            "detector": detector,
-            "landmark_table": landmark_table,
-            "out": out,
-            "workers": workers,
-            "num_shards": num_shards,
-            "shard_index": shard_index,
-            "seed": seed,
-            "motion_rule": motion_rule,
-            "theta_h_deg": theta_h,
-            "theta_e_deg": theta_e,
-            "phrases": phrases,
-            "no_distinctive": no_distinctive,
-            "negatives": negatives,
-            "hard_negatives": hard_negatives,
-            "template": template,
-            "overwrite": overwrite or None,
-            "detector_options": detector_options,
-        }
-        cli = {k: str(v) if isinstance(v, Path) else v for k, v in cli.items()}
-        resolved = resolve_config(file_options, cli)
+        resolved = resolve_config(file_options, flags, source=str(config))
         entry = run_build(resolved, say=console.print, progress_factory=_progress)
         _print_summary(entry, resolved.split, Path(resolved.out))

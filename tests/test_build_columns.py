@@ -84,17 +84,22 @@ def test_stage_reports_carry_cpu_seconds(hand_out):
 
 def test_integer_ids_are_kept_as_numbers_only_when_plain(tmp_path):
     from syfis.builder.augment import write_r2r
-    from syfis.builder.trajectories import numeric_ids, read_trajectories
+    from syfis.builder.trajectories import numeric_ids, read_chunks
+
+    def read(path, fast=True):
+        (chunk,) = read_chunks(path, fast=fast)
+        return chunk
 
     base = {"scan": "s", "path": ["a", "b"], "heading": 0.0, "instructions": []}
     write_r2r([{**base, "path_id": i} for i in (5, 0, 12)], tmp_path / "ints.json")
-    ints = read_trajectories(tmp_path / "ints.json")
-    assert ints.int_ids.tolist() == [5, 0, 12] and ints.traj_id == ["5", "0", "12"]
-    assert ints.numbers().tolist() == numeric_ids(ints.traj_id).tolist()
-    assert ints.subset(np.array([2, 0])).int_ids.tolist() == [12, 5]
-    write_r2r([{**base, "path_id": i} for i in (5, -1)], tmp_path / "negative.json")
-    negative = read_trajectories(tmp_path / "negative.json")
-    assert negative.int_ids is None and negative.numbers() is None  # "-1" is not a plain id
+    for fast in (True, False):
+        ints = read(tmp_path / "ints.json", fast)
+        assert ints.int_ids.tolist() == [5, 0, 12] and ints.traj_id == ["5", "0", "12"]
+        assert ints.numbers().tolist() == numeric_ids(ints.traj_id).tolist()
+        assert ints.subset(np.array([2, 0])).int_ids.tolist() == [12, 5]
+    write_r2r([{**base, "path_id": i} for i in (5, -1, 10**18)], tmp_path / "negative.json")
+    negative = read(tmp_path / "negative.json")
+    assert negative.int_ids.tolist() == [5, -1, -1] and negative.numbers() is None  # "-1" is not plain
     write_r2r([{**base, "path_id": i} for i in ("7", "007")], tmp_path / "text.json")
-    text = read_trajectories(tmp_path / "text.json")
-    assert text.int_ids is None and text.numbers() is None
+    text = read(tmp_path / "text.json")
+    assert text.int_ids.tolist() == [7, -1] and text.numbers() is None

@@ -222,9 +222,22 @@ def test_bad_options_are_errors(tmp_path):
         assert result.exit_code == 1 and message in " ".join(result.output.split())
 
 
-def test_line_reader_and_record_reader_agree(tmp_path):
+def _flat(chunks) -> dict:
+    """The fields of a file's chunks, concatenated (viewpoints as names: interning is per chunk)."""
+    out: dict = {"traj_id": [], "scan": [], "instructions": [], "heading": [], "lengths": [], "path": []}
+    for c in chunks:
+        for name in ("traj_id", "scan", "instructions"):
+            out[name] += getattr(c, name)
+        out["heading"] += c.heading.tolist()
+        out["lengths"] += c.lengths().tolist()
+        out["path"] += [c.names[i] for i in c.path]
+    return out
+
+
+def test_line_reader_and_record_reader_agree(tmp_path, monkeypatch):
+    from syfis.builder import trajectories
     from syfis.builder.augment import write_r2r
-    from syfis.builder.trajectories import _read_line_records, _read_records
+    from syfis.builder.trajectories import LayoutChanged, read_chunks
 
     root = write_world(tmp_path / "w")
     records = json.loads((root / "r2r" / "R2R_train.json").read_text())
@@ -232,24 +245,28 @@ def test_line_reader_and_record_reader_agree(tmp_path):
     write_r2r(records, tmp_path / "lines.json")
     (tmp_path / "indented.json").write_text(json.dumps(records, indent=2))
     (tmp_path / "one_line.json").write_text(json.dumps(records))
-    assert _read_line_records(tmp_path / "one_line.json") is None  # not one record per line
-    slow = _read_records(tmp_path / "one_line.json")
+    assert trajectories._line_blocks(tmp_path / "one_line.json") is None  # not one record per line
+    slow = _flat(read_chunks(tmp_path / "one_line.json", records=3))
+    assert len(slow["traj_id"]) == 8 and slow["instructions"][-1] == []
     for file in ("lines.json", "indented.json"):
-        fast = _read_line_records(tmp_path / file)
-        assert fast is not None
-        for name in ("traj_id", "scan", "instructions"):
-            assert getattr(fast, name) == getattr(slow, name)
-        assert fast.heading.tolist() == slow.heading.tolist()
-        assert fast.path_offsets.tolist() == slow.path_offsets.tolist()
-        assert [fast.names[i] for i in fast.path] == [slow.names[i] for i in slow.path]
+        assert _flat(read_chunks(tmp_path / file)) == slow
+        assert _flat(read_chunks(tmp_path / file, fast=False)) == slow
     # A record the fast reader cannot take (a number in the path) goes to the precise reader.
     records[0]["path"][1] = 5
     write_r2r(records, tmp_path / "bad.json")
-    from syfis.builder.trajectories import read_trajectories
     from syfis.errors import DataError
 
     with pytest.raises(DataError, match=r"record 0 \(path_id 7\)"):
-        read_trajectories(tmp_path / "bad.json")
+        list(read_chunks(tmp_path / "bad.json"))
+    # ... also when the line reader met it only after handing out chunks (small blocks here).
+    records[0]["path"][1], records[6]["path"][1] = _vp("B"), 5
+    write_r2r(records, tmp_path / "late.json")
+    monkeypatch.setattr(trajectories, "_FAST_BLOCK", 300)
+    with pytest.raises(LayoutChanged):
+        list(read_chunks(tmp_path / "late.json"))
+    result = run_cli("build", "--split", "late", "--data-dir", root, "--trajectories", tmp_path / "late.json",
+                     "--landmark-table", root / "table.parquet", "--out", tmp_path / "o")
+    assert result.exit_code == 1 and "record 6 (path_id 7)" in " ".join(result.output.split())
 
 
 def test_sampled_paths_are_shortest_paths_on_train_scans():

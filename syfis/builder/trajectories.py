@@ -1,8 +1,10 @@
 """Reading R2R-format trajectory files into compact arrays, and checking them against the graphs.
 
-A trajectory is one R2R path (``path_id``); its instructions ride along as a list. Files are
-parsed one record at a time from a streaming JSON-array reader and viewpoint ids are interned, so a
-million-path augmentation file costs tens of MB rather than the GBs of ``json.load``.
+A trajectory is one R2R path (``path_id``); its instructions ride along as a list. Files are read
+in bounded chunks (:func:`read_chunks`): one block of lines at a time through Arrow's JSON reader
+when the file holds one record per line, else one record at a time from a streaming JSON-array
+reader; each chunk is resolved against the graphs on its own (:func:`resolve_chunk`), so memory does
+not depend on the length of the file.
 
 A record with a wrong shape (no scan, a path that is not a list of strings, a non-numeric heading)
 means the file is wrong and raises :class:`DataError` with file and record. A well-formed record
@@ -13,16 +15,15 @@ from __future__ import annotations
 
 import json
 import math
-from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from syfis.builder.world import GraphIndex
+from syfis.builder.world import GraphCatalog
+from syfis.counts import Counts
 from syfis.errors import DataError
-from syfis.graph import GraphStore
 
 SKIP_UNKNOWN_SCAN = "unknown_scan"
 SKIP_UNKNOWN_VIEWPOINT = "unknown_viewpoint"
@@ -31,6 +32,7 @@ SKIP_NOT_A_CANDIDATE = "target_not_among_candidates"
 SKIP_DUPLICATE_ID = "duplicate_traj_id"
 
 _CHUNK = 1 << 22
+CHUNK_RECORDS = 16_384  # records per chunk of the record-by-record reader
 _NO_INSTRUCTIONS: list[str] = []  # shared by every record without instructions (never mutated)
 
 
@@ -125,8 +127,8 @@ class Trajectories:
     edges: np.ndarray | None = (
         None  # once resolved: edge id of the move leaving each path position, −1 at the end
     )
-    # The ids as int64 when the file stored them as plain non-negative integers (R2R, PREVALENT,
-    # `syfis paths`): saves re-parsing a million id strings. None = not known, see ``numbers``.
+    # Per id its value when it is a plain decimal integer (no sign, no leading zero, ≤ 18 digits:
+    # R2R, PREVALENT, `syfis paths`), −1 when it is not; None = not computed, see ``numbers``.
     int_ids: np.ndarray | None = None
 
     def __len__(self) -> int:
@@ -137,7 +139,9 @@ class Trajectories:
 
     def numbers(self) -> np.ndarray | None:
         """:func:`numeric_ids` of ``traj_id`` (from ``int_ids`` when the reader kept them)."""
-        return self.int_ids if self.int_ids is not None else numeric_ids(self.traj_id)
+        if self.int_ids is None:
+            return numeric_ids(self.traj_id)
+        return self.int_ids if bool((self.int_ids >= 0).all()) else None
 
     def subset(self, order: np.ndarray) -> Trajectories:
         """The trajectories at ``order``, in that order."""
@@ -150,7 +154,7 @@ class Trajectories:
         return Trajectories(
             self.file,
             [self.traj_id[i] for i in order],
-            [self.scan[i] for i in order],
+            [self.scan[i] for i in order] if self.scan else [],
             self.heading[order],
             offsets,
             self.path[flat],
@@ -171,16 +175,35 @@ def _bad(path: Path, i: int, path_id: object, reason: str) -> DataError:
     )
 
 
-def read_trajectories(path: str | Path) -> Trajectories:
-    """Read an R2R-format file (R2R, R4R, PREVALENT augmentation, ``syfis paths`` output).
+class LayoutChanged(Exception):
+    """The line reader met a block it cannot take after it had handed out chunks: start again with
+    the record-by-record reader (``read_chunks(path, fast=False)``)."""
 
-    Files with one record per line (what ``syfis paths`` writes) are parsed by Arrow's JSON reader;
-    anything that path cannot take — other layouts, odd types, missing fields — goes through the
-    record-by-record reader, which also names the record of any problem.
+
+def read_chunks(path: str | Path, records: int = CHUNK_RECORDS, fast: bool = True) -> Iterator[Trajectories]:
+    """An R2R-format file (R2R, R4R, PREVALENT augmentation, ``syfis paths`` output) in chunks.
+
+    Files with one record per line (what ``syfis paths`` writes) are parsed block by block by Arrow's
+    JSON reader; anything that path cannot take — other layouts, odd types, missing fields — goes
+    through the record-by-record reader, which also names the record of any problem. When that is
+    found only after the first chunks were handed out, :class:`LayoutChanged` is raised.
+    Viewpoint names are interned per chunk (``Trajectories.names``).
     """
     path = Path(path)
-    fast = _read_line_records(path)
-    return fast if fast is not None else _read_records(path)
+    blocks = _line_blocks(path) if fast and path.is_file() else None
+    if blocks is not None:
+        handed_out = False
+        for chunk in _line_chunks(blocks):
+            if chunk is None:
+                if handed_out:
+                    raise LayoutChanged(str(path))
+                break
+            handed_out = True
+            yield chunk
+        else:
+            if handed_out:
+                return
+    yield from _record_chunks(path, records)
 
 
 _FAST_BLOCK = 1 << 24
@@ -228,30 +251,12 @@ def _line_blocks(path: Path) -> Iterator[bytes] | None:
     return blocks()
 
 
-def _intern(names, known):
-    """Ids of a block's distinct viewpoint ``names`` in the ``known`` names, appending new ones
-    (first-seen order, as a dict's ``setdefault`` would) — one hash lookup per name, in Arrow."""
-    import pyarrow as pa
-    import pyarrow.compute as pc
-
-    ids = pc.index_in(names, value_set=known).fill_null(-1).to_numpy(zero_copy_only=False).astype(np.int32)
-    new = np.flatnonzero(ids < 0)
-    ids[new] = len(known) + np.arange(len(new), dtype=np.int32)
-    if len(new):
-        known = pa.concat_arrays([known, names.take(pa.array(new))])
-    return ids, known
-
-
-def _read_line_records(path: Path) -> Trajectories | None:
+def _line_chunks(blocks: Iterator[bytes]) -> Iterator[Trajectories | None]:
+    """One chunk per block of lines; None (and stop) at a block the Arrow reader cannot take."""
     import pyarrow as pa
     import pyarrow.compute as pc
     import pyarrow.json as pj
 
-    if not path.is_file():
-        return None
-    blocks = _line_blocks(path)
-    if blocks is None:
-        return None
     schema = pa.schema(
         [
             ("scan", pa.string()),
@@ -261,90 +266,71 @@ def _read_line_records(path: Path) -> Trajectories | None:
         ]
     )
     options = pj.ParseOptions(explicit_schema=schema, unexpected_field_behavior="infer")
-    known = pa.array([], pa.string())  # interned viewpoint names, id = position
-    scan_names: dict[str, str] = {}
-    traj_ids: list[str] = []
-    scans: list[str] = []
-    headings, lengths, flat, int_ids = [], [], [], []
-    instructions: list[list[str]] = []
-    try:
-        for block in blocks:
-            if not block or block.isspace():  # isspace stops at the first record; strip() would copy
-                continue
-            t = pj.read_json(
-                pa.py_buffer(block),
-                parse_options=options,
-                read_options=pj.ReadOptions(block_size=max(1 << 20, len(block) // 4 + 1)),
-            )
-            ids = t.column("path_id") if "path_id" in t.column_names else None
-            if ids is None or not (pa.types.is_integer(ids.type) or pa.types.is_string(ids.type)):
-                return None
-            scan, vps, heading = t.column("scan"), t.column("path"), t.column("heading")
-            if any(c.null_count for c in (ids, scan, vps, heading)):
-                return None
-            n_vps = pc.list_value_length(vps).to_numpy()
-            h = heading.to_numpy()
-            if (n_vps == 0).any() or not np.isfinite(h).all() or (pc.utf8_length(scan).to_numpy() == 0).any():
-                return None
-            values = pc.list_flatten(vps).combine_chunks().dictionary_encode()
-            if values.null_count:
-                return None
-            lut, known = _intern(values.dictionary, known)
-            flat.append(lut[values.indices.to_numpy()])
-            lengths.append(n_vps)
-            headings.append(h)
-            traj_ids.extend(pc.cast(ids, pa.string()).to_pylist())
-            if int_ids is not None and pa.types.is_integer(ids.type):
-                int_ids.append(ids.to_numpy().astype(np.int64))
-            else:
-                int_ids = None
-            codes = scan.combine_chunks().dictionary_encode()
-            names = [scan_names.setdefault(x, x) for x in codes.dictionary.to_pylist()]
-            names = np.array(names, dtype=object)
-            scans.extend(names[codes.indices.to_numpy()].tolist())
-            instr = t.column("instructions")
-            counts = pc.list_value_length(instr).to_numpy(zero_copy_only=False)
-            if (counts > 0).any():
-                instructions.extend(x if x else _NO_INSTRUCTIONS for x in instr.to_pylist())
-            else:
-                instructions.extend([_NO_INSTRUCTIONS] * len(t))
-    except (pa.ArrowInvalid, ValueError):
+    for block in blocks:
+        if not block or block.isspace():  # isspace stops at the first record; strip() would copy
+            continue
+        try:
+            chunk = _line_chunk(pa, pc, pj, block, options)
+        except (pa.ArrowInvalid, ValueError):
+            chunk = None
+        finally:
+            pa.default_memory_pool().release_unused()
+        yield chunk
+        if chunk is None:
+            return
+
+
+def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
+    t = pj.read_json(
+        pa.py_buffer(block),
+        parse_options=options,
+        read_options=pj.ReadOptions(block_size=max(1 << 20, len(block) // 4 + 1)),
+    )
+    ids = t.column("path_id") if "path_id" in t.column_names else None
+    if ids is None or not (pa.types.is_integer(ids.type) or pa.types.is_string(ids.type)):
         return None
-    finally:
-        pa.default_memory_pool().release_unused()
-    if not lengths:
+    scan, vps, heading = t.column("scan"), t.column("path"), t.column("heading")
+    if any(c.null_count for c in (ids, scan, vps, heading)):
         return None
-    all_lengths = np.concatenate(lengths)
-    offsets = np.zeros(len(all_lengths) + 1, dtype=np.int64)
-    np.cumsum(all_lengths, out=offsets[1:])
-    numbers = None
-    if int_ids is not None:
-        numbers = np.concatenate(int_ids)
-        # Only ids whose decimal text is plain (what numeric_ids accepts) may skip the text.
-        if not ((numbers >= 0) & (numbers < 10**18)).all():
-            numbers = None
+    n_vps = pc.list_value_length(vps).to_numpy()
+    h = heading.to_numpy()
+    if (n_vps == 0).any() or not np.isfinite(h).all() or (pc.utf8_length(scan).to_numpy() == 0).any():
+        return None
+    values = pc.list_flatten(vps).combine_chunks().dictionary_encode()
+    if values.null_count:
+        return None
+    traj_ids = pc.cast(ids, pa.string()).to_pylist()
+    if pa.types.is_integer(ids.type):
+        numbers = ids.to_numpy().astype(np.int64)
+        numbers[(numbers < 0) | (numbers >= 10**18)] = -1  # only plain decimal text may skip the text
+    else:
+        numbers = plain_numbers(traj_ids)
+    codes = scan.combine_chunks().dictionary_encode()
+    names = np.array(codes.dictionary.to_pylist(), dtype=object)
+    instr = t.column("instructions")
+    counts = pc.list_value_length(instr).to_numpy(zero_copy_only=False)
+    if (counts > 0).any():
+        instructions = [x if x else _NO_INSTRUCTIONS for x in instr.to_pylist()]
+    else:
+        instructions = [_NO_INSTRUCTIONS] * len(t)
+    offsets = np.zeros(len(n_vps) + 1, dtype=np.int64)
+    np.cumsum(n_vps, out=offsets[1:])
     return Trajectories(
-        str(path),
+        "",
         traj_ids,
-        scans,
-        np.concatenate(headings),
+        names[codes.indices.to_numpy()].tolist(),
+        h.astype(np.float64),
         offsets,
-        np.concatenate(flat),
+        values.indices.to_numpy().astype(np.int32),
         instructions,
-        known.to_pylist(),
+        values.dictionary.to_pylist(),
         int_ids=numbers,
     )
 
 
-def _read_records(path: Path) -> Trajectories:
-    intern: dict[str, int] = {}
-    scan_names: dict[str, str] = {}
-    traj_ids: list[str] = []
-    scans: list[str] = []
-    headings: list[float] = []
-    lengths: list[int] = []
-    flat: list[int] = []
-    instructions: list[list[str]] = []
+def _record_chunks(path: Path, records: int) -> Iterator[Trajectories]:
+    """The record-by-record reader, ``records`` trajectories per chunk; errors name the record."""
+    batch: list[tuple[str, str, float, list[str], list[str]]] = []
     for i, rec in enumerate(iter_json_array(path)):
         if not isinstance(rec, dict):
             raise _bad(path, i, None, "record is not an object")
@@ -363,28 +349,43 @@ def _read_records(path: Path) -> Trajectories:
         instr = rec.get("instructions", [])
         if not isinstance(instr, list) or not all(isinstance(s, str) for s in instr):
             raise _bad(path, i, path_id, "'instructions' must be a list of strings")
-        traj_ids.append(str(path_id))
-        scans.append(scan_names.setdefault(scan, scan))
-        headings.append(float(heading))
-        lengths.append(len(vps))
-        for v in vps:
-            k = intern.get(v)
-            if k is None:
-                k = intern[v] = len(intern)
-            flat.append(k)
-        instructions.append(instr if instr else _NO_INSTRUCTIONS)
-    offsets = np.zeros(len(lengths) + 1, dtype=np.int64)
-    np.cumsum(np.array(lengths, dtype=np.int64), out=offsets[1:])
+        batch.append((str(path_id), scan, float(heading), vps, instr if instr else _NO_INSTRUCTIONS))
+        if len(batch) == records:
+            yield _chunk_of_records(batch)
+            batch = []
+    if batch:
+        yield _chunk_of_records(batch)
+
+
+def _chunk_of_records(batch: list[tuple[str, str, float, list[str], list[str]]]) -> Trajectories:
+    intern: dict[str, int] = {}
+    flat = [intern.setdefault(v, len(intern)) for rec in batch for v in rec[3]]
+    offsets = np.zeros(len(batch) + 1, dtype=np.int64)
+    np.cumsum(np.array([len(rec[3]) for rec in batch], dtype=np.int64), out=offsets[1:])
+    traj_ids = [rec[0] for rec in batch]
     return Trajectories(
-        str(path),
+        "",
         traj_ids,
-        scans,
-        np.array(headings, dtype=np.float64),
+        [rec[1] for rec in batch],
+        np.array([rec[2] for rec in batch], dtype=np.float64),
         offsets,
         np.array(flat, dtype=np.int32),
-        instructions,
+        [rec[4] for rec in batch],
         list(intern),
+        int_ids=plain_numbers(traj_ids),
     )
+
+
+def plain_numbers(traj_ids: list[str]) -> np.ndarray:
+    """Per id its value when it is a plain decimal integer (as :func:`numeric_ids` accepts), else −1."""
+    if not traj_ids:
+        return np.zeros(0, dtype=np.int64)
+    ids = np.array(traj_ids, dtype=np.str_)
+    lengths = np.char.str_len(ids)
+    plain = np.char.isdigit(ids) & (lengths <= 18) & ((lengths == 1) | ~np.char.startswith(ids, "0"))
+    out = np.full(len(traj_ids), -1, dtype=np.int64)
+    out[plain] = ids[plain].astype(np.int64)
+    return out
 
 
 def numeric_ids(traj_ids: list[str]) -> np.ndarray | None:
@@ -411,71 +412,91 @@ def natural_order(traj_ids: list[str]) -> np.ndarray:
     )
 
 
-@dataclass
-class Resolved:
-    """Trajectories that the graphs support (sorted by id, paths as graph gids) and the skips."""
+class SeenIds:
+    """The trajectory ids met so far, to skip repeats (the first record with an id is kept).
 
-    trajectories: Trajectories
-    index: GraphIndex
-    skipped: Counter
-    examples: dict[str, str]
+    Plain decimal ids are kept as sorted int64 runs merged like a log-structured tree (8 bytes per
+    id, amortised O(log n) per lookup); other ids (rare: R2R-format files use integers) as a set.
+    For plain ids, equal values mean equal text, so this is equality of the ids as text.
+    """
+
+    def __init__(self) -> None:
+        self.runs: list[np.ndarray] = []
+        self.texts: set[str] = set()
+
+    def repeated(self, traj_ids: list[str], numbers: np.ndarray) -> np.ndarray:
+        """Per id (in file order) whether it was met before, earlier in this call included; records them."""
+        dup = np.zeros(len(traj_ids), dtype=bool)
+        at = np.flatnonzero(numbers >= 0)
+        values = numbers[at]
+        order = np.argsort(values, kind="stable")
+        ranked = values[order]
+        seen = np.zeros(len(values), dtype=bool)
+        seen[order[1:]] = ranked[1:] == ranked[:-1]
+        for run in self.runs:
+            pos = np.minimum(np.searchsorted(run, values), len(run) - 1)
+            seen |= run[pos] == values
+        dup[at] = seen
+        new = np.unique(values[~seen])
+        if len(new):
+            self.runs.append(new)
+            while len(self.runs) > 1 and len(self.runs[-2]) <= 2 * len(self.runs[-1]):
+                last = self.runs.pop()
+                self.runs[-1] = np.union1d(self.runs[-1], last)
+        for i in np.flatnonzero(numbers < 0).tolist():
+            t = traj_ids[i]
+            if t in self.texts:
+                dup[i] = True
+            else:
+                self.texts.add(t)
+        return dup
 
 
 _MOVES_PER_PASS = 1 << 21
 
 
-def resolve(trajs: Trajectories, store: GraphStore) -> Resolved:
-    """Map viewpoints to graph ids and skip, with a counted reason, what the graphs cannot support.
+def resolve_chunk(trajs: Trajectories, catalog: GraphCatalog, seen: SeenIds, skipped: Counts) -> Trajectories:
+    """The trajectories of a chunk the graphs support (file order), paths and edges as ids of the
+    catalog's running index; what they cannot support is counted in ``skipped`` with a reason.
 
-    Works on whole columns (int32, in bounded passes) so a million trajectories stay within a few
-    hundred MB.
+    The reasons are checked in a fixed order (repeated id, scan, viewpoints, length, moves) and a
+    trajectory counts under the first that applies. Works on whole columns (int32, bounded passes).
     """
-    skipped: Counter = Counter()
-    examples: dict[str, str] = {}
     n = len(trajs)
     keep = np.ones(n, dtype=bool)
 
     def skip(i: int, reason: str, detail: str) -> None:
         keep[i] = False
-        skipped[reason] += 1
-        examples.setdefault(reason, f"path_id {trajs.traj_id[i]}: {detail}")
+        skipped.add(reason, example=f"path_id {trajs.traj_id[i]}: {detail}")
 
-    ints = trajs.numbers()
-    if ints is not None:
-        by_id = np.argsort(ints, kind="stable")
-        repeat = np.flatnonzero(ints[by_id][1:] == ints[by_id][:-1]) + 1
-        dups = np.sort(by_id[repeat])
-    else:
-        seen: set[str] = set()
-        dups = []
-        for i, t in enumerate(trajs.traj_id):
-            if t in seen:
-                dups.append(i)
-            seen.add(t)
-    for i in dups:
+    numbers = trajs.int_ids if trajs.int_ids is not None else plain_numbers(trajs.traj_id)
+    for i in np.flatnonzero(seen.repeated(trajs.traj_id, numbers)):
         skip(int(i), SKIP_DUPLICATE_ID, "the id appears earlier in the file; the first one is kept")
     scan_names = sorted(set(trajs.scan))
-    known = [s for s in scan_names if s in store]
-    index = GraphIndex.load(store, known)
-    # Interned viewpoint -> gid, per scan (a viewpoint id is only meaningful inside its scan).
-    lut = np.full((len(scan_names), len(trajs.names)), -1, dtype=np.int32)
-    for row, scan in enumerate(scan_names):
-        if scan not in index.graphs:
-            continue
-        graph, off = index.graphs[scan], index.scan_offset[scan]
-        for k, name in enumerate(trajs.names):
-            j = graph.index.get(name)
-            if j is not None and name in graph:
-                lut[row, k] = off + j
+    catalog.add(scan_names)
+    index = catalog.running()
     scan_row = {s: r for r, s in enumerate(scan_names)}
     traj_scan = np.fromiter((scan_row[s] for s in trajs.scan), dtype=np.int32, count=n)
-    for i in np.flatnonzero(
-        keep & np.isin(traj_scan, [scan_row[s] for s in scan_names if s not in index.graphs])
-    ):
+    unknown_scan = np.array([s not in index.graphs for s in scan_names], dtype=bool)
+    for i in np.flatnonzero(keep & unknown_scan[traj_scan]):
         skip(int(i), SKIP_UNKNOWN_SCAN, f"scan {trajs.scan[i]!r} has no connectivity file")
+    # Interned viewpoint -> gid, per scan (a viewpoint id is only meaningful inside its scan): one
+    # lookup per distinct (scan, name) pair of the chunk.
     lengths = trajs.lengths()
-    gid_path = lut[np.repeat(traj_scan, lengths), trajs.path]
-    del lut
+    width = max(1, len(trajs.names))
+    pairs, inverse = np.unique(np.repeat(traj_scan.astype(np.int64), lengths) * width + trajs.path,
+                               return_inverse=True)
+    pair_gid = np.full(len(pairs), -1, dtype=np.int32)
+    for u, pair in enumerate(pairs.tolist()):
+        row, k = divmod(pair, width)
+        graph = index.graphs.get(scan_names[row])
+        if graph is None:
+            continue
+        name = trajs.names[k]
+        j = graph.index.get(name)
+        if j is not None and name in graph:
+            pair_gid[u] = index.scan_offset[scan_names[row]] + j
+    gid_path = pair_gid[inverse.reshape(-1)]
     unknown = np.add.reduceat((gid_path < 0).astype(np.int32), trajs.path_offsets[:-1]) if n else np.zeros(0)
     for i in np.flatnonzero(keep & (unknown > 0)):
         a, b = trajs.path_offsets[i], trajs.path_offsets[i + 1]
@@ -503,7 +524,6 @@ def resolve(trajs: Trajectories, store: GraphStore) -> Resolved:
                     SKIP_NOT_A_CANDIDATE,
                     f"{trajs.names[trajs.path[p + 1]]} is not a candidate of {trajs.names[trajs.path[p]]}",
                 )
-    del is_move, owner_of
     resolved = Trajectories(
         trajs.file,
         trajs.traj_id,
@@ -513,13 +533,6 @@ def resolve(trajs: Trajectories, store: GraphStore) -> Resolved:
         gid_path,
         trajs.instructions,
         edges=edge_at,
-        int_ids=ints,
+        int_ids=numbers,
     )
-    kept = np.flatnonzero(keep)
-    if ints is not None:
-        order = kept[np.argsort(ints[kept], kind="stable")]
-    else:
-        order = kept[natural_order([trajs.traj_id[i] for i in kept])]
-    if len(order) == n and (order == np.arange(n)).all():
-        return Resolved(resolved, index, skipped, examples)
-    return Resolved(resolved.subset(order), index, skipped, examples)
+    return resolved if keep.all() else resolved.subset(np.flatnonzero(keep))
