@@ -77,14 +77,24 @@ class OutputDir:
         )
 
     def foreign_shards(self, split: str, n: int, fingerprint: str) -> list[str]:
-        """Shards of ``split`` in OUT that this build would not have written (other config or shard count)."""
+        """Shards of ``split`` in OUT that this build would not have written (other config or shard count).
+
+        A shard whose record carries this fingerprint is this build's even when the file is damaged
+        (truncated, edited): the build rewrites it rather than refusing.
+        """
         out = []
         for path in self.existing_shards(split):
             stem = path.name[len(split) + 1 : -len(".parquet")]
             i, _, total = stem.partition("-of-")
-            if int(total) != n or self.complete_record(split, int(i), n, fingerprint) is None:
+            if int(total) != n or self._recorded_fingerprint(split, int(i), n) != fingerprint:
                 out.append(path.name)
         return out
+
+    def _recorded_fingerprint(self, split: str, i: int, n: int) -> str | None:
+        try:
+            return json.loads(self.record_path(split, i, n).read_text(encoding="utf-8")).get("fingerprint")
+        except (OSError, json.JSONDecodeError, AttributeError):
+            return None
 
     def remove_split(self, split: str) -> None:
         for path in self.existing_shards(split):
