@@ -1,18 +1,26 @@
-"""Benchmark of `syfis build` at R2R and PREVALENT scale (issue #5). Not a test: run on demand, `nice`d.
+"""Benchmark of `syfis build` at R2R, PREVALENT and ScaleVLN scale (issues #5, #12). Not a test: run on
+demand, `nice`d.
 
     python benchmarks/bench_build.py [--data-dir ../shared/data] [--work /tmp/syfis-bench-build]
-                                     [--num 1076818] [--workers 2]
+                                     [--num 1076818] [--big 4900000] [--workers 2]
+                                     [--baseline-src DIR] [--density]
 
-1. samples 1,076,818 augmentation trajectories with `syfis paths` (untimed; ~7 M steps);
-2. warms the landmark table with the `annotations` detector (REVERIE BBox) by building R2R train once;
-3. times, from that warm table, `syfis build` of R2R train and of the 1,076,818 trajectories;
-4. repeats the big build (with 1 and with --workers processes) from a *density-filled* copy of the
-   table — every view that REVERIE leaves empty gets the five largest objects seen from its
-   viewpoint — so that most steps become rows, closer to CLIP top-5 labels on every view. That table
-   is synthetic and only measures throughput, size and memory at higher density;
-5. profiles where the time goes: the pipeline's own per-stage wall and CPU seconds (meta/info.json)
+1. samples 1,076,818 and 4,900,000 augmentation trajectories with `syfis paths` (untimed; it streams
+   its records to the file, so generating them needs no memory to speak of);
+2. warms the landmark table with the `annotations` detector (REVERIE BBox) on every view of every scan
+   (`syfis landmarks --all-views`, untimed);
+3. times, from that warm table and side by side in one run, `syfis build` of R2R train, of the
+   1,076,818 and of the 4,900,000 trajectories — the memory of the largest process and of all
+   processes, and the CPU time, which a streaming build keeps flat and linear in the input;
+4. with ``--baseline-src DIR`` (a copy of an older checkout with ``cli/`` copied to ``syfis/cli``),
+   runs R2R train and the 1,076,818 build with that code too, alternating with this code;
+5. with ``--density``, repeats the 1,076,818 build (with 1 and with --workers processes) from a
+   *density-filled* copy of the table — every view that REVERIE leaves empty gets the five largest
+   objects seen from its viewpoint — so that most steps become rows, closer to CLIP top-5 labels on
+   every view. That table is synthetic and only measures throughput, size and memory at higher density;
+6. profiles where the time goes: the pipeline's own per-stage wall and CPU seconds (meta/info.json)
    and a cProfile (CPU-time clock) of the shard stage on a slice of the trajectories, grouped into
-   Parquet encoding, draws, column construction and the rest.
+   Parquet encoding, draws, column construction, reading the spill and the rest.
 
 Each build runs in a subprocess; wall time, CPU time (user + sys of the process tree) and peak
 memory (RSS of the largest process; RSS and PSS summed over the process tree, sampled every 0.1 s —
@@ -41,7 +49,10 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 # The authors' released script on equivalent input, on this machine (issue #5): indented JSON size.
 REFERENCE_JSON_BYTES = 2.3e9
-TARGETS = {"wall_s": 30.0, "peak_rss_bytes": 1 << 30, "disk_bytes": REFERENCE_JSON_BYTES / 4}
+TARGETS = {"wall_s": 30.0, "peak_rss_bytes": 1 << 30, "disk_bytes": REFERENCE_JSON_BYTES / 4,
+           # issue #12: 1.07M paths (REVERIE table, 2 workers) as fast as before the streaming build;
+           # 4.9M paths within 1 GiB for every process and at most 4.7x the CPU of 1.07M.
+           "wall_1076818_s": 16.0, "cpu_ratio_4900000_to_1076818": 4.7}
 
 
 def _tree_memory(root: int) -> tuple[int, int, int]:
@@ -114,6 +125,11 @@ def timed(cmd: list[str], log: Path) -> dict:
 
 def syfis(*args: str) -> list[str]:
     return ["nice", "-n", "10", sys.executable, "-m", "syfis.cli.app", *args]
+
+
+def baseline(src: Path, *args: str) -> list[str]:
+    """The same command run with the code at ``src`` (``src`` first on sys.path)."""
+    return ["env", f"PYTHONPATH={src}", *syfis(*args)]
 
 
 def split_summary(out: Path, split: str) -> dict:
@@ -190,26 +206,30 @@ PROFILE_GROUPS = (
     ("draws", ("syfis/builder/draws.py", "syfis/builder/assembly.py")),
     ("columns", ("syfis/builder/columns.py", "pyarrow/compute.py", "pyarrow/array", "from_arrays")),
     ("steps_and_slicing", ("syfis/builder/steps.py", "syfis/builder/trajectories.py")),
+    ("reading_the_spill", ("syfis/builder/spill.py", "pyarrow/ipc")),
 )
 
 
 def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Path, num: int) -> dict:
     """cProfile (CPU clock) of the shard stage — assembly + Parquet writing — over ``num`` trajectories."""
+    import tempfile
     from collections import Counter
 
     from syfis.builder import pipeline, resolve_config
 
-    cfg = resolve_config({}, {"split": "aug", "data_dir": str(data_dir), "trajectories": str(trajectories),
-                              "landmark_table": str(table), "out": str(out)})
-    prepared = pipeline.prepare(cfg, say=lambda *a: None, progress=False)
+    cfg = resolve_config({"trajectories_per_shard": num},
+                         {"split": "aug", "data_dir": str(data_dir), "trajectories": str(trajectories),
+                          "landmark_table": str(table), "out": str(out)})
+    spill = Path(tempfile.mkdtemp(dir=out))
+    prepared = pipeline.prepare(cfg, spill, say=lambda *a: None, progress=False)
+    work = pipeline.plan_shards(prepared, [0], spill)
     stats: Counter = Counter()
     profiler = cProfile.Profile(time.process_time)
     start = time.process_time()
     profiler.enable()
-    with pipeline.open_writer(out / "profile.parquet", prepared.fingerprint) as writer:
-        for lo in range(0, num, pipeline.CHUNK_TRAJECTORIES):
-            hi = min(num, lo + pipeline.CHUNK_TRAJECTORIES)
-            pipeline.write_chunk(writer, pipeline.assemble_chunk(prepared, lo, hi, stats))
+    with pipeline.open_writer(out / "profile.parquet", work.fingerprint) as writer:
+        for trajs in pipeline.shard_chunks(work, 0):
+            pipeline.write_chunk(writer, pipeline.assemble_chunk(work, trajs, stats))
     profiler.disable()
     cpu = time.process_time() - start
     ps = pstats.Stats(profiler)
@@ -242,61 +262,82 @@ def main() -> None:
     ap.add_argument("--data-dir", type=Path, default=REPO.parent / "shared" / "data")
     ap.add_argument("--work", type=Path, default=Path("/tmp/syfis-bench-build"))
     ap.add_argument("--num", type=int, default=1_076_818)
+    ap.add_argument("--big", type=int, default=4_900_000, help="the ScaleVLN-sized input (0: skip)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--baseline-src", type=Path, default=None)
+    ap.add_argument("--density", action="store_true", help="also the density-filled runs")
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "build.json")
     args = ap.parse_args()
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
-    paths = work / f"aug_paths_{args.num}.json"
+    data = ["--data-dir", str(args.data_dir)]
     result: dict = {"machine": {"cpus": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
                     "targets": TARGETS, "reference_json_bytes": REFERENCE_JSON_BYTES, "workers": args.workers}
-    data = ["--data-dir", str(args.data_dir)]
-    if not paths.is_file():
-        cmd = syfis("paths", "--num", str(args.num), *data, "--out", str(paths))
-        result["paths_generation"] = timed(cmd, work / "paths.log")
-    # Warm-up (untimed as a build): detect every view both builds need into one table.
+    sizes = [args.num] + ([args.big] if args.big else [])
+    paths = {n: work / f"aug_paths_{n}.json" for n in sizes}
+    result["paths_generation"] = {}
+    for n, file in paths.items():
+        if not file.is_file():
+            cmd = syfis("paths", "--num", str(n), *data, "--out", str(file))
+            result["paths_generation"][str(n)] = timed(cmd, work / f"paths_{n}.log")
+    # Warm-up (untimed as a build): every view of every scan into one table.
     table = work / "warm" / "landmarks" / "annotations.parquet"
-    result["table_warmup"] = {}
-    for split, extra in (() if table.is_file() else (("train", []), ("aug", ["--trajectories", str(paths)]))):
-        cmd = syfis("build", "--split", split, *data, "--detector", "annotations",
-                    "--out", str(work / "warm"), "--workers", str(args.workers), *extra)
-        result["table_warmup"][split] = timed(cmd, work / f"warm_{split}.log")
+    if not table.is_file():
+        cmd = syfis("landmarks", "--detector", "annotations", "--all-views", *data, "--table", str(table))
+        result["table_warmup"] = timed(cmd, work / "warm.log")
+    builds = [("r2r_train", "train", [])] + [(f"paths_{n}", "aug", ["--trajectories", str(paths[n])])
+                                             for n in sizes]
     runs = {}
-    for name, split, extra, tab in (
-        ("r2r_train", "train", [], table),
-        (f"paths_{args.num}", "aug", ["--trajectories", str(paths)], table),
-    ):
+
+    def run(name: str, split: str, extra: list[str], tab: Path, workers: int,
+            src: Path | None = None) -> None:
         out = work / name
         shutil.rmtree(out, ignore_errors=True)
-        cmd = syfis("build", "--split", split, "--data-dir", str(args.data_dir), "--landmark-table", str(tab),
-                    "--out", str(out), "--workers", str(args.workers), *extra)
-        runs[name] = measured(cmd, work / f"{name}.log", out, split, args.workers)
-    dense = work / "dense" / "table.parquet"
-    if not dense.is_file():  # deterministic from the warm table: cached like the paths file
-        result["density_fill"] = density_filled_table(table, dense, args.data_dir / "reverie_bbox")
-    for workers in sorted({1, args.workers}):
-        out = work / f"paths_dense_w{workers}"
-        shutil.rmtree(out, ignore_errors=True)
-        cmd = syfis("build", "--split", "aug", *data, "--landmark-table", str(dense), "--out", str(out),
-                    "--workers", str(workers), "--trajectories", str(paths))
-        name = f"paths_{args.num}_density_filled_workers{workers}"
-        runs[name] = measured(cmd, work / f"{name}.log", out, "aug", workers)
-    for run in runs.values():
-        run["steps_per_wall_s"] = round(run["steps"] / run["wall_s"])
-        run["steps_per_cpu_s"] = round(run["steps"] / run["cpu_s"])
-        run["disk_vs_reference_json"] = round(run["disk_bytes"] / REFERENCE_JSON_BYTES, 4)
+        args_ = ["build", "--split", split, *data, "--landmark-table", str(tab), "--out", str(out),
+                 "--workers", str(workers), *extra]
+        cmd = baseline(src, *args_) if src is not None else syfis(*args_)
+        runs[name] = measured(cmd, work / f"{name}.log", out, split, workers)
+        shutil.rmtree(out, ignore_errors=True)  # the 4.9M output is ~0.5 GB
+
+    for name, split, extra in builds:
+        run(name, split, extra, table, args.workers)
+        if args.baseline_src is not None and name != f"paths_{args.big}":
+            run(f"{name}_baseline", split, extra, table, args.workers, args.baseline_src)
+            run(f"{name}_again", split, extra, table, args.workers)
+    if args.density:
+        dense = work / "dense" / "table.parquet"
+        if not dense.is_file():  # deterministic from the warm table: cached like the paths file
+            result["density_fill"] = density_filled_table(table, dense, args.data_dir / "reverie_bbox")
+        for workers in sorted({1, args.workers}):
+            run(f"paths_{args.num}_density_filled_workers{workers}", "aug",
+                ["--trajectories", str(paths[args.num])], dense, workers)
+    for run_ in runs.values():
+        run_["steps_per_wall_s"] = round(run_["steps"] / run_["wall_s"])
+        run_["steps_per_cpu_s"] = round(run_["steps"] / run_["cpu_s"])
+        run_["disk_vs_reference_json"] = round(run_["disk_bytes"] / REFERENCE_JSON_BYTES, 4)
     result["runs"] = runs
+    if args.big:
+        small, big = runs[f"paths_{args.num}"], runs[f"paths_{args.big}"]
+        result["scaling"] = {
+            "trajectories_ratio": round(args.big / args.num, 3),
+            "cpu_ratio": round(big["cpu_s"] / small["cpu_s"], 3),
+            "largest_process_bytes": [small["peak_rss_largest_process_bytes"],
+                                      big["peak_rss_largest_process_bytes"]],
+            "pss_all_processes_bytes": [small["peak_pss_process_tree_bytes"],
+                                        big["peak_pss_process_tree_bytes"]],
+        }
     profile_out = work / "profile"
     shutil.rmtree(profile_out, ignore_errors=True)
     profile_out.mkdir(parents=True)
-    result["profile_shard_stage_density_filled"] = profile_shard_stage(
-        args.data_dir, paths, dense, profile_out, min(args.num, 100_000))
+    result["profile_shard_stage"] = profile_shard_stage(
+        args.data_dir, paths[args.num], table, profile_out, min(args.num, 100_000))
     result["machine"]["load_avg_at_end"] = os.getloadavg()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     shown = ("wall_s", "cpu_s", "unloaded_wall_estimate_s", "load_avg_before",
              "peak_rss_largest_process_bytes", "peak_pss_process_tree_bytes", "rows", "disk_bytes")
     print(json.dumps({k: {m: v[m] for m in shown} for k, v in runs.items()}, indent=2))
+    print(json.dumps(result.get("scaling"), indent=2))
 
 
 if __name__ == "__main__":

@@ -52,6 +52,5 @@ def register(app: typer.Typer) -> None:
             records = sample_paths(
                 store, scans, num, seed, min_moves, max_moves, on_scan=lambda: bar.advance(task)
             )
-        write_r2r(records, out)
-        steps = sum(len(r["path"]) for r in records)
-        console.print(f"wrote {len(records):,} trajectories ({steps:,} steps) on {len(scans)} scans to {out}")
+        count, steps = write_r2r(records, out)
+        console.print(f"wrote {count:,} trajectories ({steps:,} steps) on {len(scans)} scans to {out}")

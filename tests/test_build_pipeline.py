@@ -276,9 +276,9 @@ def test_sampled_paths_are_shortest_paths_on_train_scans():
     data = default_sample_world()
     store = data.graphs()
     scans = train_scans(data)
-    records = sample_paths(store, scans, 300, seed=5)
-    assert records == sample_paths(store, scans, 300, seed=5)
-    assert records != sample_paths(store, scans, 300, seed=6)
+    records = list(sample_paths(store, scans, 300, seed=5))
+    assert records == list(sample_paths(store, scans, 300, seed=5))
+    assert records != list(sample_paths(store, scans, 300, seed=6))
     for rec in records:
         assert rec["scan"] in scans and 4 <= len(rec["path"]) - 1 <= 7
         graph = store[rec["scan"]]

@@ -13,7 +13,7 @@ import json
 import math
 import os
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -77,8 +77,12 @@ def sample_paths(
     min_moves: int = MIN_MOVES,
     max_moves: int = MAX_MOVES,
     on_scan: Callable[[], None] | None = None,
-) -> list[dict]:
-    """``num`` R2R-format records of shortest paths between random viewpoint pairs on ``scans``."""
+) -> Iterator[dict]:
+    """``num`` R2R-format records of shortest paths between random viewpoint pairs on ``scans``.
+
+    The graphs and the draws are prepared here (errors are raised now); the records are made one at
+    a time as the iterator is consumed, so ``write_r2r`` streams millions of them in flat memory.
+    """
     if num < 1:
         raise SyfisError(f"--num must be at least 1, got {num}")
     if not 1 <= min_moves <= max_moves:
@@ -102,39 +106,47 @@ def sample_paths(
     bounds = np.cumsum(sizes)
     scan_of = np.searchsorted(bounds, picks, side="right")
     local = picks - (bounds - sizes)[scan_of]
-    records = []
-    for k in range(num):
+    return _records(graphs, pairs, scan_of, local, headings)
+
+
+def _records(graphs: list[NavGraph], pairs: list[np.ndarray], scan_of: np.ndarray, local: np.ndarray,
+             headings: np.ndarray) -> Iterator[dict]:
+    for k in range(len(headings)):
         graph = graphs[scan_of[k]]
         a, b = pairs[scan_of[k]][local[k]]
         dist, nxt = graph._all_pairs
         path = [int(a)]
         while path[-1] != b:
             path.append(int(nxt[path[-1], b]))
-        records.append(
-            {
-                "distance": round(float(dist[a, b]), 4),
-                "scan": graph.scan,
-                "path_id": k,
-                "path": [graph.ids[i] for i in path],
-                "heading": round(float(headings[k]), 6),
-                "instructions": [],
-            }
-        )
-    return records
+        yield {
+            "distance": round(float(dist[a, b]), 4),
+            "scan": graph.scan,
+            "path_id": k,
+            "path": [graph.ids[i] for i in path],
+            "heading": round(float(headings[k]), 6),
+            "instructions": [],
+        }
 
 
-def write_r2r(records: list[dict], path: str | Path) -> None:
-    """An R2R-format JSON list, one record per line, written to a temporary name and renamed."""
+def write_r2r(records: Iterable[dict], path: str | Path) -> tuple[int, int]:
+    """An R2R-format JSON list, one record per line, written to a temporary name and renamed.
+
+    Records are written as they come (an iterator is never held whole); returns (records, steps).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    count = steps = 0
     try:
         with tmp.open("w", encoding="utf-8") as f:
             f.write("[\n")
-            for k, rec in enumerate(records):
+            for rec in records:
+                f.write(",\n" if count else "")
                 f.write(json.dumps(rec, separators=(",", ":")))
-                f.write(",\n" if k + 1 < len(records) else "\n")
-            f.write("]\n")
+                count += 1
+                steps += len(rec.get("path", ()))
+            f.write("\n]\n" if count else "]\n")
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+    return count, steps
