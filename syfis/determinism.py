@@ -3,15 +3,9 @@
 from __future__ import annotations
 
 import hashlib
-import random
 
 
 def stable_seed(*parts: object) -> int:
     """A 64-bit seed from a blake2b digest of the parts (never Python's salted ``hash``)."""
     text = "\x1f".join(str(p) for p in parts)
     return int.from_bytes(hashlib.blake2b(text.encode("utf-8"), digest_size=8).digest(), "little")
-
-
-def step_rng(seed: int, split: str, traj_id: str, step: int) -> random.Random:
-    """The generator for one (trajectory, step) of a build (DESIGN §6)."""
-    return random.Random(stable_seed(seed, split, traj_id, step))

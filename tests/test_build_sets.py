@@ -81,7 +81,7 @@ def test_keyed_sets_for_a_move_and_for_stop():
         ("scanX", "A", 15): (("lamp", "tv"), (0.9, 0.1)),
         ("scanX", "A", 18): (("sink",), (0.5,)),
     }
-    a = index.gid("scanX", "A")
+    a = index.scan_offset["scanX"] + graph.index["A"]
     move_key = a * NUM_VIEWS + 12  # A -> B: target view 12
     stop_key = a * NUM_VIEWS + 15  # STOP at A looking along view 15: T = labels(15), C = all candidates
     keyed = keyed_sets(np.array([stop_key, move_key, move_key]), index, lambda *v: table.get(v), "top1")

@@ -1,15 +1,13 @@
-"""The committed motion dictionary and seeded phrase draws."""
+"""The committed motion dictionary."""
 
 from __future__ import annotations
 
 import json
-import random
 
 import pytest
 
-from syfis.determinism import step_rng
 from syfis.errors import DataError, SyfisError
-from syfis.motion import CATEGORIES, PhraseBook, draw_phrase
+from syfis.motion import CATEGORIES, PhraseBook
 from syfis.motion.phrasebook import default_vocab_dir
 from syfis.motion.vocab import dumps_vocab
 
@@ -46,24 +44,6 @@ def test_committed_vocab_records_its_provenance_and_is_in_canonical_form():
         assert keys == sorted(keys) and all(e["count"] >= src["min_count"] for e in entries)
 
 
-def test_draws_are_seeded_and_do_not_repeat_until_exhausted():
-    phrases = ["go up", "walk up", "climb", "head up"]
-    used: list[str] = []
-    for step in range(4):
-        used.append(draw_phrase(step_rng(0, "train", "traj-1", step), phrases, used))
-    assert sorted(used) == sorted(phrases)  # four draws, four different phrases
-    again: list[str] = []
-    for step in range(4):
-        again.append(draw_phrase(step_rng(0, "train", "traj-1", step), phrases, again))
-    assert again == used
-    # Exhausted: reuse instead of failing, still deterministic and order-independent of the input list.
-    a = draw_phrase(random.Random(7), phrases, set(phrases))
-    b = draw_phrase(random.Random(7), list(reversed(phrases)), set(phrases))
-    assert a == b and a in phrases
-    with pytest.raises(SyfisError, match="no motion phrases in category UP"):
-        draw_phrase(random.Random(0), [], (), "UP")
-
-
 def test_supplement_is_merged_and_bad_files_are_named(tmp_path):
     verbs = tmp_path / "motion_verbs.json"
     verbs.write_text(json.dumps({"source": {"min_count": 1}, "categories": {
@@ -74,8 +54,6 @@ def test_supplement_is_merged_and_bad_files_are_named(tmp_path):
     assert book.phrases("UP") == ["ascend", "climb up", "go up"]
     assert book.verb_of("climb up") == "climb" and book.verb_of("ascend") == "ascend"
     assert book.phrases("DOWN") == [] and book.source["supplement"] == "motion_supplement.json"
-    with pytest.raises(SyfisError, match="no motion phrases in category DOWN"):
-        book.draw(random.Random(0), "DOWN")
     with pytest.raises(SyfisError, match="unknown motion category"):
         book.phrases("SIDEWAYS")
     verbs.write_text(json.dumps({"categories": {"SIDEWAYS": ["shuffle"]}}))

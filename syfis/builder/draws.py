@@ -3,9 +3,9 @@
 Every step owns a random stream keyed by ``blake2b(seed, split, traj_id)`` (``syfis.determinism.
 stable_seed``) and its step index, mixed with splitmix64. Draw number ``d`` of a step is a pure
 function of (seed, split, traj_id, step, d), so rows are identical for any number of workers or
-shards and under any ``PYTHONHASHSEED``. This is the counter-based form of ``determinism.step_rng``:
-seeding one ``random.Random`` per step costs ~5 µs, i.e. half a minute at PREVALENT scale, while
-these draws are numpy passes over whole columns.
+shards and under any ``PYTHONHASHSEED``. The draws are counter-based rather than one seeded
+``random.Random`` per step (~5 µs each, half a minute at PREVALENT scale): numpy passes over whole
+columns.
 
 Choices are always indices into sorted (or rank-ordered) lists, never into sets.
 """

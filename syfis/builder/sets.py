@@ -55,17 +55,6 @@ class Positive:
     easy_pool: tuple[str, ...]
 
 
-def dedupe(labels: Iterable[str]) -> tuple[str, ...]:
-    """Labels in first-seen order without repeats (two chairs in one view are one landmark)."""
-    seen: set[str] = set()
-    out = []
-    for label in labels:
-        if label not in seen:
-            seen.add(label)
-            out.append(label)
-    return tuple(out)
-
-
 def other_views(candidate_views: Sequence[int], target_view: int) -> list[int]:
     """The distinct views of the candidates that are not in the target's own view, ascending."""
     return sorted({v for v in candidate_views if v != target_view})

@@ -112,13 +112,6 @@ class GraphIndex:
         self._edge_order = np.argsort(keys, kind="stable")
         self._edge_keys = keys[self._edge_order]
 
-    @classmethod
-    def load(cls, store: GraphStore, scans: Iterable[str]) -> GraphIndex:
-        return cls({scan: store[scan] for scan in sorted(set(scans))})
-
-    def gid(self, scan: str, viewpoint: str) -> int:
-        return self.scan_offset[scan] + self.graphs[scan].index[viewpoint]
-
     def edge_of(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Edge ids of (src, dst) pairs, −1 where dst is not a candidate of src."""
         keys = np.asarray(src, dtype=np.int64) * self.num_vps + np.asarray(dst, dtype=np.int64)

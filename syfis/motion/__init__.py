@@ -3,7 +3,7 @@
 spaCy is imported only by :mod:`syfis.motion.extract`, so importing this package stays cheap.
 """
 
-from syfis.motion.phrasebook import PhraseBook, draw_phrase
+from syfis.motion.phrasebook import PhraseBook
 from syfis.motion.rules import (
     CATEGORIES,
     DEFAULT_THETA_E_DEG,
@@ -21,7 +21,6 @@ __all__ = [
     "RULES",
     "MotionRule",
     "PhraseBook",
-    "draw_phrase",
     "move_category",
     "path_categories",
 ]

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import random
-from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,9 +58,6 @@ class PhraseBook:
     def distinct_verbs(self, category: str) -> list[str]:
         return sorted({self.verb_of(p) for p in self.phrases(category)})
 
-    def draw(self, rng: random.Random, category: str, avoid: Collection[str] = ()) -> str:
-        return draw_phrase(rng, self.phrases(category), avoid, category)
-
 
 def _merge(file: Path, data: object, by_category: dict[str, set[str]], verbs: dict[str, str],
            counts: dict[str, int]) -> None:
@@ -85,15 +80,3 @@ def _merge(file: Path, data: object, by_category: dict[str, set[str]], verbs: di
                     verbs[phrase] = entry["verb"]
                 if isinstance(entry.get("count"), int):
                     counts[phrase] = counts.get(phrase, 0) + entry["count"]
-
-
-def draw_phrase(rng: random.Random, phrases: Sequence[str], avoid: Collection[str] = (),
-                category: str = "") -> str:
-    """A seeded draw from the sorted ``phrases`` not in ``avoid``; reuses phrases once all are avoided."""
-    pool = sorted(set(phrases))
-    if not pool:
-        what = f"category {category}" if category else "the category"
-        raise SyfisError(f"no motion phrases in {what}: add some to vocab/{SUPPLEMENT_FILE} "
-                         "or rebuild vocab/motion_verbs.json with a lower --min-count")
-    fresh = [p for p in pool if p not in avoid]
-    return rng.choice(fresh or pool)
