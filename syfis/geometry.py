@@ -76,14 +76,38 @@ def start_view_index(heading: float) -> int:
     return view_index(column, 1)
 
 
+_VIEWS = np.arange(NUM_VIEWS)
+_VIEW_HEADINGS = VIEW_STEP * (_VIEWS % VIEWS_PER_ROW)  # view_heading of every view, as floats
+_VIEW_ELEVATIONS = VIEW_STEP * (_VIEWS // VIEWS_PER_ROW - 1)
+
+
+def _view_offsets(headings: np.ndarray) -> np.ndarray:
+    """``wrap_angle(heading − view_heading(ix))`` for every heading (rows) and view (columns).
+
+    The same IEEE operations as :func:`wrap_angle` (fmod, then one ±2π), so the values are equal.
+    """
+    wrapped = np.fmod(np.asarray(headings, dtype=np.float64)[:, None] - _VIEW_HEADINGS[None, :], _TWO_PI)
+    wrapped = np.where(wrapped > math.pi, wrapped - _TWO_PI, wrapped)
+    return np.where(wrapped <= -math.pi, wrapped + _TWO_PI, wrapped)
+
+
 def visible_views(heading: float) -> list[int]:
     """The views (ascending) in which the simulator lists a navigable location at ``heading``.
 
     The simulator's test is ``cos(Δh) >= cos(VFOV * width / height / 2)``: |Δh| ≤ 40°, whatever the
     elevation, so a location shows up in 2 or 3 heading columns of every elevation row.
     """
-    return [ix for ix in range(NUM_VIEWS)
-            if abs(wrap_angle(heading - view_heading(ix))) <= VISIBLE_HALF_WIDTH]
+    return np.flatnonzero(np.abs(_view_offsets(np.array([heading]))[0]) <= VISIBLE_HALF_WIDTH).tolist()
+
+
+def point_ids(headings: np.ndarray, elevations: np.ndarray) -> np.ndarray:
+    """:func:`point_id` of many locations at once (a graph's edges), one numpy pass."""
+    dh = _view_offsets(headings)
+    de = np.asarray(elevations, dtype=np.float64)[:, None] - _VIEW_ELEVATIONS[None, :]
+    dist = np.where(np.abs(dh) <= VISIBLE_HALF_WIDTH, np.sqrt(dh * dh + de * de), np.inf)
+    best = np.argmin(dist, axis=1)  # the first minimum: ties go to the lower view index
+    # Every heading is within 15° of some view column, so a view always qualifies.
+    return np.where(np.isfinite(dist[np.arange(len(best)), best]), best, -1) if len(best) else best
 
 
 def point_id(heading: float, elevation: float) -> int:
@@ -93,17 +117,7 @@ def point_id(heading: float, elevation: float) -> int:
     Δe = elevation − view elevation); ties go to the lower view index, as a scan over views 0-35 that
     keeps the first minimum does.
     """
-    best_ix = -1
-    best_dist = math.inf
-    for ix in visible_views(heading):
-        dh = wrap_angle(heading - view_heading(ix))
-        de = elevation - view_elevation(ix)
-        dist = math.sqrt(dh * dh + de * de)
-        if dist < best_dist:
-            best_dist = dist
-            best_ix = ix
-    # Every heading is within 15° of some view column, so a view always qualifies.
-    return best_ix
+    return int(point_ids(np.array([heading]), np.array([elevation]))[0])
 
 
 def relative_heading(heading: float, agent_heading: float) -> float:

@@ -83,15 +83,28 @@ class NavGraph:
 
     def candidates(self, viewpoint: str) -> list[Candidate]:
         """The navigable neighbours of ``viewpoint`` with their geometry and pointId, in file order."""
-        cached = self._candidates.get(viewpoint)
-        if cached is None:
-            cached = []
-            for nb in self.neighbors[viewpoint]:
-                heading, elevation = self.direction(viewpoint, nb)
-                cached.append(Candidate(nb, heading, elevation, self.edge_length(viewpoint, nb),
-                                        geometry.point_id(heading, elevation)))
-            self._candidates[viewpoint] = cached
-        return cached
+        if not self._candidates and self.neighbors:
+            self._candidates = self._all_candidates()
+        return self._candidates[viewpoint] if viewpoint in self.neighbors else self.neighbors[viewpoint]
+
+    def _all_candidates(self) -> dict[str, list[Candidate]]:
+        """Every viewpoint's candidates at once: the pointIds in one numpy pass (``geometry.point_ids``);
+        headings, elevations and lengths with the same scalar operations as :meth:`direction` and
+        :meth:`edge_length`, so the values are those of one viewpoint at a time."""
+        src = [vp for vp, nbs in self.neighbors.items() for _ in nbs]
+        dst = [nb for nbs in self.neighbors.values() for nb in nbs]
+        a = np.array([self.index[v] for v in src], dtype=np.int64)
+        b = np.array([self.index[v] for v in dst], dtype=np.int64)
+        d32 = (self.positions32[b] - self.positions32[a]).tolist()
+        directions = [(geometry.heading_of(dx, dy), geometry.elevation_of(dx, dy, dz)) for dx, dy, dz in d32]
+        # np.linalg.norm of a vector is sqrt(x.dot(x)); the same dot, row by row.
+        lengths = [math.sqrt(row.dot(row)) for row in self.positions[a] - self.positions[b]]
+        headings, elevations = np.array(directions, dtype=np.float64).reshape(-1, 2).T
+        points = geometry.point_ids(headings, elevations)
+        out: dict[str, list[Candidate]] = {vp: [] for vp in self.neighbors}
+        for k, (vp, nb) in enumerate(zip(src, dst, strict=True)):
+            out[vp].append(Candidate(nb, directions[k][0], directions[k][1], lengths[k], int(points[k])))
+        return out
 
     def candidate(self, viewpoint: str, target: str) -> Candidate:
         for cand in self.candidates(viewpoint):
@@ -200,7 +213,8 @@ def parse_connectivity(records: object, scan: str, file: str | Path, sink: Probl
         included.append(bool(inc))
         for key in ("unobstructed", "visible"):
             flags = rec.get(key)
-            if not (isinstance(flags, list) and len(flags) == n and all(isinstance(v, bool) for v in flags)):
+            # type() is bool ⇔ isinstance(·, bool) (bool has no subclasses); map/set run at C speed.
+            if not (isinstance(flags, list) and len(flags) == n and set(map(type, flags)) <= {bool}):
                 sink.add(file, where, f"'{key}' must be a list of {n} booleans (one per record)")
                 ok = False
         if isinstance(rec.get("height"), (int, float)):

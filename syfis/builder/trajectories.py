@@ -423,6 +423,7 @@ class SeenIds:
     def __init__(self) -> None:
         self.runs: list[np.ndarray] = []
         self.texts: set[str] = set()
+        self.largest = -1  # of the plain ids met so far: a chunk of larger ids needs no lookup
 
     def repeated(self, traj_ids: list[str], numbers: np.ndarray) -> np.ndarray:
         """Per id (in file order) whether it was met before, earlier in this call included; records them."""
@@ -433,16 +434,18 @@ class SeenIds:
         ranked = values[order]
         seen = np.zeros(len(values), dtype=bool)
         seen[order[1:]] = ranked[1:] == ranked[:-1]
-        for run in self.runs:
-            pos = np.minimum(np.searchsorted(run, values), len(run) - 1)
-            seen |= run[pos] == values
+        if len(values) and ranked[0] <= self.largest:
+            for run in self.runs:
+                pos = np.minimum(np.searchsorted(run, values), len(run) - 1)
+                seen |= run[pos] == values
         dup[at] = seen
-        new = np.unique(values[~seen])
+        new = np.sort(values[~seen])  # distinct: repeats inside the chunk are marked seen
         if len(new):
+            self.largest = max(self.largest, int(new[-1]))
             self.runs.append(new)
             while len(self.runs) > 1 and len(self.runs[-2]) <= 2 * len(self.runs[-1]):
-                last = self.runs.pop()
-                self.runs[-1] = np.union1d(self.runs[-1], last)
+                last = self.runs.pop()  # runs hold disjoint ids: merging is a sort of two sorted runs
+                self.runs[-1] = np.sort(np.concatenate([self.runs[-1], last]), kind="stable")
         for i in np.flatnonzero(numbers < 0).tolist():
             t = traj_ids[i]
             if t in self.texts:
@@ -453,6 +456,18 @@ class SeenIds:
 
 
 _MOVES_PER_PASS = 1 << 21
+
+
+def _distinct(values: np.ndarray, space: int) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct values (ascending) of non-negative ``values`` < ``space`` and each one's position
+    among them: a marking pass over the dense space (np.unique hashes, which costs seconds here)."""
+    if space > 1 << 26:  # a sparse space: sort instead
+        distinct, inverse = np.unique(values, return_inverse=True)
+        return distinct, inverse.reshape(-1)
+    used = np.zeros(space, dtype=bool)
+    used[values] = True
+    remap = np.cumsum(used, dtype=np.int64) - 1
+    return np.flatnonzero(used), remap[values]
 
 
 def resolve_chunk(trajs: Trajectories, catalog: GraphCatalog, seen: SeenIds, skipped: Counts) -> Trajectories:
@@ -484,8 +499,8 @@ def resolve_chunk(trajs: Trajectories, catalog: GraphCatalog, seen: SeenIds, ski
     # lookup per distinct (scan, name) pair of the chunk.
     lengths = trajs.lengths()
     width = max(1, len(trajs.names))
-    pairs, inverse = np.unique(np.repeat(traj_scan.astype(np.int64), lengths) * width + trajs.path,
-                               return_inverse=True)
+    pairs, inverse = _distinct(np.repeat(traj_scan.astype(np.int64), lengths) * width + trajs.path,
+                               len(scan_names) * width)
     pair_gid = np.full(len(pairs), -1, dtype=np.int32)
     for u, pair in enumerate(pairs.tolist()):
         row, k = divmod(pair, width)
@@ -496,7 +511,7 @@ def resolve_chunk(trajs: Trajectories, catalog: GraphCatalog, seen: SeenIds, ski
         j = graph.index.get(name)
         if j is not None and name in graph:
             pair_gid[u] = index.scan_offset[scan_names[row]] + j
-    gid_path = pair_gid[inverse.reshape(-1)]
+    gid_path = pair_gid[inverse]
     unknown = np.add.reduceat((gid_path < 0).astype(np.int32), trajs.path_offsets[:-1]) if n else np.zeros(0)
     for i in np.flatnonzero(keep & (unknown > 0)):
         a, b = trajs.path_offsets[i], trajs.path_offsets[i + 1]
