@@ -386,7 +386,7 @@ def categories_stage(config: BuildConfig, rule, index: GraphIndex, move_keys: np
 class Landmarks:
     """The landmark lookup of the build and where it came from."""
 
-    table: object  # syfis.landmarks.LandmarkTable
+    table: object  # syfis.landmarks.LandmarkTable (None once the landmark sets are built)
     table_path: Path
     detector_id: dict
     detection: dict  # counts of the detection run (views needed, cached, computed, skipped)
@@ -769,6 +769,7 @@ def prepare(config: BuildConfig, spill_dir: Path, say=print, progress: bool = Tr
     categories = categories_stage(config, rule, index, move_keys, reports)
     landmarks = landmarks_stage(config, index, set_keys, reports, say, progress)
     sets = landmark_sets_stage(config, index, set_keys, landmarks, reports)
+    landmarks = replace(landmarks, table=None)  # every lookup is in ``sets`` now; forked workers need none
     dicts = Dictionaries(index, categories.phrases, sets.keyed.labels, sets.keyed)
     n = config.num_shards or max(1, math.ceil(scanned.trajectories / config.trajectories_per_shard))
     config = replace(
