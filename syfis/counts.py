@@ -20,7 +20,7 @@ class Counts:
     examples: dict[str, list[str]] = field(default_factory=dict)
     max_examples: int = MAX_EXAMPLES
 
-    def add(self, reason: str, n: int = 1, example: str | None = None) -> None:
+    def add(self, reason: str, example: str | None = None, n: int = 1) -> None:
         if n <= 0:
             return
         self.counts[reason] = self.counts.get(reason, 0) + n
@@ -33,14 +33,14 @@ class Counts:
         """Add ``other``'s counts (and, while room is left, its examples)."""
         if isinstance(other, Counts):
             for reason, n in other.counts.items():
-                self.add(reason, n)
+                self.add(reason, n=n)
                 for ex in other.examples.get(reason, []):
                     kept = self.examples.setdefault(reason, [])
                     if len(kept) < self.max_examples:
                         kept.append(ex)
         else:
             for reason, n in other.items():
-                self.add(reason, int(n))
+                self.add(reason, n=int(n))
 
     def __getitem__(self, reason: str) -> int:
         return self.counts.get(reason, 0)
@@ -54,6 +54,7 @@ class Counts:
     def __bool__(self) -> bool:
         return bool(self.counts)
 
+    @property
     def total(self) -> int:
         return sum(self.counts.values())
 

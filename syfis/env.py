@@ -12,7 +12,7 @@ path. An episode ends at STOP or after ``max_actions`` decisions (15, as in the 
 from __future__ import annotations
 
 import re
-from collections import Counter, OrderedDict
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from syfis import geometry
+from syfis.counts import Counts
 from syfis.episodes import FgEpisode, check_episodes_against_graphs, read_episodes, read_fgr2r
 from syfis.errors import DataError, ProblemSink
 from syfis.features import ANGLE_DIM, ANGLE_REPEAT, FeatureStore, feature_key
@@ -129,28 +130,13 @@ class NavEpisode:
         return mask if mask.any() else None
 
 
-@dataclass
-class SkipReport:
+class SkipReport(Counts):
     """Counted reasons for leaving episodes out, with the first few examples of each."""
 
-    counts: Counter = field(default_factory=Counter)
-    examples: dict[str, list[str]] = field(default_factory=dict)
-
-    def add(self, reason: str, example: str) -> None:
-        self.counts[reason] += 1
-        shown = self.examples.setdefault(reason, [])
-        if len(shown) < 3:
-            shown.append(example)
-
-    @property
-    def total(self) -> int:
-        return sum(self.counts.values())
-
     def lines(self) -> list[str]:
-        return [
-            f"{n} skipped: {reason} (e.g. {'; '.join(self.examples[reason])})"
-            for reason, n in self.counts.most_common()
-        ]
+        most_first = sorted(self.counts.items(), key=lambda item: -item[1])  # ties: first met first
+        return [f"{n} skipped: {reason} (e.g. {'; '.join(self.examples.get(reason, []))})"
+                for reason, n in most_first]
 
 
 def _missing_feature_viewpoints(graph: NavGraph, features: FeatureStore) -> set[str]:

@@ -215,7 +215,7 @@ def test_on_a_sample_world_build_features_are_found_via_info_json(tmp_path):
     rows = read_rows(tmp_path / "syfis", "val_unseen")
     store = open_features(feats)
     examples, report = build_examples(rows, Vocab.build(r["positive"] for r in rows), store)
-    assert report.total() == 0 and len(examples) == len(rows) > 0
+    assert report.total == 0 and len(examples) == len(rows) > 0
     # every step is an example, the STOP step included, with the target view among its views
     assert {r["step"] for r in rows} >= {0, 1}
     for row, ex in zip(rows, examples, strict=True):

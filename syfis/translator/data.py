@@ -11,12 +11,13 @@ view — the same rule for every candidate, so no candidate (e.g. the target) is
 from __future__ import annotations
 
 import re
-from collections import Counter, OrderedDict
-from dataclasses import dataclass, field
+from collections import OrderedDict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from syfis.counts import Counts
 from syfis.errors import DataError
 from syfis.features import FeatureStore, feature_key, view_angle_table
 from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID, Vocab
@@ -89,21 +90,11 @@ class Example:
 
 
 @dataclass
-class SkipReport:
+class SkipReport(Counts):
     """Steps left out, by reason, with the first few names of each."""
 
-    counts: Counter = field(default_factory=Counter)
-    examples: dict[str, list[str]] = field(default_factory=dict)
+    max_examples: int = 5
     kept: int = 0
-
-    def add(self, reason: str, name: str) -> None:
-        self.counts[reason] += 1
-        names = self.examples.setdefault(reason, [])
-        if len(names) < 5:
-            names.append(name)
-
-    def total(self) -> int:
-        return sum(self.counts.values())
 
     def lines(self) -> list[str]:
         return [f"skipped {n} step(s): {reason} (e.g. {', '.join(self.examples[reason])})"
