@@ -103,3 +103,17 @@ def test_moved_output_keeps_complete_shards_and_a_damaged_shard_is_rebuilt(tmp_p
     assert result.exit_code == 0, result.output
     assert damaged.read_bytes() == original
     assert pq.read_table(damaged).num_rows == 1705
+
+
+def _double(x: int) -> int:
+    if x == 3:
+        raise DataError("input.json", "record 3", "bad record")
+    return 2 * x
+
+
+def test_executor_runs_items_in_workers_and_raises_their_errors():
+    from syfis.builder.executor import Executor
+
+    assert sorted(Executor(_double, [1, 2, 4], workers=2).results()) == [2, 4, 8]
+    with pytest.raises(SyfisError, match="input.json.*record 3.*bad record"):
+        list(Executor(_double, [1, 3, 4], workers=2).results())

@@ -9,6 +9,7 @@ exception is raised in the parent, and a worker that dies (killed, out of memory
 from __future__ import annotations
 
 import multiprocessing
+import pickle
 import queue
 from collections.abc import Callable, Iterator, Sequence
 
@@ -23,10 +24,13 @@ def _serve(task: Callable, todo, done) -> None:
         try:
             done.put(("ok", task(item)))
         except BaseException as e:  # noqa: BLE001 - every failure goes back to the parent
-            try:
-                done.put(("error", e))
-            except Exception:  # an exception that cannot be pickled travels as its text
-                done.put(("error", SyfisError(f"{type(e).__name__}: {e}")))
+            try:  # pickled (and checked) here: the queue pickles in a thread, where a failure is lost
+                payload = pickle.dumps(e)
+                pickle.loads(payload)
+            except Exception:  # an exception that does not survive pickling travels as its message
+                text = str(e) if isinstance(e, SyfisError) else f"{type(e).__name__}: {e}"
+                payload = pickle.dumps(SyfisError(text))
+            done.put(("error", payload))
             return
 
 
@@ -58,13 +62,14 @@ class Executor:
                         break
                     except queue.Empty:
                         dead = [p for p in self._procs if p.exitcode not in (None, 0)]
-                        if dead:
+                        if dead or all(p.exitcode is not None for p in self._procs):
+                            code = dead[0].exitcode if dead else 0
                             raise SyfisError(
-                                f"a build worker died (exit code {dead[0].exitcode}; out of memory?): "
+                                f"a build worker died (exit code {code}; out of memory?): "
                                 "rerun with fewer --workers; complete shards are kept"
                             ) from None
                 if kind == "error":
-                    raise value
+                    raise pickle.loads(value)
                 yield value
         finally:
             for p in self._procs:
