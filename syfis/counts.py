@@ -14,7 +14,10 @@ MAX_EXAMPLES = 3
 
 @dataclass
 class Counts:
-    """reason → count, plus the first few examples of each reason (in the order they were met)."""
+    """reason → count, plus the first few examples of each reason (in the order they were met).
+
+    Always truthy, also when empty (``skips = skips or Counts()`` must keep a caller's empty report).
+    """
 
     counts: dict[str, int] = field(default_factory=dict)
     examples: dict[str, list[str]] = field(default_factory=dict)
@@ -47,12 +50,6 @@ class Counts:
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.counts)
-
-    def __len__(self) -> int:
-        return len(self.counts)
-
-    def __bool__(self) -> bool:
-        return bool(self.counts)
 
     @property
     def total(self) -> int:
