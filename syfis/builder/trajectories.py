@@ -180,7 +180,7 @@ class LayoutChanged(Exception):
     the record-by-record reader (``read_chunks(path, fast=False)``)."""
 
 
-def read_chunks(path: str | Path, records: int = CHUNK_RECORDS, fast: bool = True) -> Iterator[Trajectories]:
+def read_chunks(path: str | Path, records: int | None = None, fast: bool = True) -> Iterator[Trajectories]:
     """An R2R-format file (R2R, R4R, PREVALENT augmentation, ``syfis paths`` output) in chunks.
 
     Files with one record per line (what ``syfis paths`` writes) are parsed block by block by Arrow's
@@ -203,7 +203,7 @@ def read_chunks(path: str | Path, records: int = CHUNK_RECORDS, fast: bool = Tru
         else:
             if handed_out:
                 return
-    yield from _record_chunks(path, records)
+    yield from _record_chunks(path, records or CHUNK_RECORDS)
 
 
 _FAST_BLOCK = 1 << 24
