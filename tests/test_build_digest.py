@@ -52,3 +52,12 @@ def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):
     rows = [row for s in shards for row in pq.read_table(s).to_pylist()]
     digest = hashlib.sha256(json.dumps(rows, sort_keys=True, default=str).encode()).hexdigest()
     assert (len(rows), digest) == PINNED["train"]
+    # The same trajectories one record per line: Arrow's line reader, a few records per block.
+    from syfis.builder.augment import write_r2r
+    from syfis.sample import default_sample_world
+
+    lines = tmp_path / "train_lines.json"
+    write_r2r(json.loads(default_sample_world().r2r_file("train").read_text()), lines)
+    result = run_cli("build", "--split", "train", "--trajectories", lines, "--out", tmp_path / "lines")
+    assert result.exit_code == 0, result.output
+    assert rows_digest(tmp_path / "lines" / "data" / "train-00000-of-00001.parquet") == PINNED["train"]
