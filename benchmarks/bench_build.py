@@ -8,7 +8,8 @@ demand, `nice`d.
 1. samples 1,076,818 and 4,900,000 augmentation trajectories with `syfis paths` (untimed; it streams
    its records to the file, so generating them needs no memory to speak of);
 2. warms the landmark table with the `annotations` detector (REVERIE BBox) on every view of every scan
-   (`syfis landmarks --all-views`, untimed);
+   (`syfis landmarks --all-views`, untimed), and a second table with only the views R2R train needs
+   (a build with detection), so that R2R train's start-up is not dominated by reading 380k views;
 3. times, from that warm table and side by side in one run, `syfis build` of R2R train, of the
    1,076,818 and of the 4,900,000 trajectories — the memory of the largest process and of all
    processes, and the CPU time, which a streaming build keeps flat and linear in the input;
@@ -285,8 +286,13 @@ def main() -> None:
     if not table.is_file():
         cmd = syfis("landmarks", "--detector", "annotations", "--all-views", *data, "--table", str(table))
         result["table_warmup"] = timed(cmd, work / "warm.log")
-    builds = [("r2r_train", "train", [])] + [(f"paths_{n}", "aug", ["--trajectories", str(paths[n])])
-                                             for n in sizes]
+    train_table = work / "warm_train" / "landmarks" / "annotations.parquet"
+    if not train_table.is_file():
+        cmd = syfis("build", "--split", "train", *data, "--detector", "annotations",
+                    "--out", str(work / "warm_train"))
+        result["train_table_warmup"] = timed(cmd, work / "warm_train.log")
+    builds = [("r2r_train", "train", [], train_table)] + [
+        (f"paths_{n}", "aug", ["--trajectories", str(paths[n])], table) for n in sizes]
     runs = {}
 
     def run(name: str, split: str, extra: list[str], tab: Path, workers: int,
@@ -299,11 +305,11 @@ def main() -> None:
         runs[name] = measured(cmd, work / f"{name}.log", out, split, workers)
         shutil.rmtree(out, ignore_errors=True)  # the 4.9M output is ~0.5 GB
 
-    for name, split, extra in builds:
-        run(name, split, extra, table, args.workers)
+    for name, split, extra, tab in builds:
+        run(name, split, extra, tab, args.workers)
         if args.baseline_src is not None and name != f"paths_{args.big}":
-            run(f"{name}_baseline", split, extra, table, args.workers, args.baseline_src)
-            run(f"{name}_again", split, extra, table, args.workers)
+            run(f"{name}_baseline", split, extra, tab, args.workers, args.baseline_src)
+            run(f"{name}_again", split, extra, tab, args.workers)
     if args.density:
         dense = work / "dense" / "table.parquet"
         if not dense.is_file():  # deterministic from the warm table: cached like the paths file
