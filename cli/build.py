@@ -105,7 +105,7 @@ def register(app: typer.Typer) -> None:
         shard_index: int = typer.Option(None, "--shard-index", help="Build only this shard (0-based)."),
         seed: int = typer.Option(None, "--seed", help="Seed of all draws (default 0)."),
         config: Path = typer.Option(
-            None, "--config", help="YAML/JSON file of these options; CLI overrides it."
+            None, "--config", help="YAML/JSON file; keys are these flag names (- or _). CLI overrides it."
         ),
         motion_rule: str = typer.Option(None, "--motion-rule", help="paper | reference | goal."),
         theta_h: float = typer.Option(None, "--theta-h", help="paper rule: heading threshold, degrees."),
