@@ -216,7 +216,7 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
     import tempfile
     from collections import Counter
 
-    from syfis.builder import pipeline, resolve_config
+    from syfis.builder import pipeline, resolve_config, shards
 
     cfg = resolve_config({"trajectories_per_shard": num},
                          {"split": "aug", "data_dir": str(data_dir), "trajectories": str(trajectories),
@@ -228,9 +228,9 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
     profiler = cProfile.Profile(time.process_time)
     start = time.process_time()
     profiler.enable()
-    with pipeline.open_writer(out / "profile.parquet", work.fingerprint) as writer:
-        for trajs in pipeline.shard_chunks(work, 0):
-            pipeline.write_chunk(writer, pipeline.assemble_chunk(work, trajs, stats))
+    with shards.open_writer(out / "profile.parquet", work.fingerprint) as writer:
+        for trajs in shards.shard_chunks(work, 0):
+            shards.write_chunk(writer, shards.assemble_chunk(work, trajs, stats))
     profiler.disable()
     cpu = time.process_time() - start
     ps = pstats.Stats(profiler)

@@ -39,17 +39,17 @@ def test_sample_world_rows_are_pinned(tmp_path, split):
 def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):
     """Tiny reading chunks (scans first met late, repeated ids across chunks, ids out of order, so the
     spill is scattered into buckets), tiny assembly chunks, 3 shards in 2 workers: the same rows."""
-    from syfis.builder import pipeline, trajectories
+    from syfis.builder import shards, trajectories
 
     monkeypatch.setattr(trajectories, "CHUNK_RECORDS", 7)  # record-by-record reader
     monkeypatch.setattr(trajectories, "_FAST_BLOCK", 2000)  # line reader (a few records a block)
-    monkeypatch.setattr(pipeline, "CHUNK_TRAJECTORIES", 5)
+    monkeypatch.setattr(shards, "CHUNK_TRAJECTORIES", 5)
     out = tmp_path / "out"
     result = run_cli("build", "--split", "train", "--out", out, "--num-shards", "3", "--workers", "2")
     assert result.exit_code == 0, result.output
-    shards = sorted((out / "data").glob("train-*.parquet"))
-    assert len(shards) == 3
-    rows = [row for s in shards for row in pq.read_table(s).to_pylist()]
+    files = sorted((out / "data").glob("train-*.parquet"))
+    assert len(files) == 3
+    rows = [row for s in files for row in pq.read_table(s).to_pylist()]
     digest = hashlib.sha256(json.dumps(rows, sort_keys=True, default=str).encode()).hexdigest()
     assert (len(rows), digest) == PINNED["train"]
     # The same trajectories one record per line: Arrow's line reader, a few records per block.

@@ -1,7 +1,8 @@
 """`syfis build` as a pipeline of named stages, each with a typed result and a counted report.
 
-    open_inputs → scan_trajectories (read → resolve against graphs → steps, chunk by chunk, spilled
-    to disk) → categories → landmarks → landmark_sets → plan_shards → assemble_and_write (per shard)
+    open_inputs → scan_trajectories (:mod:`.scan`: read → resolve against graphs → steps, chunk by
+    chunk, spilled to disk) → categories → landmarks → landmark_sets → plan_shards →
+    assemble_and_write (:mod:`.shards`, per shard)
 
 Reading streams: each chunk of the trajectory file is resolved, its distinct step keys marked and
 its trajectories appended to a spill file, so no stage holds the whole file. Per-key work
@@ -16,135 +17,39 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import platform
 import shutil
 import tempfile
 import time
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager, nullcontext
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from syfis import __version__
-from syfis.builder import assembly, draws
-from syfis.builder.columns import SCHEMA, SCHEMA_VERSION, WRITE_SCHEMA, Dictionaries, Template, chunk_table
+from syfis.builder.columns import SCHEMA, SCHEMA_VERSION, Dictionaries, Template
 from syfis.builder.config import DETECTOR_OPTIONS, BuildConfig
-from syfis.builder.executor import Executor
 from syfis.builder.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
-from syfis.builder.output import INFO_FORMAT, OutputDir, write_card, write_json_atomic
-from syfis.builder.spill import ShardSource, Spill, SpillWriter, to_trajectories
-from syfis.builder.steps import expand
-from syfis.builder.trajectories import (
-    LayoutChanged,
-    SeenIds,
-    Trajectories,
-    natural_order,
-    read_chunks,
-    resolve_chunk,
-)
+from syfis.builder.output import INFO_FORMAT, OutputDir, write_card
+from syfis.builder.reports import Reports
+from syfis.builder.scan import Numbering, Scanned, final_numbering, scan_trajectories
+from syfis.builder.shards import build_shard, build_shards, shard_bounds
+from syfis.builder.spill import ShardSource
 from syfis.builder.verbs import PhraseIndex
-from syfis.builder.world import GraphCatalog, GraphIndex
-from syfis.counts import Counts
+from syfis.builder.world import GraphIndex
 from syfis.errors import DataError, SyfisError
-from syfis.geometry import NUM_VIEWS
 from syfis.hashing import sha256_file
 
-CHUNK_TRAJECTORIES = 16_384
-# Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded;
-# they reach the writer as dictionary arrays (columns.WRITE_SCHEMA), so it stores our codes as they are.
-DICTIONARY_COLUMNS = [
-    "split",
-    "scan",
-    "path_id",
-    "traj_id",
-    "viewpoint",
-    "next_viewpoint",
-    "category",
-    "verb",
-    "landmark",
-    "positive",
-    "anchor",
-    "negatives.list.element.text",
-    "negatives.list.element.landmark",
-    "negatives.list.element.kind",
-    "distinctive.list.element",
-    "hard.list.element",
-    "easy.list.element",
-    "target_labels.list.element",
-    "candidates.list.element",
-    "instructions.list.element",
-]
-STATISTICS_COLUMNS = [
-    "split",
-    "scan",
-    "path_id",
-    "traj_id",
-    "step",
-    "num_steps",
-    "category",
-    "fallback",
-    "num_negatives",
-]
 REASON_NO_PHRASES = "category_has_no_phrases"
-
-
-@dataclass
-class StageReport:
-    """What one stage took in, passed on, and dropped (by reason)."""
-
-    name: str
-    inputs: int = 0
-    outputs: int = 0
-    dropped: dict[str, int] = field(default_factory=dict)
-    seconds: float = 0.0
-    examples: dict[str, str] = field(default_factory=dict)
-    peak_rss_mb: float = 0.0  # of this process, when the stage ended
-    # CPU seconds (user + sys, all threads; for the shard stage summed over the worker processes):
-    # on a shared machine wall seconds depend on the load, CPU seconds much less.
-    cpu_seconds: float = 0.0
-
-    def count(self, dropped: Counts) -> None:
-        self.dropped, self.examples = dropped.sorted_counts(), dropped.first_examples()
-
-
-class Reports:
-    """The stage reports of one build, in pipeline order; :meth:`timed` adds a stretch of work."""
-
-    def __init__(self) -> None:
-        self.stages: dict[str, StageReport] = {}
-
-    def __getitem__(self, name: str) -> StageReport:
-        if name not in self.stages:
-            self.stages[name] = StageReport(name)
-        return self.stages[name]
-
-    @contextmanager
-    def timed(self, name: str):
-        """Time a stretch of stage ``name`` (stages that run interleaved, chunk by chunk, add up)."""
-        import resource
-
-        report = self[name]
-        wall, cpu = time.perf_counter(), time.process_time()
-        try:
-            yield report
-        finally:
-            report.seconds += time.perf_counter() - wall
-            report.cpu_seconds = round(report.cpu_seconds + time.process_time() - cpu, 3)
-            report.peak_rss_mb = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
-
-    def as_list(self) -> list[dict]:
-        return [asdict(s) for s in self.stages.values()]
 
 
 def _digest(obj: object) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
-# --- stage 0: inputs ------------------------------------------------------------------------------
+# --- stage 0: inputs ----------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -185,161 +90,6 @@ def open_inputs(config: BuildConfig, say) -> Inputs:
                 "pass --trajectories FILE for other R2R-format files, e.g. an augmentation set",
             )
     return Inputs(data, traj_file, sample)
-
-
-# --- stage 1: read → resolve → steps, streaming -----------------------------------------------------
-
-
-@dataclass
-class Scanned:
-    """The trajectory file after one streaming pass.
-
-    The kept trajectories are in ``spill`` (file order, running ids of ``catalog``); ``rank[k]`` is
-    the position of spill row k in id order (None: already in id order). The distinct step keys
-    are in the running numbering, see :func:`final_numbering`.
-    """
-
-    records: int
-    skipped: Counts
-    catalog: GraphCatalog
-    set_keys: np.ndarray
-    move_keys: np.ndarray
-    spill: Spill
-    rank: np.ndarray | None
-
-    @property
-    def trajectories(self) -> int:
-        return len(self.spill)
-
-
-class _KeyMarks:
-    """Distinct keys as marks over the dense key spaces (np.unique over 7 M steps costs seconds)."""
-
-    def __init__(self) -> None:
-        self.sets = np.zeros(0, dtype=bool)
-        self.moves = np.zeros(1, dtype=bool)  # slot 0 = STOP (move key −1)
-
-    def mark(self, steps, index: GraphIndex) -> None:
-        need_sets = index.num_vps * NUM_VIEWS
-        need_moves = max(1, len(index.edge_src)) * NUM_VIEWS * 2 + 1
-        if len(self.sets) < need_sets:
-            self.sets = np.concatenate([self.sets, np.zeros(need_sets - len(self.sets), dtype=bool)])
-        if len(self.moves) < need_moves:
-            self.moves = np.concatenate([self.moves, np.zeros(need_moves - len(self.moves), dtype=bool)])
-        self.sets[steps.set_key] = True
-        self.moves[steps.move_key + 1] = True
-
-
-class _IdOrder:
-    """The ids of the kept trajectories, to sort them: 8 bytes each while every id is plain."""
-
-    def __init__(self) -> None:
-        self.numbers: list[np.ndarray] = []
-        self.texts: dict[int, str] = {}  # kept position -> id, for ids that are not plain
-        self.count = 0
-
-    def add(self, trajs: Trajectories) -> None:
-        numbers = trajs.int_ids
-        for k in np.flatnonzero(numbers < 0).tolist():
-            self.texts[self.count + k] = trajs.traj_id[k]
-        self.numbers.append(numbers)
-        self.count += len(trajs)
-
-    def rank(self) -> np.ndarray | None:
-        """Position of each kept trajectory in id order; None when they are in that order already."""
-        numbers = np.concatenate(self.numbers) if self.numbers else np.zeros(0, dtype=np.int64)
-        if not self.texts:
-            order = np.argsort(numbers, kind="stable")
-        else:  # plain ids are their decimal text
-            order = natural_order([self.texts.get(k) or str(v) for k, v in enumerate(numbers.tolist())])
-        if (order == np.arange(len(order))).all():
-            return None
-        rank = np.empty(len(order), dtype=np.int64)
-        rank[order] = np.arange(len(order), dtype=np.int64)
-        return rank
-
-
-def scan_trajectories(inputs: Inputs, spill_dir: Path, reports: Reports) -> Scanned:
-    """Read, resolve and expand the trajectory file chunk by chunk (one pass; see :class:`Scanned`)."""
-    from syfis.graph import GraphStore
-
-    store = GraphStore(inputs.data.connectivity_dir)
-    try:
-        return _scan(inputs.trajectories, store, spill_dir, reports, fast=True)
-    except LayoutChanged:  # a line-per-record file with an odd record late on: the precise reader
-        for name in ("read_trajectories", "resolve_against_graphs", "steps"):
-            reports.stages.pop(name, None)
-        return _scan(inputs.trajectories, store, spill_dir, reports, fast=False)
-
-
-def _scan(path: Path, store, spill_dir: Path, reports: Reports, fast: bool) -> Scanned:
-    catalog, seen, skipped = GraphCatalog(store), SeenIds(), Counts()
-    marks, ids = _KeyMarks(), _IdOrder()
-    writer = SpillWriter(spill_dir / "trajectories.arrow")
-    records = steps = 0
-    chunks = read_chunks(path, fast=fast)
-    try:
-        while True:
-            with reports.timed("read_trajectories"):
-                raw = next(chunks, None)
-            if raw is None:
-                break
-            records += len(raw)
-            with reports.timed("resolve_against_graphs"):
-                kept = resolve_chunk(raw, catalog, seen, skipped)
-                del raw
-            with reports.timed("steps"):
-                chunk_steps = expand(kept, catalog.running())
-                marks.mark(chunk_steps, catalog.running())
-                steps += len(chunk_steps)
-                del chunk_steps
-                ids.add(kept)
-                writer.write(kept)
-    finally:
-        spill = writer.close()
-    r = reports["read_trajectories"]
-    r.inputs = r.outputs = records
-    if records == 0:
-        raise DataError(path, "", "the trajectory file holds no trajectories")
-    r = reports["resolve_against_graphs"]
-    r.inputs, r.outputs = records, len(spill)
-    r.count(skipped)
-    if len(spill) == 0:
-        raise SyfisError(
-            f"no trajectory of {path} fits the graphs: "
-            + ", ".join(f"{k}: {v}" for k, v in skipped.sorted_counts().items())
-        )
-    with reports.timed("steps") as r:
-        r.inputs, r.outputs = len(spill), steps
-        set_keys = np.flatnonzero(marks.sets)
-        move_keys = np.flatnonzero(marks.moves) - 1
-        rank = ids.rank()
-    return Scanned(records, skipped, catalog, set_keys, move_keys, spill, rank)
-
-
-@dataclass(frozen=True)
-class Numbering:
-    """The final graph index (sorted scans) and the maps from the reading pass's running ids."""
-
-    index: GraphIndex
-    vp_map: np.ndarray
-    edge_map: np.ndarray  # one extra last entry −1
-
-    def set_keys(self, running: np.ndarray) -> np.ndarray:
-        g, t = np.divmod(running, NUM_VIEWS)
-        return np.sort(self.vp_map[g].astype(np.int64) * NUM_VIEWS + t)
-
-    def move_keys(self, running: np.ndarray) -> np.ndarray:
-        """(edge, agent view, arrives) keys in the final numbering; −1 (STOP) stays."""
-        stop = running < 0
-        rest, arrives = np.divmod(np.maximum(running, 0), 2)
-        edge, view = np.divmod(rest, NUM_VIEWS)
-        final = (self.edge_map[edge].astype(np.int64) * NUM_VIEWS + view) * 2 + arrives
-        return np.sort(np.where(stop, -1, final))
-
-
-def final_numbering(scanned: Scanned) -> Numbering:
-    return Numbering(*scanned.catalog.final())
 
 
 # --- stage 2: per-key work: categories, landmarks, landmark sets ---------------------------------
@@ -452,9 +202,6 @@ def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray
     return Landmarks(table, table_path, dict(table.detector_id), detection)
 
 
-REASON_NO_PHRASES = "category_has_no_phrases"
-
-
 @dataclass(frozen=True)
 class SetTables:
     """Landmark sets of every distinct set key and the drop reason of each (0 = has a positive)."""
@@ -477,7 +224,7 @@ def landmark_sets_stage(config: BuildConfig, index: GraphIndex, set_keys: np.nda
     return SetTables(keyed, reason_names, reason_code)
 
 
-# --- stage 3: the plan of the shards ------------------------------------------------------------
+# --- stage 3: the plan of the shards (stage 1 is syfis.builder.scan, stage 4 syfis.builder.shards) ---
 
 
 @dataclass(frozen=True)
@@ -523,172 +270,6 @@ def fingerprint_of(config: BuildConfig, rule, num_shards: int, traj_sha256: str,
             "detector": detector_id,
         }
     )
-
-
-# --- stage 4: assembly and shards ----------------------------------------------------------------
-
-
-def shard_bounds(n: int, num_shards: int, i: int) -> tuple[int, int]:
-    """Trajectories [lo, hi) of shard i: contiguous blocks of the sorted trajectories."""
-    return i * n // num_shards, (i + 1) * n // num_shards
-
-
-CHUNK_TRAJECTORIES = 16_384
-
-
-def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: Counter):
-    """The table of the trajectories ``trajs`` (final numbering, id order), updating ``stats``."""
-    index = work.numbering.index
-    steps = expand(trajs, index)
-    category = work.categories.of(steps.move_key)
-    sets, phrases = work.sets, work.categories.phrases
-    key_rows = sets.keyed.rows_of(steps.set_key)
-    code = sets.reason_code[key_rows]
-    code = np.where((code == 0) & (phrases.count[category] == 0), len(sets.reason_names) - 1, code)
-    keep = np.flatnonzero(code == 0)
-    for c, count in enumerate(np.bincount(code, minlength=len(sets.reason_names)).tolist()):
-        if c and count:
-            stats[f"drop:{sets.reason_names[c]}"] += count
-    # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
-    traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.traj_id, trajs.numbers())
-    streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
-    kept_verbs = assembly.draw_verbs(
-        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives
-    )
-    kr = key_rows[keep]
-    k = sets.keyed
-    negatives = assembly.draw_negative_landmarks(
-        streams,
-        k.hard_flat,
-        k.hard_start[kr],
-        k.hard_size[kr],
-        k.easy_flat,
-        k.easy_start[kr],
-        k.easy_size[kr],
-        work.negatives,
-        work.hard_negatives,
-    )
-    kept = steps.take(keep)
-    table = chunk_table(
-        work.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, work.dicts,
-        work.template,
-    )
-    stats["steps"] += len(steps)
-    stats["rows"] += len(keep)
-    stats["trajectories"] += len(trajs)
-    stats["trajectories_with_rows"] += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
-    stats["fallback"] += int(k.fallback[kr].sum())
-    stats["anchor_missing"] += int((kept_verbs.anchor < 0).sum())
-    stats["hard_negatives"] += int(negatives.hard.sum())
-    stats["easy_negatives"] += int((negatives.labels >= 0).sum() - negatives.hard.sum())
-    for c, count in enumerate(np.bincount(category[keep], minlength=len(phrases.categories)).tolist()):
-        if count:
-            stats[f"category:{phrases.categories[c]}"] += count
-    for c, count in enumerate(np.bincount(negatives.count, minlength=work.negatives + 1).tolist()):
-        if count:
-            stats[f"negatives:{c}"] += count
-    return table
-
-
-def shard_chunks(work: ShardWork, i: int):
-    """Shard i's trajectories, :data:`CHUNK_TRAJECTORIES` at a time, in id order (final numbering)."""
-    lo, hi = work.bounds(i)
-    if i in work.source.buckets:  # the shard sorts its bucket (one shard's trajectories) first
-        table = work.source.table(i)
-        for start in range(0, hi - lo, CHUNK_TRAJECTORIES):
-            part = table.slice(start, CHUNK_TRAJECTORIES)
-            yield to_trajectories(part, work.numbering.vp_map, work.numbering.edge_map)
-        return
-    for start in range(lo, hi, CHUNK_TRAJECTORIES):
-        part = work.source.spill.rows(start, min(hi, start + CHUNK_TRAJECTORIES))
-        yield to_trajectories(part, work.numbering.vp_map, work.numbering.edge_map)
-
-
-# zstd level 1 (Arrow's default) and 1 MiB pages: higher levels cost more CPU than they save in bytes.
-PAGE_BYTES = 1 << 20
-
-
-def open_writer(path: Path, fingerprint: str):
-    """A Parquet writer for shards: dictionary arrays in, plain :data:`SCHEMA` types for readers.
-
-    The Arrow schema is not stored (it would make readers return dictionary columns); Parquet's own
-    logical types give back exactly :data:`SCHEMA`. Fingerprint and schema version go into the
-    file's key-value metadata.
-    """
-    import pyarrow.parquet as pq
-
-    writer = pq.ParquetWriter(
-        path,
-        WRITE_SCHEMA,
-        compression="zstd",
-        compression_level=1,
-        use_dictionary=DICTIONARY_COLUMNS,
-        write_statistics=STATISTICS_COLUMNS,
-        data_page_size=PAGE_BYTES,
-        store_schema=False,
-    )
-    writer.add_key_value_metadata(
-        {"syfis.fingerprint": fingerprint, "syfis.schema_version": SCHEMA_VERSION}
-    )
-    return writer
-
-
-def write_chunk(writer, table) -> None:
-    """One chunk = one row group, so each column chunk has exactly one dictionary (the chunk's)."""
-    writer.write_table(table, row_group_size=max(1, table.num_rows))
-
-
-def build_shard(work: ShardWork, i: int, on_chunk=None) -> dict:
-    """Write shard i (temp name → completion record → final name) and return its record."""
-    split, n = work.split, work.num_shards
-    lo, hi = work.bounds(i)
-    tmp, final, record_path = (
-        work.out.temp_path(split, i, n),
-        work.out.shard_path(split, i, n),
-        work.out.record_path(split, i, n),
-    )
-    stats: Counter = Counter()
-    cpu = time.process_time()
-    with open_writer(tmp, work.fingerprint) as writer:
-        for trajs in shard_chunks(work, i):
-            write_chunk(writer, assemble_chunk(work, trajs, stats))
-            if on_chunk is not None:
-                on_chunk(len(trajs))
-    record = {
-        "file": final.name,
-        "index": i,
-        "num_shards": n,
-        "fingerprint": work.fingerprint,
-        "rows": stats["rows"],
-        "bytes": tmp.stat().st_size,
-        "sha256": sha256_file(tmp),
-        "trajectories": [lo, hi],
-        "counts": dict(sorted(stats.items())),
-        "cpu_seconds": round(time.process_time() - cpu, 3),
-    }
-    write_json_atomic(record_path, record)
-    os.replace(tmp, final)
-    return record
-
-
-def build_shards(work: ShardWork, todo: list[int], workers: int, progress_factory=None) -> list[dict]:
-    """Build the shards ``todo``: in this process, or in ``workers`` forked ones (:class:`Executor`)."""
-    total = sum(work.bounds(i)[1] - work.bounds(i)[0] for i in todo)
-    show = progress_factory(f"build {work.split}", total) if progress_factory and todo else nullcontext()
-    records = []
-    if min(workers, len(todo)) <= 1:
-        with show as advance:
-            for i in todo:
-                records.append(build_shard(work, i, on_chunk=advance))
-        return records
-    executor = Executor(work, todo, workers)  # forks before the progress display starts its thread
-    with show as advance:
-        for record in executor.results():
-            records.append(record)
-            if advance is not None:
-                lo, hi = record["trajectories"]
-                advance(hi - lo)
-    return records
 
 
 # --- the whole build ------------------------------------------------------------------------------
@@ -761,7 +342,7 @@ def prepare(config: BuildConfig, spill_dir: Path, say=print, progress: bool = Tr
     with ThreadPoolExecutor(1) as hasher:
         file = inputs.trajectories
         traj_sha256 = hasher.submit(sha256_file, file) if file.is_file() else None
-        scanned = scan_trajectories(inputs, spill_dir, reports)
+        scanned = scan_trajectories(file, inputs.data.connectivity_dir, spill_dir, reports)
         traj_digest = traj_sha256.result() if traj_sha256 is not None else sha256_file(inputs.trajectories)
     numbering = final_numbering(scanned)
     index = numbering.index

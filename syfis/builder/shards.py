@@ -1,0 +1,227 @@
+"""Stage 4 of a build: assembly and writing, shard by shard, chunk by chunk (one row group each).
+
+A shard is written as ``.{name}.tmp``, its completion record is written, then it is renamed (see
+:mod:`syfis.builder.output`). Shards run in this process or in forked workers (:mod:`.executor`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import Counter
+from contextlib import nullcontext
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from syfis.builder import assembly, draws
+from syfis.builder.columns import SCHEMA_VERSION, WRITE_SCHEMA, chunk_table
+from syfis.builder.executor import Executor
+from syfis.builder.output import write_json_atomic
+from syfis.builder.spill import to_trajectories
+from syfis.builder.steps import expand
+from syfis.builder.trajectories import Trajectories
+from syfis.hashing import sha256_file
+
+if TYPE_CHECKING:
+    from syfis.builder.pipeline import ShardWork
+
+# Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded;
+# they reach the writer as dictionary arrays (columns.WRITE_SCHEMA), so it stores our codes as they are.
+DICTIONARY_COLUMNS = [
+    "split",
+    "scan",
+    "path_id",
+    "traj_id",
+    "viewpoint",
+    "next_viewpoint",
+    "category",
+    "verb",
+    "landmark",
+    "positive",
+    "anchor",
+    "negatives.list.element.text",
+    "negatives.list.element.landmark",
+    "negatives.list.element.kind",
+    "distinctive.list.element",
+    "hard.list.element",
+    "easy.list.element",
+    "target_labels.list.element",
+    "candidates.list.element",
+    "instructions.list.element",
+]
+STATISTICS_COLUMNS = [
+    "split",
+    "scan",
+    "path_id",
+    "traj_id",
+    "step",
+    "num_steps",
+    "category",
+    "fallback",
+    "num_negatives",
+]
+
+
+def shard_bounds(n: int, num_shards: int, i: int) -> tuple[int, int]:
+    """Trajectories [lo, hi) of shard i: contiguous blocks of the sorted trajectories."""
+    return i * n // num_shards, (i + 1) * n // num_shards
+
+
+CHUNK_TRAJECTORIES = 16_384
+
+
+def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: Counter):
+    """The table of the trajectories ``trajs`` (final numbering, id order), updating ``stats``."""
+    index = work.numbering.index
+    steps = expand(trajs, index)
+    category = work.categories.of(steps.move_key)
+    sets, phrases = work.sets, work.categories.phrases
+    key_rows = sets.keyed.rows_of(steps.set_key)
+    code = sets.reason_code[key_rows]
+    code = np.where((code == 0) & (phrases.count[category] == 0), len(sets.reason_names) - 1, code)
+    keep = np.flatnonzero(code == 0)
+    for c, count in enumerate(np.bincount(code, minlength=len(sets.reason_names)).tolist()):
+        if c and count:
+            stats[f"drop:{sets.reason_names[c]}"] += count
+    # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
+    traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.traj_id, trajs.numbers())
+    streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
+    kept_verbs = assembly.draw_verbs(
+        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives
+    )
+    kr = key_rows[keep]
+    k = sets.keyed
+    negatives = assembly.draw_negative_landmarks(
+        streams,
+        k.hard_flat,
+        k.hard_start[kr],
+        k.hard_size[kr],
+        k.easy_flat,
+        k.easy_start[kr],
+        k.easy_size[kr],
+        work.negatives,
+        work.hard_negatives,
+    )
+    kept = steps.take(keep)
+    table = chunk_table(
+        work.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, work.dicts,
+        work.template,
+    )
+    stats["steps"] += len(steps)
+    stats["rows"] += len(keep)
+    stats["trajectories"] += len(trajs)
+    stats["trajectories_with_rows"] += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
+    stats["fallback"] += int(k.fallback[kr].sum())
+    stats["anchor_missing"] += int((kept_verbs.anchor < 0).sum())
+    stats["hard_negatives"] += int(negatives.hard.sum())
+    stats["easy_negatives"] += int((negatives.labels >= 0).sum() - negatives.hard.sum())
+    for c, count in enumerate(np.bincount(category[keep], minlength=len(phrases.categories)).tolist()):
+        if count:
+            stats[f"category:{phrases.categories[c]}"] += count
+    for c, count in enumerate(np.bincount(negatives.count, minlength=work.negatives + 1).tolist()):
+        if count:
+            stats[f"negatives:{c}"] += count
+    return table
+
+
+def shard_chunks(work: ShardWork, i: int):
+    """Shard i's trajectories, :data:`CHUNK_TRAJECTORIES` at a time, in id order (final numbering)."""
+    lo, hi = work.bounds(i)
+    if i in work.source.buckets:  # the shard sorts its bucket (one shard's trajectories) first
+        table = work.source.table(i)
+        for start in range(0, hi - lo, CHUNK_TRAJECTORIES):
+            part = table.slice(start, CHUNK_TRAJECTORIES)
+            yield to_trajectories(part, work.numbering.vp_map, work.numbering.edge_map)
+        return
+    for start in range(lo, hi, CHUNK_TRAJECTORIES):
+        part = work.source.spill.rows(start, min(hi, start + CHUNK_TRAJECTORIES))
+        yield to_trajectories(part, work.numbering.vp_map, work.numbering.edge_map)
+
+
+# zstd level 1 (Arrow's default) and 1 MiB pages: higher levels cost more CPU than they save in bytes.
+PAGE_BYTES = 1 << 20
+
+
+def open_writer(path: Path, fingerprint: str):
+    """A Parquet writer for shards: dictionary arrays in, plain :data:`SCHEMA` types for readers.
+
+    The Arrow schema is not stored (it would make readers return dictionary columns); Parquet's own
+    logical types give back exactly :data:`SCHEMA`. Fingerprint and schema version go into the
+    file's key-value metadata.
+    """
+    import pyarrow.parquet as pq
+
+    writer = pq.ParquetWriter(
+        path,
+        WRITE_SCHEMA,
+        compression="zstd",
+        compression_level=1,
+        use_dictionary=DICTIONARY_COLUMNS,
+        write_statistics=STATISTICS_COLUMNS,
+        data_page_size=PAGE_BYTES,
+        store_schema=False,
+    )
+    writer.add_key_value_metadata(
+        {"syfis.fingerprint": fingerprint, "syfis.schema_version": SCHEMA_VERSION}
+    )
+    return writer
+
+
+def write_chunk(writer, table) -> None:
+    """One chunk = one row group, so each column chunk has exactly one dictionary (the chunk's)."""
+    writer.write_table(table, row_group_size=max(1, table.num_rows))
+
+
+def build_shard(work: ShardWork, i: int, on_chunk=None) -> dict:
+    """Write shard i (temp name → completion record → final name) and return its record."""
+    split, n = work.split, work.num_shards
+    lo, hi = work.bounds(i)
+    tmp, final, record_path = (
+        work.out.temp_path(split, i, n),
+        work.out.shard_path(split, i, n),
+        work.out.record_path(split, i, n),
+    )
+    stats: Counter = Counter()
+    cpu = time.process_time()
+    with open_writer(tmp, work.fingerprint) as writer:
+        for trajs in shard_chunks(work, i):
+            write_chunk(writer, assemble_chunk(work, trajs, stats))
+            if on_chunk is not None:
+                on_chunk(len(trajs))
+    record = {
+        "file": final.name,
+        "index": i,
+        "num_shards": n,
+        "fingerprint": work.fingerprint,
+        "rows": stats["rows"],
+        "bytes": tmp.stat().st_size,
+        "sha256": sha256_file(tmp),
+        "trajectories": [lo, hi],
+        "counts": dict(sorted(stats.items())),
+        "cpu_seconds": round(time.process_time() - cpu, 3),
+    }
+    write_json_atomic(record_path, record)
+    os.replace(tmp, final)
+    return record
+
+
+def build_shards(work: ShardWork, todo: list[int], workers: int, progress_factory=None) -> list[dict]:
+    """Build the shards ``todo``: in this process, or in ``workers`` forked ones (:class:`Executor`)."""
+    total = sum(work.bounds(i)[1] - work.bounds(i)[0] for i in todo)
+    show = progress_factory(f"build {work.split}", total) if progress_factory and todo else nullcontext()
+    records = []
+    if min(workers, len(todo)) <= 1:
+        with show as advance:
+            for i in todo:
+                records.append(build_shard(work, i, on_chunk=advance))
+        return records
+    executor = Executor(work, todo, workers)  # forks before the progress display starts its thread
+    with show as advance:
+        for record in executor.results():
+            records.append(record)
+            if advance is not None:
+                lo, hi = record["trajectories"]
+                advance(hi - lo)
+    return records
