@@ -117,3 +117,12 @@ def test_executor_runs_items_in_workers_and_raises_their_errors():
     assert sorted(Executor(_double, [1, 2, 4], workers=2).results()) == [2, 4, 8]
     with pytest.raises(SyfisError, match="input.json.*record 3.*bad record"):
         list(Executor(_double, [1, 3, 4], workers=2).results())
+
+
+def test_a_failed_build_leaves_no_folder_and_no_spill(tmp_path):
+    out = tmp_path / "o"
+    result = run_cli("build", "--split", "nosuchsplit", "--out", out)
+    assert result.exit_code == 1 and "no R2R file for split 'nosuchsplit'" in " ".join(result.output.split())
+    assert not out.exists()
+    assert run_cli("build", "--split", "val_unseen", "--out", out).exit_code == 0
+    assert not list((out / "meta").glob(".spill-*"))  # the spill is removed after a build

@@ -388,6 +388,7 @@ def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
     """Build (or resume) one split into ``config.out``; returns the split's entry of info.json."""
     started = time.perf_counter()
     out = OutputDir(config.out)
+    created = [d for d in (out.root, out.meta) if not d.exists()]
     out.meta.mkdir(parents=True, exist_ok=True)
     spill_dir = Path(tempfile.mkdtemp(prefix=".spill-", dir=out.meta))
     try:
@@ -395,6 +396,9 @@ def run_build(config: BuildConfig, say=print, progress_factory=None) -> dict:
         return _finish(p, spill_dir, started, say, progress_factory)
     finally:
         shutil.rmtree(spill_dir, ignore_errors=True)
+        for d in reversed(created):  # a build that failed before writing anything leaves no folder
+            if d.is_dir() and not any(d.iterdir()):
+                d.rmdir()
 
 
 def _finish(p: Prepared, spill_dir: Path, started: float, say, progress_factory) -> dict:
