@@ -99,7 +99,7 @@ def register(app: typer.Typer) -> None:
         shard_index: int = typer.Option(None, "--shard-index", help="Build only this shard (0-based)."),
         seed: int = typer.Option(None, "--seed", help="Seed of all draws (default 0)."),
         config: Path = typer.Option(
-            None, "--config", help="YAML/JSON file of these options; CLI overrides it."
+            None, "--config", help="YAML/JSON file; keys are these flag names (- or _). CLI overrides it."
         ),
         motion_rule: str = typer.Option(None, "--motion-rule", help="paper | reference | goal."),
         theta_h: float = typer.Option(None, "--theta-h", help="paper rule: heading threshold, degrees."),
@@ -130,48 +130,19 @@ def register(app: typer.Typer) -> None:
         setup_compute(threads, progress_every)
         from syfis.builder import read_config_file, resolve_config, run_build
 
-        detector_options = {
-            k: str(v) if isinstance(v, Path) else v
-            for k, v in {
-                "annotations": annotations,
-                "mapping": mapping,
-                "views": views,
-                "image_embeddings": image_embeddings,
-                "feature_stage": feature_stage,
-                "model": clip_model,
-                "pretrained": clip_pretrained,
-                "vocab": vocab,
-                "prompt": prompt,
-                "tau": tau,
-                "top_k": top_k,
-                "device": device,
-            }.items()
-            if v is not None
+        # Keys are the flag names, as in a --config file; None = not given on the command line.
+        flags = {
+            "split": split, "data_dir": data_dir, "trajectories": trajectories, "detector": detector,
+            "annotations": annotations, "mapping": mapping, "views": views,
+            "image_embeddings": image_embeddings, "feature_stage": feature_stage, "clip_model": clip_model,
+            "clip_pretrained": clip_pretrained,
+            "vocab": vocab, "prompt": prompt, "tau": tau, "top_k": top_k, "device": device,
+            "landmark_table": landmark_table, "out": out, "workers": workers, "num_shards": num_shards,
+            "shard_index": shard_index, "seed": seed, "motion_rule": motion_rule, "theta_h": theta_h,
+            "theta_e": theta_e, "phrases": phrases, "no_distinctive": no_distinctive, "negatives": negatives,
+            "hard_negatives": hard_negatives, "template": template, "overwrite": overwrite or None,
         }
         file_options = read_config_file(config) if config is not None else {}
-        cli = {
-            "split": split,
-            "data_dir": data_dir,
-            "trajectories": trajectories,
-            "detector": detector,
-            "landmark_table": landmark_table,
-            "out": out,
-            "workers": workers,
-            "num_shards": num_shards,
-            "shard_index": shard_index,
-            "seed": seed,
-            "motion_rule": motion_rule,
-            "theta_h_deg": theta_h,
-            "theta_e_deg": theta_e,
-            "phrases": phrases,
-            "no_distinctive": no_distinctive,
-            "negatives": negatives,
-            "hard_negatives": hard_negatives,
-            "template": template,
-            "overwrite": overwrite or None,
-            "detector_options": detector_options,
-        }
-        cli = {k: str(v) if isinstance(v, Path) else v for k, v in cli.items()}
-        resolved = resolve_config(file_options, cli)
+        resolved = resolve_config(file_options, flags, source=str(config))
         entry = run_build(resolved, say=console.print, progress_factory=_progress, allow_empty=allow_empty)
         _print_summary(entry, resolved.split, Path(resolved.out))

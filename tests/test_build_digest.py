@@ -1,0 +1,69 @@
+"""The rows of the sample-world build are pinned: a refactoring of the builder must not move them.
+
+The digests were computed from the builder as it was before the streaming rewrite (issue 12), with
+default options: each shard's rows as JSON (``to_pylist``, sorted keys) hashed with SHA-256. A change
+that is meant to change rows (e.g. new sub-instruction wording) updates them deliberately.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import pyarrow.parquet as pq
+import pytest
+from conftest import run_cli
+
+# Updated on merging issue 12 with issue 13 item 5 (i13b): the sub-instructions now carry spatial
+# indicators ("turn left towards the chair": phrases drawn from PhraseBook.indicators, template
+# "{verb} the {landmark}"), which changes the positive/anchor/negative/verb texts on purpose. Checked at
+# the merge: the streaming builder with the old phrase file, bare phrases and "{verb} {landmark}" gives
+# the previous digests (train 98297cc3…, val_unseen 2ea83c88…), and the pre-rewrite builder with i13b's
+# wording gives these.
+PINNED = {
+    "train": (1705, "35bd23feba240740db4cb47edeee43b00d826a93e99aaf01b3402cb82d6eab50"),
+    "val_unseen": (642, "9c70fa77d20e99843c27693637558887254b981069474ed31c59d774e9ea89fd"),
+}
+
+
+def rows_digest(path) -> tuple[int, str]:
+    rows = pq.read_table(path).to_pylist()
+    return len(rows), hashlib.sha256(json.dumps(rows, sort_keys=True, default=str).encode()).hexdigest()
+
+
+@pytest.mark.parametrize("split", sorted(PINNED))
+def test_sample_world_rows_are_pinned(tmp_path, split):
+    out = tmp_path / "out"
+    result = run_cli("build", "--split", split, "--out", out)
+    assert result.exit_code == 0, result.output
+    shards = sorted((out / "data").glob(f"{split}-*.parquet"))
+    assert [s.name for s in shards] == [f"{split}-00000-of-00001.parquet"]
+    assert pq.read_schema(shards[0]).names[:3] == ["split", "scan", "path_id"]
+    assert rows_digest(shards[0]) == PINNED[split]
+
+
+def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):
+    """Tiny reading chunks (scans first met late, repeated ids across chunks, ids out of order, so the
+    spill is scattered into buckets), tiny assembly chunks, 3 shards in 2 workers: the same rows."""
+    from syfis.builder import shards, trajectories
+
+    monkeypatch.setattr(trajectories, "CHUNK_RECORDS", 7)  # record-by-record reader
+    monkeypatch.setattr(trajectories, "_FAST_BLOCK", 2000)  # line reader (a few records a block)
+    monkeypatch.setattr(shards, "CHUNK_TRAJECTORIES", 5)
+    out = tmp_path / "out"
+    result = run_cli("build", "--split", "train", "--out", out, "--num-shards", "3", "--workers", "2")
+    assert result.exit_code == 0, result.output
+    files = sorted((out / "data").glob("train-*.parquet"))
+    assert len(files) == 3
+    rows = [row for s in files for row in pq.read_table(s).to_pylist()]
+    digest = hashlib.sha256(json.dumps(rows, sort_keys=True, default=str).encode()).hexdigest()
+    assert (len(rows), digest) == PINNED["train"]
+    # The same trajectories one record per line: Arrow's line reader, a few records per block.
+    from syfis.builder.augment import write_r2r
+    from syfis.sample import default_sample_world
+
+    lines = tmp_path / "train_lines.json"
+    write_r2r(json.loads(default_sample_world().r2r_file("train").read_text()), lines)
+    result = run_cli("build", "--split", "train", "--trajectories", lines, "--out", tmp_path / "lines")
+    assert result.exit_code == 0, result.output
+    assert rows_digest(tmp_path / "lines" / "data" / "train-00000-of-00001.parquet") == PINNED["train"]
