@@ -88,15 +88,25 @@ class OutputDir:
         return sorted(self.data.glob(ds.shard_glob(split)))
 
     def foreign_shards(self, split: str, n: int, fingerprint: str) -> list[str]:
-        """Shards of ``split`` in OUT that this build would not have written (other config or shard count)."""
+        """Shards of ``split`` in OUT that this build would not have written (other config or shard count).
+
+        A shard whose record carries this fingerprint is this build's even when the file is damaged
+        (truncated, edited): the build rewrites it rather than refusing.
+        """
         out = []
         for path in self.existing_shards(split):
             parsed = ds.parse_shard_name(path.name)
             if parsed is None or parsed.split != split:
                 continue
-            if parsed.count != n or self.complete_record(split, parsed.index, n, fingerprint) is None:
+            if parsed.count != n or self._recorded_fingerprint(split, parsed.index, n) != fingerprint:
                 out.append(path.name)
         return out
+
+    def _recorded_fingerprint(self, split: str, i: int, n: int) -> str | None:
+        try:
+            return json.loads(self.record_path(split, i, n).read_text(encoding="utf-8")).get("fingerprint")
+        except (OSError, json.JSONDecodeError, AttributeError):
+            return None
 
     def remove_split(self, split: str) -> None:
         for path in self.existing_shards(split):
@@ -152,6 +162,18 @@ class OutputDir:
                 f.truncate()
 
             stack.callback(release)
+
+    def drop_locks_if_unused(self) -> None:
+        """Remove the build-lock files when ``meta/`` holds nothing else (a build that created it and
+        failed before writing anything must leave no folder). Called while this process still holds
+        the locks: a build that opened a lock file before the unlink is refused as usual, one after it
+        finds a new file and a folder no one is building."""
+        if not self.meta.is_dir():
+            return
+        entries = list(self.meta.iterdir())
+        if all(p.is_file() and p.name.startswith(".build-") and p.suffix == ".lock" for p in entries):
+            for p in entries:
+                p.unlink(missing_ok=True)
 
     @contextlib.contextmanager
     def locked(self) -> Iterator[None]:

@@ -107,16 +107,16 @@ def source_instructions(data_dir: str | Path, split: str = "val_unseen") -> tupl
     """The R2R instructions of ``split`` in the data dir a SyFiS dataset was built from (its
     ``meta/info.json``), or None when that is not known or not there."""
     from syfis.datadir import DataDir
+    from syfis.dataset import load_info
     from syfis.episodes import read_episodes
-    from syfis.jsonio import read_json
 
-    info_path = Path(data_dir) / "meta" / "info.json"
-    if not info_path.is_file():
+    try:
+        info = load_info(data_dir, missing_ok=True)
+    except DataError:  # a damaged or foreign info.json: nothing to measure
         return None
-    for built in (read_json(info_path).get("splits") or {}).values():
-        root = ((built or {}).get("inputs") or {}).get("data_dir") or ((built or {}).get("config") or {}).get(
-            "data_dir")
-        if not isinstance(root, str) or not Path(root).is_dir():
+    for built in (info.splits.values() if info is not None else ()):
+        root = built.input_path("data_dir", data_dir)  # recorded portably (~/…, relative to the dataset)
+        if root is None or not root.is_dir():
             continue
         try:
             file = DataDir.open(root).r2r_file(split)
