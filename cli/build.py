@@ -127,7 +127,7 @@ def register(app: typer.Typer) -> None:
         progress_every: float = progress_option(),
     ) -> None:
         """Build SyFiS for a split: landmark sets, triplets, sharded Parquet, meta/info.json, card."""
-        setup_compute(threads, progress_every)
+        setup_compute(threads, progress_every, torch_verb=False)
         from syfis.builder import read_config_file, resolve_config, run_build
 
         # Keys are the flag names, as in a --config file; None = not given on the command line.

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from pathlib import Path
 
 import click
@@ -107,15 +108,25 @@ def default_threads(torch_default: int) -> int:
     return max(1, min(torch_default, free_cores()))
 
 
-def setup_compute(threads: int, progress_every: float | None = None) -> int:
-    """Apply ``--threads`` and ``--progress-every``; returns the number of torch threads set."""
-    import torch
+def setup_compute(threads: int, progress_every: float | None = None, *, torch_verb: bool = True) -> int:
+    """Apply ``--threads`` and ``--progress-every``; returns the number of torch threads chosen.
 
+    ``torch_verb=False`` is for verbs that import torch only on some paths (build and landmarks need it
+    for CLIP, not for annotations): torch is not imported just to set its threads (1.7 s of a 3 s build);
+    the choice goes into ``OMP_NUM_THREADS``, which torch reads when it is first imported.
+    """
     from syfis.progress import set_every_seconds
 
     set_every_seconds(progress_every)
-    n = threads if threads > 0 else default_threads(torch.get_num_threads())
-    torch.set_num_threads(n)
+    if torch_verb or "torch" in sys.modules:
+        import torch
+
+        n = threads if threads > 0 else default_threads(torch.get_num_threads())
+        torch.set_num_threads(n)
+        return n
+    n = threads if threads > 0 else default_threads(os.cpu_count() or 1)
+    if threads > 0 or not os.environ.get("OMP_NUM_THREADS", "").strip():
+        os.environ["OMP_NUM_THREADS"] = str(n)
     return n
 
 

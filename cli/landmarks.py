@@ -94,7 +94,7 @@ def register(app: typer.Typer) -> None:
         progress_every: float = progress_option(),
     ) -> None:
         """Detect landmarks per view into the cached landmark table (views already there are reused)."""
-        setup_compute(threads, progress_every)
+        setup_compute(threads, progress_every, torch_verb=False)
         from syfis.landmarks import detect, make_detector
         from syfis.landmarks.clip import default_vocabulary_path
         from syfis.landmarks.distributed import dist_context

@@ -240,3 +240,22 @@ def test_ctrl_c_saves_the_agent_and_resume_continues(tmp_path):
     again = re.search(r"interrupted by SIGTERM: saved \S+ \(iteration (\d+) of 90000\)", err)
     assert proc.returncode == 128 + signal.SIGTERM and again, err
     assert load_checkpoint(run / "latest.pt")["iteration"] == int(again.group(1)) > done
+
+
+def test_an_annotations_build_never_imports_torch_and_passes_threads_on(tmp_path):
+    # Importing torch only to set its threads cost 1.7 s of a 3 s sample-world build; a build that needs
+    # no CLIP hands --threads to torch through OMP_NUM_THREADS, read when (if ever) torch is imported.
+    code = (
+        "import os, sys\n"
+        "from typer.testing import CliRunner\n"
+        "from syfis.cli.app import app\n"
+        "r = CliRunner().invoke(app, ['build', '--split', 'val_seen', '--out', 'out', '--threads', '3'])\n"
+        "assert r.exit_code == 0, r.output\n"
+        "assert 'torch' not in sys.modules, 'torch imported'\n"
+        "assert os.environ['OMP_NUM_THREADS'] == '3', os.environ.get('OMP_NUM_THREADS')\n"
+        "print('ok')\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300, env={**env, "HF_HUB_OFFLINE": "1"})
+    assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stdout + done.stderr
