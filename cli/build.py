@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import contextlib
+import signal
 from pathlib import Path
 
 import typer
 
 from syfis.cli.common import console, progress_option, setup_compute, threads_option
+from syfis.interrupts import Interrupted
 
 
 @contextlib.contextmanager
@@ -144,5 +146,12 @@ def register(app: typer.Typer) -> None:
         }
         file_options = read_config_file(config) if config is not None else {}
         resolved = resolve_config(file_options, flags, source=str(config))
-        entry = run_build(resolved, say=console.print, progress_factory=_progress, allow_empty=allow_empty)
+        try:
+            entry = run_build(resolved, say=console.print, progress_factory=_progress,
+                              allow_empty=allow_empty)
+        except KeyboardInterrupt:
+            # complete shards are renamed into place only when whole, so what is done survives the stop
+            raise Interrupted(
+                f"interrupted by SIGINT: the complete shards of {resolved.split} in {resolved.out} are kept; "
+                "rerun the same command to build the rest", signal.SIGINT) from None
         _print_summary(entry, resolved.split, Path(resolved.out))

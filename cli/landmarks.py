@@ -6,6 +6,7 @@ rank 0 merges into the same table a single process writes.
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import typer
@@ -13,6 +14,7 @@ from rich.table import Table
 
 from syfis.cli.common import console, open_data_dir, progress_option, setup_compute, threads_option
 from syfis.errors import SyfisError
+from syfis.interrupts import Interrupted
 
 
 def _views(data, split: str | None, trajectories: Path | None, all_views: bool) -> tuple[list, str]:
@@ -116,7 +118,12 @@ def register(app: typer.Typer) -> None:
         det = make_detector(detector, **options)
         table_path = table or Path("landmarks") / f"{detector}.parquet"
         ctx = dist_context(device if detector == "clip" else "cpu")
-        result, counts = detect(wanted, det, table_path, batch_size=batch_size, workers=workers,
-                                progress=progress, ctx=ctx)
+        try:
+            result, counts = detect(wanted, det, table_path, batch_size=batch_size, workers=workers,
+                                    progress=progress, ctx=ctx)
+        except KeyboardInterrupt:
+            # every finished chunk of views is already a part file of the table
+            raise Interrupted(f"interrupted by SIGINT: the views detected so far are kept in {table_path}; "
+                              "rerun the same command to detect the rest", signal.SIGINT) from None
         if ctx.is_main:
             _summary(counts, what, table_path, len(result))

@@ -1,7 +1,7 @@
 """Stop a training loop cleanly on Ctrl-C (SIGINT) or SIGTERM (Slurm pre-emption, ``kill``).
 
 Inside ``with StopOnSignal() as stop:`` the first SIGINT/SIGTERM only sets ``stop.signal``; the loop checks
-``stop.requested()`` after each step, saves a checkpoint and raises :class:`TrainingInterrupted`, which the
+``stop.requested()`` after each step, saves a checkpoint and raises :class:`Interrupted`, which the
 CLI prints as one line naming what was saved and the command that resumes. A second signal interrupts at
 once (the default behaviour), for a loop stuck in a long step.
 """
@@ -16,8 +16,8 @@ from syfis.errors import SyfisError
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
 
-class TrainingInterrupted(SyfisError):
-    """Training stopped on a signal after saving; ``exit_code`` is the shell's 128 + signal number."""
+class Interrupted(SyfisError):
+    """A job stopped on a signal after keeping its work; ``exit_code`` is the shell's 128 + signal number."""
 
     label = "stopped"
 
@@ -77,9 +77,9 @@ class StopOnSignal:
             self.signal = signal.SIGTERM  # another rank was signalled: stop as if pre-empted too
         return bool(int(t.item()))
 
-    def interrupted(self, saved: str, resume: str) -> TrainingInterrupted:
+    def interrupted(self, saved: str, resume: str) -> Interrupted:
         """The error to raise once the checkpoint is saved."""
-        return TrainingInterrupted(f"interrupted by {self.name}: saved {saved}; resume with: {resume}",
+        return Interrupted(f"interrupted by {self.name}: saved {saved}; resume with: {resume}",
                                    self.signal or signal.SIGINT)
 
 

@@ -259,3 +259,26 @@ def test_an_annotations_build_never_imports_torch_and_passes_threads_on(tmp_path
     done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
                           timeout=300, env={**env, "HF_HUB_OFFLINE": "1"})
     assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stdout + done.stderr
+
+
+@pytest.mark.parametrize("verb, target, kept", [
+    ("build", "syfis.builder.run_build", "complete shards"),
+    ("landmarks", "syfis.landmarks.detect", "views detected so far"),
+])
+def test_ctrl_c_in_build_and_landmarks_says_what_is_kept(verb, target, kept, monkeypatch, tmp_path):
+    # click's bare "Aborted!" told the user nothing; the stop names what survives and how to go on.
+    import importlib
+
+    module, name = target.rsplit(".", 1)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(importlib.import_module(module), name, interrupted)
+    args = ["--split", "val_seen"]
+    args += ["--out", tmp_path / "out"] if verb == "build" else ["--detector", "annotations"]
+    monkeypatch.chdir(tmp_path)
+    result = run_cli(verb, *args)
+    assert result.exit_code == 130, result.output
+    assert "interrupted by SIGINT" in result.output and kept in result.output
+    assert "rerun the same command" in result.output
