@@ -164,7 +164,7 @@ def cmd_run(args: argparse.Namespace) -> None:
     w.mkdir(parents=True, exist_ok=True)
     stages = plan(args)
     write_json(w / "plan.json", {"args": vars(args), "commands": {
-        k: [" ".join(c[3:]) for _, c, _ in v] for k, v in stages.items()}})
+        k: [" ".join(["python", *c[4:]]) for _, c, _ in v] for k, v in stages.items()}})
 
     def log(msg: str) -> None:
         print(time.strftime("%H:%M:%S"), msg, flush=True)

@@ -43,6 +43,7 @@ import pstats
 import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -263,7 +264,7 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data-dir", type=Path, default=REPO.parent / "shared" / "data")
-    ap.add_argument("--work", type=Path, default=Path("/tmp/syfis-bench-build"))
+    ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "syfis-bench-build")
     ap.add_argument("--num", type=int, default=1_076_818)
     ap.add_argument("--big", type=int, default=4_900_000, help="the ScaleVLN-sized input (0: skip)")
     ap.add_argument("--workers", type=int, default=2)

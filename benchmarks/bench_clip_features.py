@@ -127,7 +127,7 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data-dir", type=Path, default=REPO.parent / "shared" / "data")
-    ap.add_argument("--work", type=Path, default=Path("/tmp/syfis-bench-clipfeat"))
+    ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "syfis-bench-clipfeat")
     ap.add_argument("--model", default="ViT-B-32", help="open_clip name or config .json (random weights)")
     ap.add_argument("--width", type=int, default=WIDTH, help="vector width: the model's embed width")
     ap.add_argument("--num", type=int, default=1_076_818)

@@ -36,37 +36,37 @@ def error_lines(proc: subprocess.CompletedProcess) -> list[str]:
 
 def test_inspect_after_paths_and_build_works_from_another_directory(tmp_path):
     """Item 1: the README's augmentation step, then inspect — from the build's folder and another one."""
-    work, elsewhere = tmp_path / "work", tmp_path / "elsewhere"
-    work.mkdir()
+    project, elsewhere = tmp_path / "project", tmp_path / "elsewhere"
+    project.mkdir()
     elsewhere.mkdir()
-    assert syfis("paths", "--num", "20", "--out", "aug_paths.json", cwd=work).returncode == 0
+    assert syfis("paths", "--num", "20", "--out", "aug_paths.json", cwd=project).returncode == 0
     built = syfis("build", "--split", "aug", "--trajectories", "aug_paths.json", "--out", "syfis-out",
-                  cwd=work)
+                  cwd=project)
     assert built.returncode == 0, built.stdout + built.stderr
-    for cwd, out in ((work, "syfis-out"), (elsewhere, "../work/syfis-out")):
+    for cwd, out in ((project, "syfis-out"), (elsewhere, "../project/syfis-out")):
         samples = syfis("inspect", out, "--samples", "3", cwd=cwd)
         assert samples.returncode == 0, samples.stdout + samples.stderr
         assert "empty instruction list" not in samples.stdout + samples.stderr
         html = syfis("inspect", out, "--html", "r.html", cwd=cwd)
         assert html.returncode == 0, html.stdout + html.stderr
         assert (cwd / "r.html").stat().st_size > 10_000
-    info = json.loads((work / "syfis-out" / "meta" / "info.json").read_text())
+    info = json.loads((project / "syfis-out" / "meta" / "info.json").read_text())
     entry = info["splits"]["aug"]
     # inputs: checksums plus paths resolved at build time, relative to the dataset or ~/…
-    assert entry["inputs"]["trajectories"]["file"] == (work / "aug_paths.json").resolve().as_posix()
-    assert entry["inputs"]["trajectories"]["sha256"] == sha256_file(work / "aug_paths.json")
+    assert entry["inputs"]["trajectories"]["file"] == (project / "aug_paths.json").resolve().as_posix()
+    assert entry["inputs"]["trajectories"]["sha256"] == sha256_file(project / "aug_paths.json")
     assert entry["inputs"]["landmark_table"]["file"] == "landmarks/annotations.parquet"
     assert entry["config"]["out"] == "."
     home = str(Path.home())
     for shared in ("meta/info.json", "README.md"):
-        text = (work / "syfis-out" / shared).read_text()
+        text = (project / "syfis-out" / shared).read_text()
         assert f'"{home}/' not in text and f"{home}/" not in text, f"{shared} names the home directory"
     assert entry["inputs"]["data_dir"].startswith("~/")  # the sample world lives under ~/.cache
 
     # a folder of a schema this syfis does not read: one clear line, not a misreading
     info["schema_version"] = "syfis.dataset/9"
-    (work / "syfis-out" / "meta" / "info.json").write_text(json.dumps(info))
-    newer = syfis("inspect", "syfis-out", cwd=work)
+    (project / "syfis-out" / "meta" / "info.json").write_text(json.dumps(info))
+    newer = syfis("inspect", "syfis-out", cwd=project)
     assert newer.returncode == 1
     [line] = error_lines(newer)
     assert "schema version 'syfis.dataset/9' is not one this syfis reads (syfis.dataset/1)" in line
