@@ -38,10 +38,11 @@ def speed(args: argparse.Namespace) -> dict:
     import torch
 
     from syfis.agent.config import PRESETS
+    from syfis.agent.evaluate import default_features
     from syfis.agent.model import NavigationAgent
     from syfis.agent.rollout import EpisodeEncoder
     from syfis.agent.tokenizer import WordTokenizer
-    from syfis.agent.train import NavigationLoss, default_features
+    from syfis.agent.train import NavigationLoss
     from syfis.env import NavEnv, load_nav_episodes
     from syfis.features import open_features
     from syfis.translator.config import TranslatorConfig
@@ -114,8 +115,8 @@ def learning(args: argparse.Namespace) -> dict:
     import torch
 
     from syfis.agent.config import load_config
-    from syfis.agent.evaluate import evaluate_checkpoint
-    from syfis.agent.train import TrainSetup, default_features, load_split, train
+    from syfis.agent.evaluate import default_features, evaluate_checkpoint, load_split
+    from syfis.agent.train import TrainSetup, train
     from syfis.env import NavEnv, SkipReport
     from syfis.features import open_features
     from syfis.metrics import score_trajectory, summarize

@@ -32,7 +32,7 @@ from syfis.agent.checkpoint import (
     save_checkpoint,
 )
 from syfis.agent.config import AgentConfig
-from syfis.agent.evaluate import default_features, evaluate, load_split, predict  # noqa: F401 (re-exported)
+from syfis.agent.evaluate import default_features, evaluate, load_split
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
 from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict

@@ -36,7 +36,7 @@ from syfis.translator.data import (
     texts_of,
 )
 from syfis.translator.data import make_loader as _batches
-from syfis.translator.evaluate import eval_batches, evaluate, evaluate_dataset  # noqa: F401 (re-exported)
+from syfis.translator.evaluate import evaluate_dataset
 from syfis.translator.model import Translator, TranslatorShape
 from syfis.translator.objective import losses, run_batch
 from syfis.translator.text_encoder import (
