@@ -359,6 +359,10 @@ class NavEnv:
                 st.ended = True
         return self.observe()
 
+    def visited(self, b: int) -> list[str]:
+        """The viewpoints row ``b`` has been at, the start first (a move always changes viewpoint)."""
+        return [step[0] for step in self.states[b].trajectory]
+
     @property
     def done(self) -> bool:
         return all(st.ended for st in self.states)

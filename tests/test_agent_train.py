@@ -366,3 +366,26 @@ def test_il_is_summed_over_steps_and_divided_by_the_batch(world):
     steps = results["batch"].stats["il_steps"]
     assert steps > 2
     torch.testing.assert_close(results["batch"].losses["il"], results["steps"].losses["il"] * steps / 2)
+
+
+def test_gradient_clipping_bounds_the_navigator_only(world):
+    """As Recurrent VLN-BERT / VLN-Trans clip vln_bert's parameters: not the critic, not the translator
+    (their speaker, which holds the split projection)."""
+    from syfis.agent.train import clipped_parameters
+
+    tokenizer = WordTokenizer.build(["walk forward past the sofa"])
+    translator, _ = states_translator(tokenizer)
+    agent = NavigationAgent(AgentConfig(**TINY), len(tokenizer), 136, translator)
+    clipped = {id(p) for p in clipped_parameters(agent)}
+    names = {n for n, p in agent.named_parameters() if id(p) in clipped}
+    rest = {n for n, _ in agent.named_parameters()} - names
+    assert any(n.startswith("vln_bert.") for n in names) and "action_state_project.0.weight" in names
+    assert rest and all(n.split(".")[0] in ("critic", "translator", "split_head") for n in rest)
+    assert any(n.startswith("critic.") for n in rest) and any(n.startswith("split_head.") for n in rest)
+    for p in agent.parameters():
+        p.grad = torch.full_like(p, 10.0)
+    torch.nn.utils.clip_grad_norm_(clipped_parameters(agent), 1.0)
+    critic_grad = agent.critic.state2value[0].weight.grad
+    assert torch.equal(critic_grad, torch.full_like(critic_grad, 10.0))  # untouched
+    norm = torch.linalg.vector_norm(torch.stack([p.grad.norm() for p in clipped_parameters(agent)]))
+    assert norm == pytest.approx(1.0, rel=1e-4)

@@ -49,13 +49,14 @@ class AgentConfig(DataclassConfig):
     ss_weight: float = 0.1  # beta3
     gamma: float = 0.9
     entropy_weight: float = 0.01
-    critic_weight: float = 0.5
+    # Recurrent VLN-BERT's critic loss is 0.5·(R − V)²: the rollout's ½ squared error × 1
+    critic_weight: float = 1.0
     lr: float = 1e-5
     # Recurrent VLN-BERT builds torch.optim.AdamW(params, lr=args.lr): torch's default decay 0.01
     weight_decay: float = 0.01
     batch_size: int = 16
     iters: int = 300000
-    grad_clip: float = 40.0
+    grad_clip: float = 40.0  # max norm of the navigator's gradient (train.clipped_parameters)
     seed: int = 0
     blank_instructions: bool = False  # the ablation: every instruction replaced by an empty one
     log_every: int = 50

@@ -2,9 +2,11 @@
 
 Losses (paper §3.4): ``L = λ·L_IL + L_RL + β2·SIG + β3·SS``.
 - ``L_IL``: cross-entropy of the action logits against the teacher action.
-- ``L_RL``: advantage actor-critic on a sampled rollout; reward per move = sign of the decrease of the
-  distance to the goal, at STOP +2 if within 3 m else −2; discounted returns (γ); the critic regresses
-  the returns; an entropy bonus keeps exploration.
+- ``L_RL``: advantage actor-critic on a sampled rollout with Recurrent VLN-BERT's rewards
+  (``syfis.agent.rewards``: ±1 by distance progress + the change of nDTW per move, the miss-the-target
+  penalty, 2 + 2·nDTW at a successful STOP else −2); discounted returns (γ), bootstrapped from the
+  critic where the step limit cut an episode; the critic regresses the returns (½ squared error); an
+  entropy bonus keeps exploration; all three averaged over live steps.
 - ``L_IL``: with ``il_norm`` "batch" (the paper preset, as Recurrent VLN-BERT) summed over steps and
   divided by the batch size; "steps": mean over live steps.
 - ``SIG``: the translator's generation head, at every token of the current sub-instruction, predicts the
@@ -26,11 +28,11 @@ import torch.nn.functional as F
 from torch import nn
 
 from syfis.agent.model import NavigationAgent, TextContext
+from syfis.agent.rewards import discounted_returns, trajectory_rewards
 from syfis.agent.tokenizer import AgentTokenizer, Encoded
 from syfis.env import IGNORE, NavEnv, NavEpisode, StepObservation
 from syfis.geometry import angle_feature
-
-SUCCESS_DISTANCE = 3.0
+from syfis.metrics import SUCCESS_DISTANCE
 
 
 @dataclass
@@ -222,15 +224,16 @@ def sample_rollout(
     device: torch.device,
     generator: torch.Generator | None = None,
 ) -> RolloutResult:
-    """Sample actions from the policy; A2C loss (policy + critic + entropy)."""
+    """Sample actions from the policy; A2C loss (policy + critic + entropy) on Recurrent VLN-BERT's
+    rewards (``syfis.agent.rewards``), bootstrapped from the critic where the step limit cut an episode."""
     c = agent.config
     text = encoder.batch(episodes, device)
     state, ctx = agent.encode_language(text.ids, text.mask)
     obs = env.reset(episodes)
     batch = len(episodes)
     angle = _start_angle(batch, device)
-    log_probs, entropies, values, rewards, live = [], [], [], [], []
-    last_dist = np.array([env.distance_to_goal(b) for b in range(batch)])
+    log_probs, entropies, values, live = [], [], [], []
+    stopped = np.zeros(batch, dtype=bool)
     while not env.done:
         feats, cmask = _tensor(obs, device)
         out = agent.step(state, ctx, angle, feats, cmask)
@@ -242,31 +245,31 @@ def sample_rollout(
         entropies.append(-(probs * logp.masked_fill(~cmask, 0.0)).sum(dim=-1))
         values.append(agent.critic(out.state))
         acts = actions.cpu().numpy()
-        obs_next = env.step(acts)
-        reward = np.zeros(batch, dtype=np.float32)
-        dist = np.array([env.distance_to_goal(b) for b in range(batch)])
-        for b in np.flatnonzero(alive):
-            if acts[b] == obs.n_candidates[b]:
-                reward[b] = 2.0 if dist[b] < SUCCESS_DISTANCE else -2.0
-            else:
-                reward[b] = float(np.sign(last_dist[b] - dist[b]))
-        rewards.append(reward)
-        live.append(alive.astype(np.float32))
-        last_dist = dist
+        stopped |= alive & (acts == obs.n_candidates)
+        live.append(alive)
         state = out.state
         angle = _chosen_angles(feats, actions, c.angle_dim)
-        obs = obs_next
-    returns = np.zeros((len(rewards), batch), dtype=np.float32)
-    running = np.zeros(batch, dtype=np.float32)
-    for t in range(len(rewards) - 1, -1, -1):
-        running = rewards[t] + c.gamma * running * live[t]
-        returns[t] = running
+        obs = env.step(acts)
+    # the rewards depend on the trajectories only, so they are computed once the batch has ended
+    rewards = np.zeros((len(live), batch), dtype=np.float32)
+    for b, ep in enumerate(episodes):
+        r = trajectory_rewards(env.graphs[ep.scan], ep.path, env.visited(b), bool(stopped[b]))
+        rewards[: len(r), b] = r
+    # an episode the step limit cut gets the critic's value of the state it was cut in as the rest of
+    # its return (Recurrent VLN-BERT: one more step on the last observation, value detached)
+    bootstrap = np.zeros(batch, dtype=np.float32)
+    if not stopped.all():
+        with torch.no_grad():
+            feats, cmask = _tensor(obs, device)
+            last = agent.step(state, ctx, angle, feats, cmask)
+            bootstrap = np.where(stopped, 0.0, agent.critic(last.state).float().cpu().numpy())
+    returns = discounted_returns(rewards, np.stack(live), c.gamma, bootstrap)
     ret = torch.from_numpy(returns).to(device)
-    mask = torch.from_numpy(np.stack(live)).to(device)
+    mask = torch.from_numpy(np.stack(live).astype(np.float32)).to(device)
     v = torch.stack(values)
     lp = torch.stack(log_probs)
     ent = torch.stack(entropies)
-    n = mask.sum().clamp(min=1.0)
+    n = mask.sum().clamp(min=1.0)  # Recurrent VLN-BERT's default normalisation: the live steps ("total")
     advantage = (ret - v).detach()
     policy = -(lp * advantage * mask).sum() / n
     critic = 0.5 * ((ret - v) ** 2 * mask).sum() / n
@@ -276,10 +279,12 @@ def sample_rollout(
     if agent.translator is not None:
         # keep the translator's heads in the graph for DDP (they carry no RL loss)
         res.losses["rl"] = res.losses["rl"] + sum(p.sum() for p in _head_params(agent)) * 0.0
+    final_dist = np.array([env.distance_to_goal(b) for b in range(batch)])
     res.stats.update(
         rl_return=float(returns[0].mean()),
+        rl_cut=float((~stopped).mean()),
         entropy=float(entropy.detach()),
-        sample_success=float(np.mean([last_dist < SUCCESS_DISTANCE])),
+        sample_success=float(np.mean(final_dist < SUCCESS_DISTANCE)),  # as SR: where it ended
     )
     res.predictions = env.predictions()
     return res

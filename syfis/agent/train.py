@@ -86,6 +86,15 @@ def batch_indices(n: int, iteration: int, batch: int, dist: Dist, seed: int) -> 
     return out
 
 
+def clipped_parameters(agent: NavigationAgent) -> list[nn.Parameter]:
+    """The parameters whose gradient norm ``grad_clip`` bounds: the navigator's, as Recurrent VLN-BERT
+    and VLN-Trans clip ``vln_bert.parameters()`` only — not the critic (its own optimizer there) nor the
+    translator (their speaker encoder / decoder, which holds the split projection)."""
+    others = (agent.critic, agent.translator, getattr(agent, "split_head", None))
+    own = {id(p) for m in others if m is not None for p in m.parameters()}
+    return [p for p in agent.parameters() if p.requires_grad and id(p) not in own]
+
+
 # --- loss -------------------------------------------------------------------------------------------
 
 
@@ -288,7 +297,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip > 0:
-                nn.utils.clip_grad_norm_([p for p in agent.parameters() if p.requires_grad], config.grad_clip)
+                nn.utils.clip_grad_norm_(clipped_parameters(agent), config.grad_clip)
             optimizer.step()
             done = it + 1
             if dist.main and (done % config.log_every == 0 or done == config.iters):
