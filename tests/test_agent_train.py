@@ -389,3 +389,15 @@ def test_gradient_clipping_bounds_the_navigator_only(world):
     assert torch.equal(critic_grad, torch.full_like(critic_grad, 10.0))  # untouched
     norm = torch.linalg.vector_norm(torch.stack([p.grad.norm() for p in clipped_parameters(agent)]))
     assert norm == pytest.approx(1.0, rel=1e-4)
+
+
+def test_learning_rate_schedule():
+    from syfis.agent.train import learning_rate
+
+    constant = AgentConfig(**{**TINY, "lr": 1e-3, "iters": 300})
+    assert [learning_rate(constant, i) for i in (0, 150, 299)] == [1e-3, 1e-3, 1e-3]
+    linear = constant.override(lr_schedule="linear")
+    got = [learning_rate(linear, i) for i in (0, 150, 299)]
+    assert got == pytest.approx([1e-3, 5e-4, 1e-3 / 300])
+    with pytest.raises(ValueError, match="lr_schedule"):
+        AgentConfig(lr_schedule="cosine")

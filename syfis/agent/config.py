@@ -52,6 +52,9 @@ class AgentConfig(DataclassConfig):
     # Recurrent VLN-BERT's critic loss is 0.5·(R − V)²: the rollout's ½ squared error × 1
     critic_weight: float = 1.0
     lr: float = 1e-5
+    # "constant" (Recurrent VLN-BERT) or "linear": lr · (1 − i / iters) at iteration i (a run's last
+    # steps barely move, so its final checkpoint is not one noisy step away from a better one)
+    lr_schedule: str = "constant"
     # Recurrent VLN-BERT builds torch.optim.AdamW(params, lr=args.lr): torch's default decay 0.01
     weight_decay: float = 0.01
     batch_size: int = 16
@@ -69,6 +72,8 @@ class AgentConfig(DataclassConfig):
             raise ValueError(f"dataset must be one of {', '.join(DATASETS)}, got {self.dataset!r}")
         if self.hidden % self.heads:
             raise ValueError(f"hidden ({self.hidden}) must be a multiple of heads ({self.heads})")
+        if self.lr_schedule not in ("constant", "linear"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'linear', not {self.lr_schedule!r}")
         if self.il_norm not in ("batch", "steps"):
             raise ValueError(f"il_norm must be 'batch' or 'steps', not {self.il_norm!r}")
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):

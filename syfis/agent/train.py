@@ -86,6 +86,14 @@ def batch_indices(n: int, iteration: int, batch: int, dist: Dist, seed: int) -> 
     return out
 
 
+def learning_rate(config: AgentConfig, iteration: int) -> float:
+    """The learning rate of the optimizer step at ``iteration`` (0-based): a pure function of the config,
+    so a resumed run continues the schedule exactly."""
+    if config.lr_schedule == "linear":
+        return config.lr * (1.0 - iteration / config.iters)
+    return config.lr
+
+
 def clipped_parameters(agent: NavigationAgent) -> list[nn.Parameter]:
     """The parameters whose gradient norm ``grad_clip`` bounds: the navigator's, as Recurrent VLN-BERT
     and VLN-Trans clip ``vln_bert.parameters()`` only — not the critic (its own optimizer there) nor the
@@ -298,6 +306,8 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             loss.backward()
             if config.grad_clip > 0:
                 nn.utils.clip_grad_norm_(clipped_parameters(agent), config.grad_clip)
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate(config, it)
             optimizer.step()
             done = it + 1
             if dist.main and (done % config.log_every == 0 or done == config.iters):
