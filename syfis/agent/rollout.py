@@ -251,9 +251,11 @@ def sample_rollout(
         angle = _chosen_angles(feats, actions, c.angle_dim)
         obs = env.step(acts)
     # the rewards depend on the trajectories only, so they are computed once the batch has ended
-    rewards = np.zeros((len(live), batch), dtype=np.float32)
+    live_steps = np.stack(live)
+    rewards = np.zeros(live_steps.shape, dtype=np.float32)
     for b, ep in enumerate(episodes):
         r = trajectory_rewards(env.graphs[ep.scan], ep.path, env.visited(b), bool(stopped[b]))
+        assert len(r) == live_steps[:, b].sum(), "one reward per action of the episode"
         rewards[: len(r), b] = r
     # an episode the step limit cut gets the critic's value of the state it was cut in as the rest of
     # its return (Recurrent VLN-BERT: one more step on the last observation, value detached)
@@ -263,9 +265,9 @@ def sample_rollout(
             feats, cmask = _tensor(obs, device)
             last = agent.step(state, ctx, angle, feats, cmask)
             bootstrap = np.where(stopped, 0.0, agent.critic(last.state).float().cpu().numpy())
-    returns = discounted_returns(rewards, np.stack(live), c.gamma, bootstrap)
+    returns = discounted_returns(rewards, live_steps, c.gamma, bootstrap)
     ret = torch.from_numpy(returns).to(device)
-    mask = torch.from_numpy(np.stack(live).astype(np.float32)).to(device)
+    mask = torch.from_numpy(live_steps.astype(np.float32)).to(device)
     v = torch.stack(values)
     lp = torch.stack(log_probs)
     ent = torch.stack(entropies)
