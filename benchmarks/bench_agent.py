@@ -41,10 +41,10 @@ def speed(args: argparse.Namespace) -> dict:
     from syfis.agent.evaluate import default_features
     from syfis.agent.model import NavigationAgent
     from syfis.agent.rollout import EpisodeEncoder
-    from syfis.agent.tokenizer import WordTokenizer
     from syfis.agent.train import NavigationLoss
     from syfis.env import NavEnv, load_nav_episodes
     from syfis.features import open_features
+    from syfis.text.tokenizer import WordTokenizer
     from syfis.translator.config import TranslatorConfig
     from syfis.translator.model import Translator, TranslatorShape
 

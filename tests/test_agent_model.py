@@ -8,8 +8,8 @@ import torch
 from syfis.agent.checkpoint import load_pretrained_weights
 from syfis.agent.config import PRESETS, AgentConfig
 from syfis.agent.model import NavigationAgent
-from syfis.agent.tokenizer import WordPieceTokenizer, WordTokenizer
 from syfis.errors import DataError
+from syfis.text.tokenizer import WordPieceTokenizer, WordTokenizer
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.model import Translator, TranslatorShape
 

@@ -17,12 +17,12 @@ from test_env import tiny_world
 from syfis.agent.checkpoint import load_checkpoint, load_pretrained_translator
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
-from syfis.agent.tokenizer import WordTokenizer
 from syfis.agent.train import Dist, TrainSetup, batch_indices, train
+from syfis.text.encoder import TextCodec, TextEncoder
+from syfis.text.tokenizer import WordTokenizer
 from syfis.translator.checkpoint import save_checkpoint as save_translator
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.model import Translator, TranslatorShape
-from syfis.translator.text_encoder import TextCodec, TextEncoder
 
 torch.set_num_threads(1)
 
@@ -336,7 +336,7 @@ def test_cli_freeze_translator_flag(world, tmp_path):
 
 
 def test_words_mode_translator_is_refused(world, tmp_path):
-    from syfis.translator.tokenizer import Vocab
+    from syfis.text.vocab import Vocab
 
     root, data, _ = world
     vocab = Vocab.build(["walk forward past the sofa"])

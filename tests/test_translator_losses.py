@@ -7,10 +7,10 @@ import math
 import pytest
 import torch
 
+from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Vocab, tokenize
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.losses import dsl_loss, masked_mean, sig_loss
 from syfis.translator.model import Translator, TranslatorShape
-from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Vocab, tokenize
 
 
 def test_sig_loss_ignores_padding():

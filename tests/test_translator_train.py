@@ -16,6 +16,7 @@ from test_translator_toy import make_toy_dataset
 
 from syfis.errors import DataError
 from syfis.features import open_features, write_hdf5_features
+from syfis.text.vocab import PAD_ID, Vocab
 from syfis.translator.checkpoint import load_checkpoint, load_translator
 from syfis.translator.config import load_config
 from syfis.translator.data import (
@@ -25,7 +26,6 @@ from syfis.translator.data import (
     collate,
     read_rows,
 )
-from syfis.translator.tokenizer import PAD_ID, Vocab
 from syfis.translator.train import StepBatches, train
 
 TINY = {"hidden": 16, "embed": 8, "steps": 6, "batch_size": 4, "eval_every": 0, "checkpoint_every": 0,

@@ -14,9 +14,10 @@ import torch
 
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
-from syfis.agent.tokenizer import AgentTokenizer, tokenizer_from_dict
 from syfis.checkpointing import load_checkpoint_file, load_state_checked, save_checkpoint_file, training_state
 from syfis.errors import DataError
+from syfis.text.pretrained import map_pretrained_keys, unwrap_state_dict
+from syfis.text.tokenizer import AgentTokenizer, tokenizer_from_dict
 
 FORMAT = "syfis-agent"
 VERSION = 1
@@ -119,36 +120,6 @@ def build_agent(
     )
     load_state_checked(model, ckpt["model"], source, strict=True)
     return model, tokenizer, info
-
-
-def unwrap_state_dict(obj: object, path: Path) -> dict:
-    """Plain ``pytorch_model.bin`` or Recurrent-VLN-BERT snapshots (``{"vln_bert": {"state_dict": ...}}``)."""
-    if isinstance(obj, dict) and "vln_bert" in obj and isinstance(obj["vln_bert"], dict):
-        obj = obj["vln_bert"].get("state_dict", obj["vln_bert"])
-    if isinstance(obj, dict) and "state_dict" in obj and isinstance(obj["state_dict"], dict):
-        obj = obj["state_dict"]
-    if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):
-        raise DataError(path, "", "not a state dict of tensors", "pass PREVALENT's pytorch_model.bin")
-    return obj
-
-
-def map_pretrained_keys(state: dict) -> dict:
-    """PREVALENT names the backbone ``bert.*`` (or nothing); the agent calls it ``vln_bert.*``.
-    TF-converted checkpoints call a LayerNorm's weight / bias ``gamma`` / ``beta``."""
-    out = {}
-    for key, value in state.items():
-        if key.startswith("module."):
-            key = key[len("module.") :]
-        if key.endswith(".gamma"):
-            key = key[: -len("gamma")] + "weight"
-        elif key.endswith(".beta"):
-            key = key[: -len("beta")] + "bias"
-        if key.startswith("bert."):
-            key = "vln_bert." + key[len("bert.") :]
-        elif key.split(".")[0] in ("embeddings", "lalayer", "addlayer", "vision_encoder", "pooler"):
-            key = "vln_bert." + key
-        out[key] = value
-    return out
 
 
 def load_pretrained_weights(

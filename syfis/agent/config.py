@@ -9,27 +9,20 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import DataclassConfig, load_preset_config
+from syfis.configfile import load_preset_config
 from syfis.datadir import DATASETS
 from syfis.errors import DataError
+from syfis.text.config import TextConfig
 
 
 @dataclass(frozen=True)
-class AgentConfig(DataclassConfig):
+class AgentConfig(TextConfig):
     KIND: ClassVar[str] = "agent"
 
-    # model: Recurrent VLN-BERT (PREVALENT: BERT-base, 9 language layers, 4 cross-modal layers)
-    hidden: int = 768
-    heads: int = 12
-    intermediate: int = 3072
-    la_layers: int = 9
+    # model: Recurrent VLN-BERT (PREVALENT: BERT-base, 9 language layers (TextConfig), 4 cross-modal layers)
     vl_layers: int = 4
-    max_positions: int = 512
-    type_vocab: int = 2
-    dropout: float = 0.1  # BERT layers (PREVALENT's hidden_dropout_prob)
     critic_dropout: float = 0.5  # Recurrent VLN-BERT's --dropout, used in its critic
     feat_dropout: float = 0.4  # on the visual part of the candidate features
-    layer_norm_eps: float = 1e-12
     angle_dim: int = 128
     max_instr_len: int = 80  # tokens including [CLS] and [SEP]
     # translator in the loop (paper §3.4): text input [X; X~'; X'']
@@ -66,8 +59,7 @@ class AgentConfig(DataclassConfig):
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
             raise ValueError(f"dataset must be one of {', '.join(DATASETS)}, got {self.dataset!r}")
-        if self.hidden % self.heads:
-            raise ValueError(f"hidden ({self.hidden}) must be a multiple of heads ({self.heads})")
+        super().__post_init__()
         if self.il_norm not in ("batch", "steps"):
             raise ValueError(f"il_norm must be 'batch' or 'steps', not {self.il_norm!r}")
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):

@@ -12,7 +12,7 @@ Per episode the language branch runs once: [CLS] w1..wn [SEP] -> pooled state s0
 Per step: the state (with the previous action's angle feature) and the candidates attend to the text
 (with the translator, paper §3.4: text = [X; X~'; X'']; X~ = the translator's pre-trained text LSTM over
 the agent's token states X (once per episode; in pre-training the same LSTM read the same kind of
-states, see ``syfis.translator.text_encoder``), X~' = translator.attend(X~, candidates); the Sub-
+states, see ``syfis.text.encoder``), X~' = translator.attend(X~, candidates); the Sub-
 instruction Split head gives one scalar per token, X_m' = σ(MLP(X~')) ∈ (0, 1), and X'' = X_m' ⊙ X;
 the SS loss trains exactly that X_m'),
 then state + candidates self-attend; the state's attention scores over the candidates (mean over heads)
@@ -22,100 +22,21 @@ attended candidates.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from syfis.agent.config import AgentConfig
-
-MASKED = -10000.0  # additive attention mask, as in BERT
-
-
-def extended_mask(mask: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
-    """(B, N) bool -> (B, 1, 1, N) additive mask."""
-    return (1.0 - mask[:, None, None, :].to(dtype)) * MASKED
-
-
-class BertEmbeddings(nn.Module):
-    def __init__(self, c: AgentConfig, vocab_size: int) -> None:
-        super().__init__()
-        self.word_embeddings = nn.Embedding(vocab_size, c.hidden, padding_idx=0)
-        self.position_embeddings = nn.Embedding(c.max_positions, c.hidden)
-        self.token_type_embeddings = nn.Embedding(c.type_vocab, c.hidden)
-        self.LayerNorm = nn.LayerNorm(c.hidden, eps=c.layer_norm_eps)
-        self.dropout = nn.Dropout(c.dropout)
-
-    def forward(self, ids: torch.Tensor) -> torch.Tensor:
-        positions = torch.arange(ids.shape[1], device=ids.device)[None, :]
-        x = (
-            self.word_embeddings(ids)
-            + self.position_embeddings(positions)
-            + self.token_type_embeddings(torch.zeros_like(ids))
-        )
-        return self.dropout(self.LayerNorm(x))
-
-
-class MultiHeadAttention(nn.Module):
-    """Scaled dot-product attention returning the context and the raw (masked) scores (B, heads, Q, K)."""
-
-    def __init__(self, c: AgentConfig, ctx_dim: int | None = None) -> None:
-        super().__init__()
-        self.heads = c.heads
-        self.head_dim = c.hidden // c.heads
-        self.query = nn.Linear(c.hidden, c.hidden)
-        self.key = nn.Linear(ctx_dim or c.hidden, c.hidden)
-        self.value = nn.Linear(ctx_dim or c.hidden, c.hidden)
-        self.dropout = nn.Dropout(c.dropout)
-
-    def _split(self, x: torch.Tensor) -> torch.Tensor:
-        b, n, _ = x.shape
-        return x.view(b, n, self.heads, self.head_dim).transpose(1, 2)
-
-    def forward(
-        self, x: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        q, k, v = self._split(self.query(x)), self._split(self.key(ctx)), self._split(self.value(ctx))
-        scores = q @ k.transpose(-1, -2) / math.sqrt(self.head_dim) + mask
-        probs = self.dropout(scores.softmax(dim=-1))
-        out = (probs @ v).transpose(1, 2).reshape(x.shape[0], x.shape[1], -1)
-        return out, scores
-
-
-class AddNorm(nn.Module):
-    """dense -> dropout -> LayerNorm(x + residual): BERT's SelfOutput / Output."""
-
-    def __init__(self, c: AgentConfig, in_dim: int) -> None:
-        super().__init__()
-        self.dense = nn.Linear(in_dim, c.hidden)
-        self.LayerNorm = nn.LayerNorm(c.hidden, eps=c.layer_norm_eps)
-        self.dropout = nn.Dropout(c.dropout)
-
-    def forward(self, x: torch.Tensor, residual: torch.Tensor) -> torch.Tensor:
-        return self.LayerNorm(self.dropout(self.dense(x)) + residual)
-
-
-class Intermediate(nn.Module):
-    def __init__(self, c: AgentConfig) -> None:
-        super().__init__()
-        self.dense = nn.Linear(c.hidden, c.intermediate)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return nn.functional.gelu(self.dense(x))
-
-
-class SelfAttentionBlock(nn.Module):
-    """BERT's ``attention`` (``self`` + ``output``)."""
-
-    def __init__(self, c: AgentConfig) -> None:
-        super().__init__()
-        self.self = MultiHeadAttention(c)
-        self.output = AddNorm(c, c.hidden)
-
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        ctx, scores = self.self(x, x, mask)
-        return self.output(ctx, x), scores
+from syfis.text.bert import (
+    AddNorm,
+    BertEmbeddings,
+    BertLayer,
+    Intermediate,
+    MultiHeadAttention,
+    SelfAttentionBlock,
+    extended_mask,
+)
 
 
 class CrossAttentionBlock(nn.Module):
@@ -131,18 +52,6 @@ class CrossAttentionBlock(nn.Module):
     ) -> tuple[torch.Tensor, torch.Tensor]:
         out, scores = self.att(x, ctx, mask)
         return self.output(out, x), scores
-
-
-class BertLayer(nn.Module):
-    def __init__(self, c: AgentConfig) -> None:
-        super().__init__()
-        self.attention = SelfAttentionBlock(c)
-        self.intermediate = Intermediate(c)
-        self.output = AddNorm(c, c.intermediate)
-
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        x, _ = self.attention(x, mask)
-        return self.output(self.intermediate(x), x)
 
 
 class CrossModalLayer(nn.Module):

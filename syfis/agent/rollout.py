@@ -26,9 +26,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from syfis.agent.model import NavigationAgent, TextContext
-from syfis.agent.tokenizer import AgentTokenizer, Encoded
 from syfis.env import IGNORE, NavEnv, NavEpisode, StepObservation
 from syfis.geometry import angle_feature
+from syfis.text.tokenizer import AgentTokenizer, Encoded
 
 SUCCESS_DISTANCE = 3.0
 

@@ -35,7 +35,6 @@ from syfis.agent.config import AgentConfig
 from syfis.agent.evaluate import default_features, evaluate, load_split
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
-from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
@@ -46,6 +45,7 @@ from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.jsonio import dumps_finite
 from syfis.progress import JobProgress
+from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 
 LATEST = "latest.pt"
 BEST = "best.pt"

@@ -11,9 +11,11 @@ import torch
 
 from syfis.checkpointing import load_checkpoint_file, load_state_checked, save_checkpoint_file, training_state
 from syfis.errors import DataError
+from syfis.text.encoder import TextCodec, text_encoder_from_info
+from syfis.text.tokenizer import tokenizer_from_dict
+from syfis.text.vocab import Vocab
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.model import Translator, TranslatorShape
-from syfis.translator.tokenizer import Vocab
 
 FORMAT = "syfis-translator"
 VERSION = 1
@@ -61,9 +63,6 @@ def load_checkpoint(path: str | Path) -> dict:
 def checkpoint_vocab(ckpt: dict):
     """The checkpoint's vocabulary: a :class:`Vocab`, or the text encoder's ``TextCodec``."""
     if ckpt.get("text_encoder"):
-        from syfis.agent.tokenizer import tokenizer_from_dict
-        from syfis.translator.text_encoder import TextCodec
-
         return TextCodec(tokenizer_from_dict(ckpt["text_encoder"]["tokenizer"]))
     return Vocab(ckpt["vocab"])
 
@@ -81,8 +80,6 @@ def build_model(ckpt: dict, source: str = "checkpoint", with_text_encoder: bool 
     model = Translator(config, shape)
     state = ckpt["model"]
     if enc_info:
-        from syfis.translator.text_encoder import text_encoder_from_info
-
         if with_text_encoder:
             encoder, tok = text_encoder_from_info(enc_info)
             model.attach_text_encoder(encoder, tok.pad_id, tok.cls_id, tok.sep_id)

@@ -19,7 +19,7 @@ import numpy as np
 from syfis.counts import Counts
 from syfis.errors import DataError
 from syfis.features import FeatureStore, feature_key, view_angle_table
-from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID
+from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID
 
 REQUIRED_COLUMNS = ("scan", "viewpoint", "step", "agent_view", "target_view", "verb", "landmark",
                     "positive", "anchor", "negatives", "candidate_views")
@@ -290,3 +290,27 @@ def make_loader(dataset: TranslatorDataset, sampler, num_workers: int, seed: int
     # an explicit generator keeps DataLoader off the global RNG (dropout's), which exact resume relies on
     return DataLoader(dataset, batch_sampler=sampler, collate_fn=collate_fn, num_workers=num_workers,
                       generator=torch.Generator().manual_seed(seed), persistent_workers=False)
+
+
+def source_instructions(data_dir: str | Path, split: str = "val_unseen") -> tuple[Path, list[str]] | None:
+    """The R2R instructions of ``split`` in the data dir a SyFiS dataset was built from (its
+    ``meta/info.json``), or None when that is not known or not there."""
+    from syfis.datadir import DataDir
+    from syfis.dataset import load_info
+    from syfis.episodes import read_episodes
+
+    try:
+        info = load_info(data_dir, missing_ok=True)
+    except DataError:  # a damaged or foreign info.json: nothing to measure
+        return None
+    for built in (info.splits.values() if info is not None else ()):
+        root = built.input_path("data_dir", data_dir)  # recorded portably (~/…, relative to the dataset)
+        if root is None or not root.is_dir():
+            continue
+        try:
+            file = DataDir.open(root).r2r_file(split)
+        except Exception:  # a data dir that moved or lost its r2r/ folder: nothing to measure
+            continue
+        if file.is_file():
+            return file, [t for ep in read_episodes(file) for t in ep.instructions]
+    return None

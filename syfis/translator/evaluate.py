@@ -7,11 +7,11 @@ import math
 import torch
 import torch.nn.functional as F
 
+from syfis.text.vocab import PAD_ID
 from syfis.translator.data import collate, make_loader
 from syfis.translator.losses import triplet_distances
 from syfis.translator.model import Translator
 from syfis.translator.objective import ranking_correct, run_batch
-from syfis.translator.tokenizer import PAD_ID
 
 
 def _contains(seq: list[int], sub: list[int]) -> bool:

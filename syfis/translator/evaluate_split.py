@@ -7,10 +7,17 @@ from pathlib import Path
 from syfis.episodes import read_episodes
 from syfis.errors import DataError
 from syfis.features import open_features
+from syfis.text.encoder import unknown_rate
 from syfis.translator.checkpoint import build_model, load_checkpoint
-from syfis.translator.data import SkipReport, TranslatorDataset, build_examples, collate_for, read_rows
+from syfis.translator.data import (
+    SkipReport,
+    TranslatorDataset,
+    build_examples,
+    collate_for,
+    read_rows,
+    source_instructions,
+)
 from syfis.translator.evaluate import evaluate_dataset
-from syfis.translator.text_encoder import source_instructions, unknown_rate
 
 
 def open_checkpoint_features(ckpt: dict, ckpt_path: str | Path, features: str | Path | None):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from syfis.translator.tokenizer import PAD_ID
+from syfis.text.vocab import PAD_ID
 
 
 def sig_loss(logits: torch.Tensor, targets: torch.Tensor, ignore_index: int = PAD_ID) -> torch.Tensor:

@@ -11,7 +11,7 @@ Shapes: B examples, L tokens, C candidate views, H hidden, D visual + angle feat
 Two text inputs (``TranslatorShape.text_dim``):
 
 - **states** (``text_dim`` set; what the agent needs): the LSTM reads BERT-style token states, in
-  pre-training those of a frozen :class:`~syfis.translator.text_encoder.TextEncoder` (the agent's
+  pre-training those of a frozen :class:`~syfis.text.encoder.TextEncoder` (the agent's
   language branch), inside the agent the agent's own X. The vocabulary is the encoder's tokenizer.
 - **words** (``text_dim`` None): a private word embedding over the SyFiS texts' own vocabulary; for
   studying the translator alone — it cannot spell many instruction words, so the agent refuses it.
@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID
 from syfis.translator.config import TranslatorConfig
-from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID
 
 
 @dataclass(frozen=True)

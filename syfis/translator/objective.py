@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import torch
 
+from syfis.text.vocab import PAD_ID
 from syfis.translator.losses import dsl_loss, masked_mean, sig_loss, triplet_distances
-from syfis.translator.tokenizer import PAD_ID
 
 
 @dataclass

@@ -25,6 +25,13 @@ from syfis.errors import DataError, SyfisError
 from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.progress import JobProgress
+from syfis.text.encoder import (
+    TextCodec,
+    load_text_encoder,
+    text_encoder_from_info,
+    unknown_rate,
+)
+from syfis.text.vocab import Vocab
 from syfis.translator.checkpoint import checkpoint_vocab, load_checkpoint, save_checkpoint
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.data import (
@@ -33,20 +40,13 @@ from syfis.translator.data import (
     build_examples,
     collate_for,
     read_rows,
+    source_instructions,
     texts_of,
 )
 from syfis.translator.data import make_loader as _batches
 from syfis.translator.evaluate import evaluate_dataset
 from syfis.translator.model import Translator, TranslatorShape
 from syfis.translator.objective import losses, run_batch
-from syfis.translator.text_encoder import (
-    TextCodec,
-    load_text_encoder,
-    source_instructions,
-    text_encoder_from_info,
-    unknown_rate,
-)
-from syfis.translator.tokenizer import Vocab
 
 CHECKPOINT_NAME = "checkpoint.pt"
 LOG_NAME = "log.jsonl"
@@ -120,7 +120,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
 
     ``text_encoder``: an agent checkpoint or PREVALENT ``pytorch_model.bin`` (+ ``vocab_txt``) whose
     frozen language branch encodes every text; the translator's LSTM reads those token states, as it
-    reads the agent's X inside the agent (``syfis.translator.text_encoder``)."""
+    reads the agent's X inside the agent (``syfis.text.encoder``)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     dist_info = init_distributed()
     console = console if dist_info.main else None

@@ -13,12 +13,12 @@ from test_translator_toy import make_toy_dataset
 from syfis.agent.checkpoint import save_checkpoint as save_agent
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
-from syfis.agent.tokenizer import WordTokenizer
 from syfis.errors import DataError
+from syfis.text.encoder import TextCodec, load_text_encoder, unknown_rate
+from syfis.text.tokenizer import WordTokenizer
 from syfis.translator.checkpoint import load_checkpoint, load_translator
 from syfis.translator.config import load_config
 from syfis.translator.data import Collate, Example
-from syfis.translator.text_encoder import TextCodec, load_text_encoder, unknown_rate
 from syfis.translator.train import train
 
 torch.set_num_threads(1)

@@ -1,4 +1,4 @@
-"""Instruction tokenizers of the agent: the project's word vocabulary, or a BERT ``vocab.txt`` WordPiece.
+"""Instruction tokenizers of the text model: the project's word vocabulary, or a BERT ``vocab.txt`` WordPiece.
 
 Both start from :func:`syfis.env.instruction_words` (lower-cased words and punctuation, as BERT's
 uncased basic tokenizer splits them) and return, for every token, the index of the word it came from, so
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from syfis.errors import DataError
+from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Vocab
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class AgentTokenizer:
 
 
 class WordTokenizer(AgentTokenizer):
-    """The project's own word vocabulary (``syfis.translator.tokenizer.Vocab``: pad, unk, bos, eos, ...).
+    """The project's own word vocabulary (``syfis.text.vocab.Vocab``: pad, unk, bos, eos, ...).
 
     ``<bos>`` plays [CLS] and ``<eos>`` plays [SEP].
     """
@@ -67,16 +68,12 @@ class WordTokenizer(AgentTokenizer):
     kind = "word"
 
     def __init__(self, tokens: list[str]) -> None:
-        from syfis.translator.tokenizer import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Vocab
-
         self.vocab = Vocab(tokens)
         self.tokens = self.vocab.tokens
         self.cls_id, self.sep_id, self.pad_id, self.unk_id = BOS_ID, EOS_ID, PAD_ID, UNK_ID
 
     @classmethod
     def build(cls, texts: list[str], min_count: int = 1) -> WordTokenizer:
-        from syfis.translator.tokenizer import Vocab
-
         return cls(Vocab.build(texts, min_count=min_count).tokens)
 
     def pieces(self, word: str) -> list[int]:

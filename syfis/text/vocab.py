@@ -43,7 +43,7 @@ class Vocab:
     def encode_words(self, text: str) -> list[int]:
         return [self.index.get(t, UNK_ID) for t in tokenize(text)]
 
-    # the interface the translator's data pipeline reads (shared with ``text_encoder.TextCodec``)
+    # the interface the translator's data pipeline reads (shared with ``syfis.text.encoder.TextCodec``)
     encode = encode_words
     pad_id, unk_id, bos_id, eos_id = PAD_ID, UNK_ID, BOS_ID, EOS_ID
 

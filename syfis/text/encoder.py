@@ -21,11 +21,12 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from syfis.agent.config import PRESETS, AgentConfig
-from syfis.agent.model import BertEmbeddings, BertLayer, extended_mask
-from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
 from syfis.env import instruction_words
 from syfis.errors import DataError
+from syfis.text.bert import BertEmbeddings, BertLayer, extended_mask
+from syfis.text.config import TextConfig
+from syfis.text.pretrained import map_pretrained_keys, unwrap_state_dict
+from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
 
 PREFIXES = ("vln_bert.embeddings.", "vln_bert.lalayer.")
 
@@ -33,7 +34,7 @@ PREFIXES = ("vln_bert.embeddings.", "vln_bert.lalayer.")
 class TextEncoder(nn.Module):
     """[CLS] w1..wn [SEP] ids (B, L) -> token states (B, L, H); always frozen and in eval mode."""
 
-    def __init__(self, config: AgentConfig, vocab_size: int, pad_id: int) -> None:
+    def __init__(self, config: TextConfig, vocab_size: int, pad_id: int) -> None:
         super().__init__()
         self.config = config
         self.pad_id = pad_id
@@ -103,39 +104,13 @@ def unknown_rate(codec, texts: list[str]) -> tuple[int, int]:
     return unknown, total
 
 
-def source_instructions(data_dir: str | Path, split: str = "val_unseen") -> tuple[Path, list[str]] | None:
-    """The R2R instructions of ``split`` in the data dir a SyFiS dataset was built from (its
-    ``meta/info.json``), or None when that is not known or not there."""
-    from syfis.datadir import DataDir
-    from syfis.dataset import load_info
-    from syfis.episodes import read_episodes
-
-    try:
-        info = load_info(data_dir, missing_ok=True)
-    except DataError:  # a damaged or foreign info.json: nothing to measure
-        return None
-    for built in (info.splits.values() if info is not None else ()):
-        root = built.input_path("data_dir", data_dir)  # recorded portably (~/…, relative to the dataset)
-        if root is None or not root.is_dir():
-            continue
-        try:
-            file = DataDir.open(root).r2r_file(split)
-        except Exception:  # a data dir that moved or lost its r2r/ folder: nothing to measure
-            continue
-        if file.is_file():
-            return file, [t for ep in read_episodes(file) for t in ep.instructions]
-    return None
-
-
-def _from_agent_checkpoint(raw: dict, path: Path) -> tuple[AgentConfig, AgentTokenizer, dict]:
-    config = AgentConfig.from_dict(raw["config"], source=f"{path} config")
+def _from_agent_checkpoint(raw: dict, path: Path) -> tuple[TextConfig, AgentTokenizer, dict]:
+    config = TextConfig.part_of(raw["config"], source=f"{path} config")
     return config, tokenizer_from_dict(raw["tokenizer"]), raw["model"]
 
 
-def _from_prevalent(raw: object, path: Path, vocab_txt: Path | None) -> tuple[AgentConfig, AgentTokenizer,
-                                                                               dict]:
-    from syfis.agent.checkpoint import map_pretrained_keys, unwrap_state_dict
-
+def _from_prevalent(raw: object, path: Path, vocab_txt: Path | None) -> tuple[TextConfig, AgentTokenizer,
+                                                                              dict]:
     if vocab_txt is None:
         raise DataError(path, "", "BERT-style weights need their vocab.txt", "pass --vocab vocab.txt")
     state = map_pretrained_keys(unwrap_state_dict(raw, path))
@@ -145,7 +120,8 @@ def _from_prevalent(raw: object, path: Path, vocab_txt: Path | None) -> tuple[Ag
         raise DataError(path, "vln_bert.embeddings.word_embeddings.weight", "no word embeddings",
                         "pass PREVALENT's pytorch_model.bin")
     layers = {int(k.split(".")[2]) for k in state if k.startswith("vln_bert.lalayer.")}
-    config = PRESETS["paper"].override(hidden=int(emb.shape[1]), la_layers=len(layers) or 9)
+    # BERT-base (TextConfig's defaults, the agent's "paper" preset) at the width and depth of the file
+    config = TextConfig().override(hidden=int(emb.shape[1]), la_layers=len(layers) or 9)
     return config, tokenizer, state
 
 
@@ -187,6 +163,7 @@ def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
 def text_encoder_from_info(info: dict) -> tuple[TextEncoder, AgentTokenizer]:
     """An (unloaded) encoder of the shape a translator checkpoint describes; its weights are in the
     translator's state dict under ``text_encoder.*``."""
-    config = AgentConfig.from_dict(info["config"], source="text encoder config")
+    # older checkpoints recorded the whole agent config: its text-model part is the encoder's
+    config = TextConfig.part_of(info["config"], source="text encoder config")
     tokenizer = tokenizer_from_dict(info["tokenizer"])
     return TextEncoder(config, len(tokenizer), tokenizer.pad_id), tokenizer
