@@ -21,7 +21,7 @@ from syfis.agent.rewards import (
     trajectory_rewards,
 )
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout
-from syfis.agent.tokenizer import WordTokenizer
+from syfis.text.tokenizer import WordTokenizer
 from syfis.env import NavEnv, load_nav_episodes
 from syfis.features import open_features
 from syfis.graph import NavGraph
