@@ -21,10 +21,10 @@ from syfis.agent.rewards import (
     trajectory_rewards,
 )
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout
-from syfis.text.tokenizer import WordTokenizer
 from syfis.env import NavEnv, load_nav_episodes
 from syfis.features import open_features
 from syfis.graph import NavGraph
+from syfis.text.tokenizer import WordTokenizer
 
 torch.set_num_threads(1)
 
