@@ -29,10 +29,10 @@ from torch import nn
 
 from syfis.agent.model import NavigationAgent, TextContext
 from syfis.agent.rewards import discounted_returns, trajectory_rewards
-from syfis.agent.tokenizer import AgentTokenizer, Encoded
 from syfis.env import IGNORE, NavEnv, NavEpisode, StepObservation
 from syfis.geometry import angle_feature
 from syfis.metrics import SUCCESS_DISTANCE
+from syfis.text.tokenizer import AgentTokenizer, Encoded
 
 
 @dataclass
