@@ -56,14 +56,17 @@ def _start(work: Path, variant: str, kind: str, seed: int, overrides: dict) -> t
 def run(args: argparse.Namespace) -> None:
     work = Path(args.work)
     overrides = {k: json.loads(v) for k, v in (kv.split("=", 1) for kv in args.set)}
-    todo = [(kind, seed) for seed in args.seeds for kind in args.kinds
-            if not (run_dir(work, args.variant, kind, seed) / "cost.json").is_file()]
+    todo = [(kind, seed) for seed in args.seeds for kind in args.kinds]
     running: dict[int, tuple[subprocess.Popen, dict]] = {}
     while todo or running:
         while todo and len(running) < args.jobs:
             kind, seed = todo.pop(0)
+            if run_dir(work, args.variant, kind, seed).exists():
+                continue  # done, or started by another driver on the same work folder
             proc, info = _start(work, args.variant, kind, seed, overrides)
             running[proc.pid] = (proc, info)
+        if not running:
+            break
         pid, status, usage = os.wait4(-1, 0)
         if pid not in running:
             continue

@@ -89,7 +89,10 @@ PRESETS: dict[str, AgentConfig] = {
         dropout=0.1,
         critic_dropout=0.1,
         feat_dropout=0.2,
-        lr=5e-4,
+        # 1e-3 decayed linearly to 0: the quick run's final checkpoint reads the instructions (issue 18;
+        # benchmarks/results/agent_quick_run.json); constant 5e-4 left it 5-9 SR points lower
+        lr=1e-3,
+        lr_schedule="linear",
         weight_decay=0.0,
         batch_size=16,
         iters=300,
