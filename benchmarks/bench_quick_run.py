@@ -118,6 +118,8 @@ def summarize_variant(work: Path, variant: str) -> dict:
                          "wall_seconds": cost["wall_seconds"],
                          "every_eval_SR": [round(100 * e["SR"], 2) for e in evals(out)]}
             row["overrides"] = cost["overrides"]
+            if "note" in cost:
+                row[kind]["note"] = cost["note"]
         if "blank" in row:
             row["gap_SR"] = round(row["instructions"]["SR"] - row["blank"]["SR"], 2)
             gaps.append(row["gap_SR"])
@@ -141,10 +143,22 @@ def report(args: argparse.Namespace) -> None:
         "machine": "shared 2-core CPU, 1 torch thread per run, at most 2 runs at once, other jobs running "
                    "(cpu_seconds are user+sys of the run; wall seconds are loaded-machine timings)",
         "variants": {name: summarize_variant(work, name) for name in args.variants},
+        "notes": args.note,
     }
     path = RESULTS / "agent_quick_run.json"
-    path.write_text(json.dumps(result, indent=1) + "\n")
+    from syfis.jsonio import dumps_finite  # NaN (a standard error of one seed) is written as null
+
+    path.write_text(dumps_finite(result, indent=1) + "\n")
+    print("| preset | seed | SR instructions | SR blank | gap | SPL instructions | SPL blank "
+          "| CPU s (instr / blank) |")
+    print("|---|---|---|---|---|---|---|---|")
     for name, v in result["variants"].items():
+        for r in v["runs"]:
+            i, b = r["instructions"], r.get("blank", {})
+            nan = float("nan")
+            print(f"| {name} | {r['seed']} | {i['SR']:.1f} | {b.get('SR', nan):.1f} | "
+                  f"{r.get('gap_SR', nan):+.1f} | {i['SPL']:.1f} | {b.get('SPL', nan):.1f} | "
+                  f"{i['cpu_seconds']:.0f} / {b.get('cpu_seconds', nan):.0f} |")
         print(name, "instr", v["SR_instructions"], "blank", v.get("SR_blank"), "gap", v.get("gap_SR"))
 
 
@@ -162,6 +176,7 @@ def main() -> None:
     p = sub.add_parser("report")
     p.add_argument("--work", required=True)
     p.add_argument("--variants", nargs="+", required=True)
+    p.add_argument("--note", action="append", default=[], help="a line for the result's notes")
     args = parser.parse_args()
     (run if args.cmd == "run" else report)(args)
 
