@@ -23,6 +23,7 @@ from syfis.cli import (
     validate,
     vocab_landmarks,
     vocab_motion,
+    vocab_spatial,
 )
 from syfis.cli.common import SyfisGroup
 
@@ -36,12 +37,13 @@ app = typer.Typer(
     "any Matterport3D-style navigation graph.",
 )
 vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
-                        help="Derive the vocabularies syfis ships in vocab/ (motion verbs, landmarks).")
+                        help="Derive the vocabularies syfis ships in vocab/ (motion verbs, landmarks, "
+                        "spatial words per landmark).")
 
 for module in (info, validate, download, eval_motion, landmarks, build, paths, inspect,
                train_translator, eval_translator, train_agent, eval_agent, derive):
     module.register(app)
-for module in (vocab_motion, vocab_landmarks):
+for module in (vocab_motion, vocab_landmarks, vocab_spatial):
     module.register(vocab_app)
 app.add_typer(vocab_app, name="vocab")
 

@@ -43,7 +43,8 @@ def _print_summary(entry: dict, split: str, out: Path) -> None:
     console.print(
         f"distinctive positives {entry['distinctive_share_of_steps']:.1%} of steps, fallback rate "
         f"{entry['fallback_rate']:.1%} of rows, {entry['negatives_per_row']:.2f} negatives per row, "
-        f"anchors missing {entry['anchor_missing']:,}"
+        f"anchors missing {entry['anchor_missing']:,}, phrases not fitting their landmark "
+        f"(fallback) {entry['phrase_fallback']:,}"
     )
     state = (
         "complete" if entry["complete"] else f"{len(entry['shards'])} of {entry['num_shards']} shards present"

@@ -203,6 +203,9 @@ class ShardCounts:
     trajectories_with_rows: int = 0
     fallback: int = 0
     anchor_missing: int = 0
+    # positives (with their anchors) and negatives whose phrase came from a fallback list: no phrase of
+    # the category fits the landmark (syfis.builder.fit), so an object-safe one ("towards") or any was used
+    phrase_fallback: int = 0
     hard_negatives: int = 0
     easy_negatives: int = 0
     dropped_steps: dict[str, int] = field(default_factory=dict)  # reason -> steps
@@ -291,6 +294,7 @@ class SplitEntry:
     fallback_rate: float | None = None
     distinctive_share_of_steps: float | None = None
     anchor_missing: int | None = None
+    phrase_fallback: int | None = None
     rows_by_num_negatives: dict[str, int] = field(default_factory=dict)
     negatives_per_row: float | None = None
     hard_negatives: int | None = None
@@ -319,6 +323,7 @@ class SplitEntry:
             fallback_rate=counts.fallback / rows if rows else 0.0,
             distinctive_share_of_steps=(rows - counts.fallback) / steps if steps else 0.0,
             anchor_missing=counts.anchor_missing,
+            phrase_fallback=counts.phrase_fallback,
             rows_by_num_negatives=dict(sorted(counts.rows_by_num_negatives.items(), key=_count_key)),
             negatives_per_row=negatives / rows if rows else 0.0,
             hard_negatives=counts.hard_negatives,

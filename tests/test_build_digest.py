@@ -20,7 +20,18 @@ from conftest import run_cli
 # the merge: the streaming builder with the old phrase file, bare phrases and "{verb} {landmark}" gives
 # the previous digests (train 98297cc3…, val_unseen 2ea83c88…), and the pre-rewrite builder with i13b's
 # wording gives these.
+# Updated for issue 19: each phrase (positive, anchor, every negative) is now drawn among the phrases whose
+# spatial word fits its landmark (vocab/landmark_spatial.json, syfis.builder.fit), which changes the
+# positive/anchor/negative/verb texts on purpose; row counts and categories are unchanged. Checked when
+# changing them: the same builder with every phrase fitting every landmark (no spatial vocabulary) gives
+# the previous digests (train 35bd23fe…, val_unseen 9c70fa77…), so nothing else moved
+# (test_without_spatial_vocabulary_rows_are_the_previous_ones).
 PINNED = {
+    "train": (1705, "75a9f5ebcf007da58df9d1fdcd43dcc2689310e0a0975ff0c804f87e2d551f10"),
+    "val_unseen": (642, "c02aa930899b6e4a28f68f59ca11564e182d40909a50d39049f8aaa61214ae7e"),
+}
+# The rows of the builder before issue 19 (every phrase of a category fitting every landmark).
+PINNED_WITHOUT_FIT = {
     "train": (1705, "35bd23feba240740db4cb47edeee43b00d826a93e99aaf01b3402cb82d6eab50"),
     "val_unseen": (642, "9c70fa77d20e99843c27693637558887254b981069474ed31c59d774e9ea89fd"),
 }
@@ -40,6 +51,17 @@ def test_sample_world_rows_are_pinned(tmp_path, split):
     assert [s.name for s in shards] == [f"{split}-00000-of-00001.parquet"]
     assert pq.read_schema(shards[0]).names[:3] == ["split", "scan", "path_id"]
     assert rows_digest(shards[0]) == PINNED[split]
+
+
+def test_without_spatial_vocabulary_rows_are_the_previous_ones(tmp_path, monkeypatch):
+    """The fit filter is the only change of issue 19: with every phrase fitting, the old rows come back."""
+    from syfis.motion import spatial
+
+    monkeypatch.setattr(spatial.SpatialVocab, "load", classmethod(lambda cls, path: None))
+    out = tmp_path / "out"
+    result = run_cli("build", "--split", "val_unseen", "--out", out)
+    assert result.exit_code == 0, result.output
+    assert rows_digest(out / "data" / "val_unseen-00000-of-00001.parquet") == PINNED_WITHOUT_FIT["val_unseen"]
 
 
 def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):

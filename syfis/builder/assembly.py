@@ -1,9 +1,11 @@
 """Assembly of a step's triplet (docs/design.md §6), vectorised over all steps of a chunk.
 
-Per step: the positive's phrase is drawn from the step's category without repeating inside the
-trajectory while unused phrases remain; the anchor uses the same landmark with a phrase whose
-*head verb* differs from the positive's; each of the N negatives pairs a phrase of the same category
-(distinct from the positive's and the anchor's while enough exist) with a negative landmark.
+Per step: the positive's phrase is drawn from the step's category among the phrases whose spatial
+word fits the step's landmark (:mod:`syfis.builder.fit`), without repeating inside the trajectory
+while unused ones remain; the anchor uses the same landmark with a fitting phrase whose *head verb*
+differs from the positive's; each of the N negatives pairs a negative landmark with a phrase of the
+same category that fits *that* landmark (distinct from the positive's and the anchor's while enough
+exist). The negative landmarks are therefore drawn first.
 ``hard_negatives`` of the N come from the hard pool (T ∩ O) when it is big enough, the rest from the
 easy pool (O ∖ T); a short pool is topped up from the other; when both together hold fewer than N,
 the step keeps what exists and ``num_negatives`` says how many.
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from syfis.builder import draws
+from syfis.builder.fit import FITS, PhraseFit
 from syfis.builder.verbs import PhraseIndex
 
 DRAW_POSITIVE = 0
@@ -31,11 +34,14 @@ MAX_NEGATIVES = 98
 
 @dataclass(frozen=True)
 class VerbDraws:
-    """Global phrase indices (−1 = none) of the positive, the anchor and each negative."""
+    """Global phrase indices (−1 = none) of the positive, the anchor and each negative, and where a
+    phrase was drawn from a fallback list because no phrase of the category fits its landmark."""
 
     positive: np.ndarray
     anchor: np.ndarray
     negatives: np.ndarray  # (rows, N)
+    positive_fallback: np.ndarray  # (rows,) bool: the positive's and the anchor's list
+    negative_fallback: np.ndarray  # (rows, N) bool
 
 
 @dataclass(frozen=True)
@@ -62,36 +68,99 @@ def draw_verbs(
     step: np.ndarray,
     streams: np.ndarray,
     num_negatives: int,
+    fit: PhraseFit | None = None,
+    label: np.ndarray | None = None,
+    negative_labels: np.ndarray | None = None,
 ) -> VerbDraws:
-    """Phrases of positive, anchor and negatives for every step (indices into ``index.phrases``)."""
+    """Phrases of positive, anchor and negatives for every step (indices into ``index.phrases``).
+
+    With ``fit``, each draw is among the phrases that fit its landmark: the positive's and the anchor's
+    fit ``label`` (the row's landmark id), negative i's fits ``negative_labels[:, i]``. Without it every
+    phrase of the category fits every landmark.
+    """
     if not 0 <= num_negatives <= MAX_NEGATIVES:
         raise ValueError(f"the number of negatives must be in 0..{MAX_NEGATIVES}, got {num_negatives}")
     rows = len(category)
-    start = index.start[category]
-    n = index.count[category]
+    if fit is None:
+        fit, label, negative_labels = PhraseFit.build(index, [""]), None, None
+    label = np.zeros(rows, dtype=np.int64) if label is None else np.asarray(label, dtype=np.int64)
+    if negative_labels is None:
+        negative_labels = np.repeat(label[:, None], num_negatives, axis=1)
+    start, n = fit.lists(label, category)
     group = traj.astype(np.int64) * len(index.categories) + category
-    pos_local = draws.draw_without_repeats(group, step, n, streams, DRAW_POSITIVE)
+    pos_local = _draw_positive(fit, label, group, step, start, n, streams)
     has_phrase = pos_local >= 0
-    positive = np.where(has_phrase, start + pos_local, -1)
+    positive = np.where(has_phrase, fit.flat[start + np.maximum(pos_local, 0)], -1)
 
-    safe_pos = np.maximum(positive, 0)
-    n_other = np.where(has_phrase, index.other_verb_count[safe_pos], 0)
+    # The anchor: the u-th phrase of the positive's list whose head verb differs from the positive's.
+    same = fit.positions(label, fit.same_verb[np.maximum(positive, 0)])
+    n_other = np.where(has_phrase, n - (same >= 0).sum(axis=1), 0)
     u = draws.randint(streams, DRAW_ANCHOR, n_other)
-    anchor_local = np.where(
-        n_other > 0, index.other_verb[safe_pos, np.minimum(u, index.other_verb.shape[1] - 1)], -1
-    )
-    anchor = np.where(anchor_local >= 0, start + anchor_local, -1)
+    anchor_local = np.where(n_other > 0, draws.nth_unused(u, same), -1)
+    anchor = np.where(anchor_local >= 0, fit.flat[start + np.maximum(anchor_local, 0)], -1)
 
-    neg_local = np.full((rows, num_negatives), -1, dtype=np.int64)
+    negatives = np.full((rows, num_negatives), -1, dtype=np.int64)
     for i in range(num_negatives):
-        taken = np.concatenate([pos_local[:, None], anchor_local[:, None], neg_local[:, :i]], axis=1)
-        # Avoid all earlier phrases while the category has enough; the positive's is avoided longest.
-        avoid = _compact_first(taken, np.maximum(n - 1, 0))
-        avail = n - (avoid >= 0).sum(axis=1)
+        neg_label = np.where(negative_labels[:, i] >= 0, negative_labels[:, i], label)
+        neg_start, m = fit.lists(neg_label, category)
+        taken = np.concatenate([positive[:, None], anchor[:, None], negatives[:, :i]], axis=1)
+        # Avoid all earlier phrases while the list has enough; the positive's is avoided longest.
+        avoid = _compact_first(fit.positions(neg_label, taken), np.maximum(m - 1, 0))
+        avail = m - (avoid >= 0).sum(axis=1)
         pick = draws.nth_unused(draws.randint(streams, DRAW_NEGATIVE_VERBS + i, avail), avoid)
-        neg_local[:, i] = np.where(has_phrase, pick, -1)
-    negatives = np.where(neg_local >= 0, start[:, None] + neg_local, -1)
-    return VerbDraws(positive, anchor, negatives)
+        pick = np.minimum(pick, np.maximum(m - 1, 0))  # repeats in ``taken`` (a tiny list) must not overrun
+        negatives[:, i] = np.where(has_phrase & (m > 0), fit.flat[neg_start + pick], -1)
+    fallback = fit.level[np.maximum(label, 0), category] != FITS
+    neg_fallback = fit.level[np.maximum(negative_labels, 0), category[:, None]] != FITS
+    return VerbDraws(positive, anchor, negatives, has_phrase & fallback,
+                     (negatives >= 0) & (negative_labels >= 0) & neg_fallback)
+
+
+def _draw_positive(fit: PhraseFit, label: np.ndarray, group: np.ndarray, order: np.ndarray, start: np.ndarray,
+                   n: np.ndarray, streams: np.ndarray) -> np.ndarray:
+    """Per row a place in its list, not repeating a phrase of its trajectory and category while unused ones
+    fit: the j-th visit of a group avoids the most recent of the group's earlier picks that are in its
+    list — as many as it has drawn from that list in the current cycle — so that with one list for all
+    rows this is :func:`~syfis.builder.draws.draw_without_repeats`' cycle. Rows with an empty list: −1.
+    """
+    rows = len(group)
+    picks = np.full(rows, -1, dtype=np.int64)
+    if rows == 0:
+        return picks
+    perm = np.lexsort((order, group))
+    g = group[perm]
+    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    run = np.diff(np.r_[starts, rows])
+    occ = np.arange(rows) - np.repeat(starts, run)
+    n_sorted, lab_sorted, start_sorted = n[perm], label[perm], start[perm]
+    picked_global = np.full(rows, -1, dtype=np.int64)  # in sorted order
+    picked_local = np.full(rows, -1, dtype=np.int64)
+    for j in range(int(occ.max()) + 1):
+        at = np.flatnonzero((occ == j) & (n_sorted > 0))
+        if at.size == 0:
+            continue
+        nj = n_sorted[at]
+        prior = np.stack([picked_global[at - 1 - t] for t in range(j)], axis=1) if j else \
+            np.zeros((at.size, 0), dtype=np.int64)  # most recent first
+        places = fit.positions(lab_sorted[at], prior)
+        in_list = places >= 0
+        used = in_list.sum(axis=1) % nj  # how far the current cycle of this list has come
+        keep = in_list & (np.cumsum(in_list, axis=1) <= used[:, None])
+        avoid = _distinct(np.where(keep, places, -1))
+        u = draws.randint(streams[perm[at]], DRAW_POSITIVE, nj - (avoid >= 0).sum(axis=1))
+        picked_local[at] = draws.nth_unused(u, avoid)
+        picked_global[at] = fit.flat[start_sorted[at] + picked_local[at]]
+    picks[perm] = picked_local
+    return picks
+
+
+def _distinct(values: np.ndarray) -> np.ndarray:
+    """Each row's values with repeats (after their first occurrence) set to −1."""
+    out = values.copy()
+    for col in range(1, values.shape[1]):
+        repeat = (values[:, :col] == values[:, col:col + 1]).any(axis=1)
+        out[:, col] = np.where(repeat, -1, values[:, col])
+    return out
 
 
 def negative_counts(

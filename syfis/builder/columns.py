@@ -16,6 +16,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from syfis.builder.assembly import NegativeDraws, VerbDraws
+from syfis.builder.fit import PhraseFit
 from syfis.builder.keyed import KeyedSets
 from syfis.builder.steps import Steps, elevation_deg, rel_heading_deg
 from syfis.builder.trajectories import Trajectories
@@ -179,6 +180,8 @@ class Dictionaries:
         self.labels = pa.array(labels, pa.string())
         self.kinds = pa.array(["easy", "hard"], pa.string())
         self.keyed = {name: KeyedList(keyed.columns[name]) for name in KEYED_LIST_COLUMNS}
+        # Which phrases each landmark label may take, per category (the draws of syfis.builder.assembly).
+        self.fit = PhraseFit.build(phrases, labels, phrases.spatial)
 
 
 def render_pairs(

@@ -119,14 +119,18 @@ class Categories:
 def _phrase_index(phrases_file: str | None) -> tuple[PhraseIndex, dict]:
     from syfis.motion import CATEGORIES, PhraseBook
     from syfis.motion.phrasebook import SUPPLEMENT_FILE, VERBS_FILE, default_vocab_dir
+    from syfis.motion.spatial import SpatialVocab, spatial_file_beside
 
     book = PhraseBook.load(phrases_file)
     main = Path(phrases_file) if phrases_file else default_vocab_dir() / VERBS_FILE
     files = {main.name: sha256_file(main)}
     if (main.parent / SUPPLEMENT_FILE).is_file():
         files[SUPPLEMENT_FILE] = sha256_file(main.parent / SUPPLEMENT_FILE)
+    spatial_file = spatial_file_beside(phrases_file)
+    spatial = SpatialVocab.load(spatial_file)
+    files[spatial_file.name] = sha256_file(spatial_file)  # which phrases fit which landmark decides rows
     # A build draws motion indicators: each phrase with its spatial indicator ("turn left towards").
-    return PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of), files
+    return PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of, spatial), files
 
 
 def categories_stage(config: BuildConfig, rule, index: GraphIndex, move_keys: np.ndarray,

@@ -92,9 +92,6 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
     traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.traj_id, trajs.numbers())
     streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
-    kept_verbs = assembly.draw_verbs(
-        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives
-    )
     kr = key_rows[keep]
     k = sets.keyed
     negatives = assembly.draw_negative_landmarks(
@@ -108,6 +105,11 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
         work.negatives,
         work.hard_negatives,
     )
+    # Each phrase is drawn among those whose spatial word fits its landmark: the negatives' come after them.
+    kept_verbs = assembly.draw_verbs(
+        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives,
+        work.dicts.fit, k.positive[kr], negatives.labels,
+    )
     kept = steps.take(keep)
     table = chunk_table(
         work.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, work.dicts,
@@ -119,6 +121,7 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     stats.trajectories_with_rows += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
     stats.fallback += int(k.fallback[kr].sum())
     stats.anchor_missing += int((kept_verbs.anchor < 0).sum())
+    stats.phrase_fallback += int(kept_verbs.positive_fallback.sum() + kept_verbs.negative_fallback.sum())
     stats.hard_negatives += int(negatives.hard.sum())
     stats.easy_negatives += int((negatives.labels >= 0).sum() - negatives.hard.sum())
     cats = stats.categories

@@ -24,6 +24,8 @@ class PhraseIndex:
     count: np.ndarray
     other_verb: np.ndarray
     other_verb_count: np.ndarray
+    # Which spatial words fit which landmark (syfis.motion.spatial.SpatialVocab); None: every phrase fits.
+    spatial: object = None
 
     def category_id(self, name: str) -> int:
         return self.categories.index(name)
@@ -34,6 +36,7 @@ class PhraseIndex:
         categories: Sequence[str],
         phrases_of: Callable[[str], Sequence[str]],
         verb_of: Callable[[str], str],
+        spatial: object = None,
     ) -> PhraseIndex:
         phrases: list[str] = []
         start, count = [], []
@@ -60,4 +63,5 @@ class PhraseIndex:
             np.array(count, dtype=np.int64),
             other,
             other_count,
+            spatial,
         )
