@@ -27,8 +27,8 @@ from conftest import run_cli
 # the previous digests (train 35bd23fe…, val_unseen 9c70fa77…), so nothing else moved
 # (test_without_spatial_vocabulary_rows_are_the_previous_ones).
 PINNED = {
-    "train": (1705, "75a9f5ebcf007da58df9d1fdcd43dcc2689310e0a0975ff0c804f87e2d551f10"),
-    "val_unseen": (642, "c02aa930899b6e4a28f68f59ca11564e182d40909a50d39049f8aaa61214ae7e"),
+    "train": (1705, "375cb78b727afba8d8d0f5704787495da17ba34223d242ed4b360eeaf2b47704"),
+    "val_unseen": (642, "48f8152a75d69725bd81b3521d2038dafc2317850d540573fd8cb6ca1602c5d9"),
 }
 # The rows of the builder before issue 19 (every phrase of a category fitting every landmark).
 PINNED_WITHOUT_FIT = {

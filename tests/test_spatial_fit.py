@@ -200,3 +200,36 @@ def test_build_counts_the_object_safe_fallback(tmp_path):
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["splits"]["val_unseen"]["phrase_fallback"] == expected
     assert f"(fallback) {expected:,}" in result.output
+
+
+def test_verbs_of_passage_fit_no_object():
+    """"exit to the chair": "to" suits any object, "exit" does not; the kitchen (a room) takes it."""
+    vocab = SpatialVocab.from_doc(DOC)
+    assert not vocab.fits("exit to", "chair") and vocab.fits("walk to", "chair")
+    assert vocab.fits("exit into", "kitchen") and not vocab.fits("exit into", "chair")
+    book = {"FORWARD": ["exit to", "walk to", "enter"]}
+    index = PhraseIndex.build(list(book), lambda c: book[c], lambda p: p.split()[0], vocab)
+    fit = PhraseFit.build(index, ["chair", "door"], vocab)
+    assert _names(index, fit, 0, 0) == ["walk to"] and fit.level[0, 0] == FITS
+    # the door takes none of them ("to" is not among its relations in DOC): the object-safe fallback,
+    # which leaves out the verb of passage
+    assert _names(index, fit, 1, 0) == ["walk to"] and fit.level[1, 0] == SAFE_FALLBACK
+
+
+def test_anchor_block_skip_equals_the_search():
+    """The anchor's fast path (the positive's verb is one block of the list) draws what the search draws."""
+    from dataclasses import replace
+
+    index = _index()
+    fit = PhraseFit.build(index, ["kitchen", "door", "chair"], index.spatial)
+    assert fit.verb_skip is not None
+    slow = replace(fit, verb_skip=None)
+    cats = [index.category_id(c) for c in ("FORWARD", "STOP", "FORWARD", "LEFT")]
+    traj, step, cat, lab, neg, streams = _rows(300, cats, [0, 1, 2, 0], [[1, 2, 0]] * 4)
+    a = assembly.draw_verbs(index, cat, traj, step, streams, 3, fit, lab, neg)
+    b = assembly.draw_verbs(index, cat, traj, step, streams, 3, slow, lab, neg)
+    assert (a.anchor == b.anchor).all() and (a.negatives == b.negatives).all()
+    # a verb whose phrases are not contiguous (verb_of is not the first word) takes the search
+    split = PhraseIndex.build(["FORWARD"], lambda c: ["go past", "head to", "walk to"],
+                              lambda p: "go" if p != "head to" else "head")
+    assert PhraseFit.build(split, ["chair"], index.spatial).verb_skip is None

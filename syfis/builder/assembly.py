@@ -93,10 +93,19 @@ def draw_verbs(
     positive = np.where(has_phrase, fit.flat[start + np.maximum(pos_local, 0)], -1)
 
     # The anchor: the u-th phrase of the positive's list whose head verb differs from the positive's.
-    same = fit.positions(label, fit.same_verb[np.maximum(positive, 0)])
-    n_other = np.where(has_phrase, n - (same >= 0).sum(axis=1), 0)
-    u = draws.randint(streams, DRAW_ANCHOR, n_other)
-    anchor_local = np.where(n_other > 0, draws.nth_unused(u, same), -1)
+    safe_pos = np.maximum(positive, 0)
+    if fit.verb_skip is not None:  # the positive's verb is one block of the list: skip it
+        skip_flat = np.maximum(label, 0) * fit.position.shape[1] + safe_pos
+        skip_start, skip_len = (a.reshape(-1)[skip_flat] for a in fit.verb_skip)
+        n_other = np.where(has_phrase, n - skip_len, 0)
+        u = draws.randint(streams, DRAW_ANCHOR, n_other)
+        other = u + np.where(u >= skip_start, skip_len, 0)
+    else:
+        same = fit.positions(label, fit.same_verb[safe_pos])
+        n_other = np.where(has_phrase, n - (same >= 0).sum(axis=1), 0)
+        u = draws.randint(streams, DRAW_ANCHOR, n_other)
+        other = draws.nth_unused(u, same)
+    anchor_local = np.where(n_other > 0, other, -1)
     anchor = np.where(anchor_local >= 0, fit.flat[start + np.maximum(anchor_local, 0)], -1)
 
     negatives = np.full((rows, num_negatives), -1, dtype=np.int64)

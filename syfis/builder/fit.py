@@ -31,24 +31,32 @@ class PhraseFit:
     position: np.ndarray  # (labels, phrases)
     level: np.ndarray  # (labels, categories): FITS, SAFE_FALLBACK or ALL_FALLBACK
     same_verb: np.ndarray  # (phrases, width)
+    # When each head verb's phrases are contiguous in phrase order (phrases start with their verb), the
+    # phrases sharing p's verb are one block of every list: it starts at verb_skip[0][l, p] and holds
+    # verb_skip[1][l, p] phrases, so the anchor's draw skips a block instead of searching (None otherwise).
+    verb_skip: tuple[np.ndarray, np.ndarray] | None = None
 
     @classmethod
     def build(cls, index: PhraseIndex, labels: list[str], vocab=None) -> PhraseFit:
         """``vocab`` None: every phrase fits every label (the rows of a build without the vocabulary)."""
-        from syfis.motion.spatial import OBJECT_SAFE, relation
+        from syfis.motion.spatial import DEFAULT_KIND, OBJECT_SAFE, needs_a_place, relation
 
         n_labels, n_phrases, n_cats = max(len(labels), 1), len(index.phrases), len(index.categories)
         relations = [relation(p) for p in index.phrases]
         relation_ids = {r: i for i, r in enumerate(sorted(set(relations)))}
         rel_of = np.array([relation_ids[r] for r in relations], dtype=np.int64)
         fits_rel = np.ones((n_labels, len(relation_ids)), dtype=bool)
+        is_object = np.zeros(n_labels, dtype=bool)
         if vocab is not None:
             for li, label in enumerate(labels):
                 fitting = vocab.fitting(label)
                 fits_rel[li] = [r in fitting for r in relation_ids]
+                is_object[li] = vocab.kind(label) == DEFAULT_KIND
         safe_rel = np.array([r in OBJECT_SAFE for r in relation_ids], dtype=bool)
+        passage = np.array([needs_a_place(p) for p in index.phrases], dtype=bool)
         fit = fits_rel[:, rel_of] if n_phrases else np.zeros((n_labels, 0), dtype=bool)
-        safe = np.broadcast_to(safe_rel[rel_of], fit.shape)
+        fit &= ~(is_object[:, None] & passage[None, :])  # "exit to the counter": see PASSAGE_VERBS
+        safe = np.broadcast_to(safe_rel[rel_of] & ~passage, fit.shape)
         category_of = np.repeat(np.arange(n_cats), index.count)
         level = np.zeros((n_labels, n_cats), dtype=np.int8)
         usable = np.zeros_like(fit)
@@ -69,7 +77,9 @@ class PhraseFit:
             cols = category_of == c
             rank[:, cols] = np.cumsum(usable[:, cols], axis=1) - 1
         position = np.where(usable, rank, -1)
-        return cls(start, count, flat.astype(np.int64), position, level, _same_verb(index))
+        same_verb = _same_verb(index)
+        return cls(start, count, flat.astype(np.int64), position, level, same_verb,
+                   _verb_blocks(index, usable, same_verb))
 
     def lists(self, labels: np.ndarray, category: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(start, count) of each row's list; labels −1 (no landmark) read label 0's, masked by callers."""
@@ -78,9 +88,30 @@ class PhraseFit:
 
     def positions(self, labels: np.ndarray, phrases: np.ndarray) -> np.ndarray:
         """The place of each phrase id (−1 = none) in its row's list, −1 where it is not in it."""
-        lab = np.maximum(labels, 0)[:, None] if phrases.ndim == 2 else np.maximum(labels, 0)
-        pos = self.position[lab, np.maximum(phrases, 0)]
+        width = self.position.shape[1]
+        base = np.maximum(labels, 0).astype(np.int64) * width
+        flat = (base[:, None] if phrases.ndim == 2 else base) + np.maximum(phrases, 0)
+        pos = self.position.reshape(-1)[flat]
         return np.where(phrases >= 0, pos, -1)
+
+
+def _verb_blocks(index: PhraseIndex, usable: np.ndarray,
+                 same_verb: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(start, length) of p's verb block in each label's list of p's category; None if blocks are split."""
+    n_phrases = len(index.phrases)
+    if n_phrases == 0:
+        return None
+    first = same_verb.max(axis=1, initial=-1)  # last id of the group (ids ascending, −1 padded)
+    lo = same_verb[:, 0]
+    sizes = (same_verb >= 0).sum(axis=1)
+    if not ((first - lo + 1) == sizes).all():
+        return None  # a verb's phrases are not contiguous: the draws search instead
+    before = np.zeros((usable.shape[0], n_phrases + 1), dtype=np.int64)
+    np.cumsum(usable, axis=1, out=before[:, 1:])
+    cat_start = np.repeat(index.start, index.count)
+    block_start = before[:, lo] - before[:, cat_start]
+    block_len = before[:, first + 1] - before[:, lo]
+    return block_start, block_len
 
 
 def _same_verb(index: PhraseIndex) -> np.ndarray:

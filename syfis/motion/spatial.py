@@ -10,7 +10,8 @@ relations each *kind* of landmark takes (room or area, opening, surface, object)
 ``vocab/landmark_spatial_curation.json`` holds the hand-made part (kinds, defaults, drops).
 :class:`SpatialVocab` answers, for a landmark label of any detector, which relations fit it: the
 label's noun (compound first, then its head noun) and its kind; a noun the file does not know is an
-object. Relations in :data:`OBJECT_SAFE` ("towards", "past", "to", "near", …) fit any object; the build
+object. A verb of passage ("exit to", "enter through") fits no object whatever its preposition.
+Relations in :data:`OBJECT_SAFE` ("towards", "past", "to", "near", …) fit any object; the build
 falls back to them when no phrase of a category fits a landmark.
 
 This module is pure Python (no spaCy): ``syfis build`` reads the committed file.
@@ -43,6 +44,15 @@ OBJECT_SAFE = frozenset({
     "towards", "to", "past", "near", "by", "next to", "beside", "at", "in front of", "left of", "right of",
     "away from", "reach", "pass", "approach",
 })
+# Verbs of passage say that the landmark is a place one goes in or out of: "exit to the counter" and "enter
+# through the chair" do not fit an object, whatever their preposition.
+PASSAGE_VERBS = frozenset({"enter", "exit", "leave"})
+
+
+def needs_a_place(indicator: str) -> bool:
+    """Whether the indicator's verb is one of passage (it then fits no object, see :data:`PASSAGE_VERBS`)."""
+    words = indicator.lower().split()
+    return bool(words) and words[0] in PASSAGE_VERBS
 
 
 def relation(indicator: str) -> str:
@@ -124,6 +134,9 @@ class SpatialVocab:
         return self.fits_of[noun] if noun is not None else self.kinds[DEFAULT_KIND]
 
     def fits(self, indicator: str, label: str) -> bool:
+        """Whether the indicator's relation fits ``label``, and its verb too (no passage into an object)."""
+        if needs_a_place(indicator) and self.kind(label) == DEFAULT_KIND:
+            return False
         return relation(indicator) in self.fitting(label)
 
     @classmethod
