@@ -59,9 +59,10 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Pre-train the translator (SIG + DSL) on SyFiS shards.
 
-        Multi-process: torchrun --nproc_per_node N -m syfis.translator.train --data OUT --features F --out RUN
-        (the same options: that module entry point runs this command).
+        Multi-process: torchrun --nproc_per_node N -m syfis.cli.app train-translator --data OUT --features F
+        --out RUN (the same options).
         """
+        from syfis.distributed import cleanup
         from syfis.translator.config import load_config
         from syfis.translator.train import CHECKPOINT_NAME, train
 
@@ -76,8 +77,11 @@ def register(app: typer.Typer) -> None:
         feature_path = resolve_features(data, features, split)
         config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
                              num_workers=workers)
-        ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
-                     resume=resume_from, steps=steps, console=console, device=device, curve=not no_curve,
-                     text_encoder=text_encoder, vocab_txt=vocab)
+        try:
+            ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
+                         resume=resume_from, steps=steps, console=console, device=device, curve=not no_curve,
+                         text_encoder=text_encoder, vocab_txt=vocab)
+        finally:
+            cleanup()  # under torchrun: leave the process group, whatever happened
         curve = "" if no_curve else f"\ncurve: {out / 'curve.png'}"
         console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}{curve}")

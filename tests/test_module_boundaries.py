@@ -1,75 +1,85 @@
-"""Evaluation stands on its own: its modules import with every training module blocked, and the
-translator's module entry point is the CLI's own front end (no second argument parser)."""
+"""The import contracts (pyproject.toml [tool.importlinter], run by .ci/run through .ci/lint_imports.py)
+can fail: a tree with one planted import breaks exactly the contracts that forbid it, and the linter sees
+the CLI (cli/ is syfis.cli), imports made inside functions, and imports made only for type checking.
+
+Whether today's code keeps the contracts is .ci/run's job (one home); these tests check the checker.
+"""
 
 from __future__ import annotations
 
-import ast
-import os
 import subprocess
 import sys
+from pathlib import Path
 
+import pytest
 from conftest import REPO
 
-TRAINING = ("syfis.agent.train", "syfis.translator.train")
-EVALUATION = (
-    "syfis.agent.evaluate",
-    "syfis.translator.evaluate",
-    "syfis.translator.evaluate_split",
-    "syfis.metrics",
-)
+pytest.importorskip("importlinter")
+try:
+    import tomllib
+except ImportError:  # Python 3.10: import-linter reads its config with tomli
+    import tomli as tomllib
 
-BLOCK = """
-import importlib.abc, sys
-class Block(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if name in {blocked!r}:
-            raise ImportError(f"evaluation imported training: {{name}}")
-sys.meta_path.insert(0, Block())
-"""
+SCRIPT = REPO / ".ci" / "lint_imports.py"
+CONTRACTS = {c["id"]: c["name"] for c in
+             tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["tool"]["importlinter"]
+             ["contracts"]}
 
 
-def _python(code: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(REPO), "HF_HUB_OFFLINE": "1"}
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=REPO,
-                          timeout=120)
+def _link_tree(src: Path, dst: Path, files: dict[str, str], prefix: str = "") -> None:
+    """``dst`` mirrors ``src`` with links; ``files`` (paths relative to the top) are written instead."""
+    dst.mkdir()
+    for entry in src.iterdir():
+        rel = prefix + entry.name
+        if entry.name == "__pycache__" or rel in files:
+            continue
+        if entry.is_dir() and any(f.startswith(rel + "/") for f in files):
+            _link_tree(entry, dst / entry.name, files, rel + "/")
+        else:
+            (dst / entry.name).symlink_to(entry)
+    for rel, text in files.items():
+        if rel.rpartition("/")[0] == prefix.rstrip("/"):
+            (dst / rel.rpartition("/")[2]).write_text(text, encoding="utf-8")
 
 
-def test_evaluation_modules_import_with_training_blocked():
-    imports = "\n".join(f"import {m}" for m in EVALUATION)
-    proc = _python(BLOCK.format(blocked=TRAINING) + imports + "\nprint('ok')")
-    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]
+def _lint(tmp_path: Path, files: dict[str, str]) -> str:
+    """Lint a copy (of links) of this checkout's syfis/ and cli/ with ``files`` planted; the output."""
+    tree = tmp_path / "tree"
+    tree.mkdir()
+    for top in ("syfis", "cli"):
+        _link_tree(REPO / top, tree / top, {k[len(top) + 1:]: v for k, v in files.items()
+                                            if k.startswith(top + "/")})
+    done = subprocess.run([sys.executable, str(SCRIPT), "--tree", str(tree)], capture_output=True,
+                          text=True, timeout=120, cwd=REPO)
+    out = " ".join((done.stdout + done.stderr).split())
+    assert done.returncode == 1, out[-3000:]
+    return out
 
 
-def test_the_block_does_catch_a_training_import():
-    """The blocker itself works (otherwise the test above could not fail)."""
-    proc = _python(BLOCK.format(blocked=TRAINING) + "import syfis.translator.train")
-    assert proc.returncode != 0 and "evaluation imported training: syfis.translator.train" in proc.stderr
+def _broken(out: str) -> set[str]:
+    return {cid for cid, name in CONTRACTS.items() if f"{name} BROKEN" in out}
 
 
-def test_no_evaluation_source_mentions_a_training_module():
-    """Also the lazy imports inside functions (the subprocess test sees only module-level ones)."""
-    for module in (*EVALUATION, "syfis.cli.eval_agent", "syfis.cli.eval_translator"):
-        parts = module.split(".")
-        path = REPO / "cli" / f"{parts[-1]}.py" if parts[1] == "cli" else REPO.joinpath(*parts)
-        path = path.with_suffix(".py")
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-            if isinstance(node, ast.ImportFrom):
-                assert node.module not in TRAINING, f"{path.name}:{node.lineno} imports {node.module}"
-            elif isinstance(node, ast.Import):
-                assert not {a.name for a in node.names} & set(TRAINING), f"{path.name}:{node.lineno}"
+def test_a_lazy_translator_import_of_the_agent_breaks_its_contracts(tmp_path):
+    probe = "def f():\n    from syfis.agent.config import AgentConfig\n\n    return AgentConfig\n"
+    out = _lint(tmp_path, {"syfis/translator/probe.py": probe})
+    assert "syfis.translator.probe -> syfis.agent.config" in out
+    assert _broken(out) >= {"layers", "translator-not-agent"}
 
 
-def test_translator_module_entry_is_the_cli_front_end():
-    """`python -m syfis.translator.train --help` is `syfis train-translator --help` (same options)."""
-    source = (REPO / "syfis" / "translator" / "train.py").read_text(encoding="utf-8")
-    assert "argparse" not in source
-    env = {**os.environ, "PYTHONPATH": str(REPO), "HF_HUB_OFFLINE": "1", "COLUMNS": "200"}
-    via_module = subprocess.run([sys.executable, "-m", "syfis.translator.train", "--help"],
-                                capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
-    via_cli = subprocess.run([sys.executable, "-m", "syfis.cli.app", "train-translator", "--help"],
-                             capture_output=True, text=True, env=env, cwd=REPO, timeout=120)
-    assert via_module.returncode == via_cli.returncode == 0, via_module.stderr
-    def options(text: str) -> list[str]:
-        return [line for line in text.splitlines() if "Usage:" not in line]
+def test_a_type_only_import_of_the_cli_breaks_the_layers_and_makes_a_circle(tmp_path):
+    """syfis.metrics importing the CLI under TYPE_CHECKING: the CLI (cli/eval_agent.py) imports it back."""
+    source = (REPO / "syfis" / "metrics.py").read_text(encoding="utf-8")
+    source += "\nfrom typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n    import syfis.cli.eval_agent\n"
+    out = _lint(tmp_path, {"syfis/metrics.py": source})
+    assert "syfis.metrics -> syfis.cli.eval_agent" in out
+    assert _broken(out) >= {"layers", "no-circles"}
 
-    assert options(via_module.stdout) == options(via_cli.stdout) and "--no-curve" in via_cli.stdout
+
+def test_evaluation_importing_training_indirectly_breaks_its_contract(tmp_path):
+    """syfis.metrics (evaluation) -> a new helper -> syfis.agent.train: caught through the chain."""
+    out = _lint(tmp_path, {"syfis/agent/helper.py": "import syfis.agent.train\n",
+                           "syfis/agent/evaluate.py": (REPO / "syfis/agent/evaluate.py").read_text(
+                               encoding="utf-8") + "\nimport syfis.agent.helper\n"})
+    assert "evaluation-not-training" in _broken(out)
+    assert "syfis.agent.helper -> syfis.agent.train" in out

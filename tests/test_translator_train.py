@@ -191,7 +191,7 @@ def test_ddp_two_cpu_processes(toy, tmp_path):
         sock.bind(("127.0.0.1", 0))
         port = str(sock.getsockname()[1])
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", port,
-           "-m", "syfis.translator.train", "--data", str(data), "--features", str(feats), "--out",
+           "-m", "syfis.cli.app", "train-translator", "--data", str(data), "--features", str(feats), "--out",
            str(tmp_path / "ddp"), "--preset", "small", "--config", str(cfg), "--no-curve"]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=180, cwd=REPO)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]

@@ -10,10 +10,9 @@ from syfis.landmarks.detector import (
     DetectionChunk,
     Detector,
     ViewKey,
-    detector_names,
-    make_detector,
 )
 from syfis.landmarks.needed import all_views, views_needed
+from syfis.landmarks.registry import detector_names, make_detector
 from syfis.landmarks.run import DetectionCounts, detect
 from syfis.landmarks.table import LandmarkTable
 

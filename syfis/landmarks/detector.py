@@ -1,13 +1,13 @@
-"""The detector interface: a detector turns views ``(scan, viewpoint, ix)`` into ranked labels + scores."""
+"""The detector interface: a detector turns views ``(scan, viewpoint, ix)`` into ranked labels + scores.
+
+The detectors themselves (``annotations``, ``clip``) implement it; ``syfis.landmarks.registry`` names them.
+"""
 
 from __future__ import annotations
 
-import difflib
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-
-from syfis.errors import SyfisError
 
 ViewKey = tuple[str, str, int]
 Detection = tuple[tuple[str, ...], tuple[float, ...]]
@@ -59,24 +59,3 @@ def top_k_sorted(pairs: list[tuple[str, float]], k: int | None) -> Detection:
     if k is not None:
         ranked = ranked[:k]
     return tuple(p[0] for p in ranked), tuple(float(p[1]) for p in ranked)
-
-
-def _registry() -> dict:
-    from syfis.landmarks.annotations import AnnotationsDetector
-    from syfis.landmarks.clip import ClipDetector
-
-    return {"clip": ClipDetector, "annotations": AnnotationsDetector}
-
-
-def detector_names() -> list[str]:
-    return sorted(_registry())
-
-
-def make_detector(name: str, **options) -> Detector:
-    """Build a detector by name (``clip`` or ``annotations``) with its options."""
-    registry = _registry()
-    if name not in registry:
-        close = difflib.get_close_matches(name, registry, n=3)
-        hint = f" — did you mean {', '.join(close)}?" if close else ""
-        raise SyfisError(f"unknown detector {name!r}{hint} (known: {', '.join(sorted(registry))})")
-    return registry[name](**options)

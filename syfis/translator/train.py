@@ -6,7 +6,7 @@ by the global step, so resuming from a checkpoint replays exactly the batches an
 
 Distributed data parallel (one process per rank, gloo on CPU)::
 
-    torchrun --nproc_per_node 2 -m syfis.translator.train --data OUT --features F.h5 --out RUN
+    torchrun --nproc_per_node 2 -m syfis.cli.app train-translator --data OUT --features F.h5 --out RUN
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import torch
 
 from syfis.checkpointing import load_state_checked, set_rng_state
 from syfis.determinism import stable_seed
-from syfis.distributed import barrier, cleanup, gather_rng_states, init_distributed
+from syfis.distributed import barrier, gather_rng_states, init_distributed
 from syfis.errors import DataError, SyfisError
 from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
@@ -305,20 +305,3 @@ def data_line(record: dict) -> str:
         line += (f"; {100 * record['unknown_rate']:.2f} % of the {record['instruction_words']} words of "
                  f"{record['instructions']} are unknown to the translator")
     return line
-
-
-def main(argv: list[str] | None = None) -> None:
-    """``python -m syfis.translator.train ARGS`` (and ``torchrun … -m syfis.translator.train ARGS``) is
-    ``syfis train-translator ARGS``: one front end, the CLI's, whatever the launcher."""
-    import sys
-
-    from syfis.cli.app import app
-
-    try:
-        app(["train-translator", *(sys.argv[1:] if argv is None else argv)], prog_name="syfis")
-    finally:
-        cleanup()
-
-
-if __name__ == "__main__":
-    main()
