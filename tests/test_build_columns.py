@@ -84,7 +84,8 @@ def test_stage_reports_carry_cpu_seconds(hand_out):
 
 def test_integer_ids_are_kept_as_numbers_only_when_plain(tmp_path):
     from syfis.builder.augment import write_r2r
-    from syfis.builder.trajectories import numeric_ids, read_chunks
+    from syfis.builder.ids import numeric_ids
+    from syfis.builder.trajectories import read_chunks
 
     def read(path, fast=True):
         (chunk,) = read_chunks(path, fast=fast)

@@ -212,6 +212,11 @@ def render_pairs(
     return pa.DictionaryArray.from_arrays(indices, rendered)
 
 
+def _arrow(values: list | pa.Array, type_: pa.DataType) -> pa.Array:
+    """Readers give lists, the spill gives Arrow arrays (:class:`.trajectories.Trajectories`)."""
+    return values if isinstance(values, pa.Array) else pa.array(values, type_)
+
+
 def chunk_table(
     split: str,
     trajs: Trajectories,
@@ -227,7 +232,7 @@ def chunk_table(
 ) -> pa.Table:
     """The rows of ``steps`` (all kept) as a table with :data:`WRITE_SCHEMA` (strings dictionary-coded)."""
     n = len(steps)
-    traj_ids = dictionary_array(steps.traj, pa.array(trajs.traj_id, pa.string()))
+    traj_ids = dictionary_array(steps.traj, _arrow(trajs.traj_id, pa.string()))
     label = keyed.positive[key_rows]
 
     valid = negatives.labels >= 0
@@ -244,8 +249,7 @@ def chunk_table(
     np.cumsum(valid.sum(axis=1), out=neg_offsets[1:])
 
     cand_offsets, cand_flat = gather_lists(dicts.cand_start, dicts.cand_count, steps.viewpoint)
-    instructions = pa.array(trajs.instructions, pa.list_(pa.string()))
-    instr = KeyedList(instructions)
+    instr = KeyedList(_arrow(trajs.instructions, pa.list_(pa.string())))
     rel = rel_heading_deg(steps, index)
     elev = elevation_deg(steps, index)
     columns = {

@@ -41,7 +41,7 @@ def trajectory_keys(
     blake2b calls; otherwise each id gets blake2b(seed, split, traj_id). A build reads one file, so all
     ids of a split take the same branch. ``numbers`` is ``numeric_ids(traj_ids)`` when the caller has it.
     """
-    from syfis.builder.trajectories import numeric_ids
+    from syfis.builder.ids import numeric_ids
 
     ints = numeric_ids(traj_ids) if numbers is None else numbers
     if ints is None:

@@ -1,15 +1,17 @@
 """`syfis build` as a pipeline of named stages, each with a typed result and a counted report.
 
-    open_inputs → scan_trajectories (:mod:`.scan`: read → resolve against graphs → steps, chunk by
-    chunk, spilled to disk) → categories → landmarks → landmark_sets → plan_shards →
-    assemble_and_write (:mod:`.shards`, per shard)
+    open_inputs (:mod:`.inputs`) → scan_trajectories (:mod:`.scan`: read → resolve against graphs →
+    steps, chunk by chunk, spilled to disk) → categories → landmarks → landmark_sets
+    (:mod:`.keytables`) → plan_shards → assemble_and_write (:mod:`.shards`, per shard) → the split's
+    record (:mod:`.record`)
 
 Reading streams: each chunk of the trajectory file is resolved, its distinct step keys marked and
 its trajectories appended to a spill file, so no stage holds the whole file. Per-key work
 (categories, landmark sets) runs once per distinct key; the last stage runs per shard — contiguous
 blocks of the trajectories sorted by id — in ``--workers`` processes (:mod:`.executor`), chunk by
 chunk. Because every random draw is keyed by (seed, split, traj_id, step) the rows do not depend on
-workers, shards or chunking.
+workers, shards or chunking. This module only strings the stages together: :func:`prepare` runs
+everything before the shards, :func:`run_build` the rest.
 """
 
 from __future__ import annotations
@@ -17,11 +19,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import platform
 import shutil
 import tempfile
 import time
-from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -30,236 +30,38 @@ import numpy as np
 
 from syfis import __version__
 from syfis.builder.columns import Dictionaries, Template
-from syfis.builder.config import DETECTOR_OPTIONS, PATH_FLAGS, BuildConfig
-from syfis.builder.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
-from syfis.builder.output import OutputDir, is_disk_full, write_card
-from syfis.builder.reports import Reports
-from syfis.builder.scan import Numbering, Scanned, final_numbering, scan_trajectories
-from syfis.builder.shards import DiskFull, build_shard, build_shards, shard_bounds
-from syfis.builder.spill import ShardSource
-from syfis.builder.verbs import PhraseIndex
-from syfis.builder.world import GraphIndex
-from syfis.dataset import (
-    INFO_FORMAT,
-    SCHEMA,
-    SCHEMA_VERSION,
-    ShardCounts,
-    ShardRecord,
-    SplitEntry,
-    portable_path,
+from syfis.builder.config import BuildConfig
+from syfis.builder.inputs import Inputs, open_inputs, resolve_detector
+from syfis.builder.keytables import (
+    Categories,
+    Landmarks,
+    SetTables,
+    categories_stage,
+    landmark_sets_stage,
+    landmarks_stage,
 )
-from syfis.errors import DataError, SyfisError
+from syfis.builder.output import OutputDir, is_disk_full
+from syfis.builder.record import (
+    disk_full_message,
+    empty_build_message,
+    portable_config,
+    portable_inputs,
+    write_split,
+)
+from syfis.builder.reports import Reports
+from syfis.builder.scan import Scanned, final_numbering, scan_trajectories
+from syfis.builder.shards import DiskFull, ShardWork, build_shards, shard_bounds
+from syfis.builder.spill import ShardSource
+from syfis.dataset import SCHEMA_VERSION, ShardCounts, ShardRecord, SplitEntry
+from syfis.errors import SyfisError
 from syfis.hashing import sha256_file
-
-REASON_NO_PHRASES = "category_has_no_phrases"
 
 
 def _digest(obj: object) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
-# --- stage 0: inputs ----------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Inputs:
-    """Where the build reads from: the data dir (or the sample world) and the trajectory file."""
-
-    data: object  # syfis.datadir.DataDir
-    trajectories: Path
-    sample_world: bool
-
-
-def open_inputs(config: BuildConfig, say) -> Inputs:
-    """The data dir (or the sample world), the trajectory file, and whether it is the sample world."""
-    from syfis.datadir import DataDir
-
-    sample = False
-    if config.data_dir is not None:
-        data = DataDir.open(config.data_dir)
-    else:
-        from syfis.sample import default_sample_world
-
-        data = default_sample_world()
-        sample = True
-        say(
-            f"[yellow]No --data-dir given: building the built-in sample world at {data.root} "
-            "(synthetic houses, not R2R).[/]"
-        )
-    if config.trajectories is not None:
-        traj_file = Path(config.trajectories)
-    else:
-        traj_file = data.r2r_file(config.split)
-        if not traj_file.is_file():
-            have = ", ".join(data.splits()) or "none"
-            raise DataError(
-                traj_file,
-                "",
-                f"no R2R file for split {config.split!r} (splits here: {have})",
-                "pass --trajectories FILE for other R2R-format files, e.g. an augmentation set",
-            )
-    return Inputs(data, traj_file, sample)
-
-
-# --- stage 2: per-key work: categories, landmarks, landmark sets ---------------------------------
-
-
-@dataclass(frozen=True)
-class Categories:
-    """Motion phrases and the category of every distinct move key (a dense lookup table)."""
-
-    phrases: PhraseIndex
-    phrase_files: dict[str, str]  # file name -> sha256
-    move_lut: np.ndarray  # category id at move key + 1 (slot 0 = STOP)
-
-    def of(self, move_keys: np.ndarray) -> np.ndarray:
-        return self.move_lut[move_keys + 1].astype(np.int64)
-
-
-def _phrase_index(phrases_file: str | None) -> tuple[PhraseIndex, dict]:
-    from syfis.motion import CATEGORIES, PhraseBook
-    from syfis.motion.phrasebook import SUPPLEMENT_FILE, VERBS_FILE, default_vocab_dir
-
-    book = PhraseBook.load(phrases_file)
-    main = Path(phrases_file) if phrases_file else default_vocab_dir() / VERBS_FILE
-    files = {main.name: sha256_file(main)}
-    if (main.parent / SUPPLEMENT_FILE).is_file():
-        files[SUPPLEMENT_FILE] = sha256_file(main.parent / SUPPLEMENT_FILE)
-    # A build draws motion indicators: each phrase with its spatial indicator ("turn left towards").
-    return PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of), files
-
-
-def categories_stage(config: BuildConfig, rule, index: GraphIndex, move_keys: np.ndarray,
-                     reports: Reports) -> Categories:
-    with reports.timed("categories") as r:
-        phrases, files = _phrase_index(config.phrases)
-        move_cat = move_categories(move_keys, index, rule, phrases.categories)
-        r.inputs = r.outputs = len(move_keys)
-        moves = move_keys >= 0
-        lut = np.full(int(move_keys.max(initial=0)) + 2, -1, dtype=np.int8)
-        lut[move_keys[moves] + 1] = move_cat[moves]
-        lut[0] = phrases.category_id("STOP")
-    return Categories(phrases, files, lut)
-
-
-@dataclass(frozen=True)
-class Landmarks:
-    """The landmark lookup of the build and where it came from."""
-
-    table: object  # syfis.landmarks.LandmarkTable (None once the landmark sets are built)
-    table_path: Path
-    detector_id: dict
-    detection: dict  # counts of the detection run (views needed, cached, computed, skipped)
-
-
-def resolve_detector(config: BuildConfig, inputs: Inputs, out: OutputDir) -> BuildConfig:
-    """The config with the detector, its default folders and the landmark table path filled in.
-
-    A given ``--landmark-table`` that exists, with no ``--detector``, is used as it is (detector None).
-    """
-    table_path = Path(config.landmark_table) if config.landmark_table else None
-    if (
-        config.detector is None
-        and table_path is not None
-        and (table_path.is_file() or table_path.with_name(table_path.name + ".parts").is_dir())
-    ):
-        return config
-    data = inputs.data
-    name = config.detector
-    if name is None:
-        name = "annotations" if data.annotations_dir.is_dir() else "clip"
-    options = config.detector_options or DETECTOR_OPTIONS[name]()
-    if name != options.NAME:
-        flags = ", ".join(f"--{k.replace('_', '-')}" for k in options.detector_flags())
-        raise SyfisError(
-            f"{flags}: options of the {options.NAME} detector, but without --detector this data dir "
-            f"uses the {name} detector (pass --detector {options.NAME})"
-        )
-    if name == "annotations" and options.annotations is None:
-        if not data.annotations_dir.is_dir():
-            raise SyfisError("the annotations detector needs --annotations DIR (REVERIE BBox files)")
-        options = replace(options, annotations=str(data.annotations_dir))
-    if name == "clip" and options.views is None and options.image_embeddings is None:
-        dirs = data.views_dirs()
-        if dirs:
-            options = replace(options, views=str(dirs[0]))
-    table_path = table_path or out.root / "landmarks" / f"{name}.parquet"
-    return replace(config, detector=name, detector_options=options, landmark_table=str(table_path))
-
-
-def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray, reports: Reports,
-                    say, progress: bool) -> Landmarks:
-    """Look up (detecting what the table lacks) every view the landmark sets need."""
-    from syfis.landmarks import LandmarkTable, detect, make_detector
-
-    with reports.timed("landmarks") as r:
-        views = views_of_keys(set_keys, index)
-        table_path = Path(config.landmark_table)
-        detection: dict = {"needed": len(views)}
-        if config.detector is None:
-            table = LandmarkTable.read(table_path)
-        else:
-            kwargs = config.detector_options.detector_kwargs()
-            if config.top_k is not None:
-                kwargs["top_k"] = config.top_k
-            detector = make_detector(config.detector, **kwargs)
-            say(f"landmarks: {len(views):,} views needed, detector {detector.name}, table {table_path}")
-            table, counts = detect(views, detector, table_path, progress=progress)
-            detection = {**dict(counts), "examples": counts.examples}
-        r.inputs, r.outputs = len(views), sum(1 for v in views if table.lookup(*v) is not None)
-        if r.inputs != r.outputs:
-            r.dropped = {"view_not_in_table": r.inputs - r.outputs}
-    return Landmarks(table, table_path, dict(table.detector_id), detection)
-
-
-@dataclass(frozen=True)
-class SetTables:
-    """Landmark sets of every distinct set key and the drop reason of each (0 = has a positive)."""
-
-    keyed: KeyedSets
-    reason_names: list[str]  # [OK, reasons of keyed sets..., REASON_NO_PHRASES]
-    reason_code: np.ndarray  # per keyed row
-
-
-def landmark_sets_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray, landmarks: Landmarks,
-                        reports: Reports) -> SetTables:
-    with reports.timed("landmark_sets") as r:
-        keyed = keyed_sets(set_keys, index, landmarks.table.lookup, config.no_distinctive)
-        reason_names = [OK] + sorted(set(keyed.reason) - {OK}) + [REASON_NO_PHRASES]
-        code_of = {name: i for i, name in enumerate(reason_names)}
-        reason_code = np.array([code_of[x] for x in keyed.reason], dtype=np.int64)
-        r.inputs = len(keyed.keys)
-        r.outputs = int((reason_code == 0).sum())
-        r.dropped = dict(sorted(Counter(x for x in keyed.reason if x != OK).items()))
-    return SetTables(keyed, reason_names, reason_code)
-
-
-# --- stage 3: the plan of the shards (stage 1 is syfis.builder.scan, stage 4 syfis.builder.shards) ---
-
-
-@dataclass(frozen=True)
-class ShardWork:
-    """Everything a shard needs (read-only; forked workers share it): the task of the executor."""
-
-    split: str
-    seed: int
-    negatives: int
-    hard_negatives: int
-    out: OutputDir
-    num_shards: int
-    fingerprint: str
-    numbering: Numbering
-    categories: Categories
-    sets: SetTables
-    dicts: Dictionaries
-    template: Template
-    source: ShardSource | None = None
-
-    def bounds(self, i: int) -> tuple[int, int]:
-        return int(self.source.bounds[i]), int(self.source.bounds[i + 1])
-
-    def __call__(self, i: int) -> dict:
-        return build_shard(self, i)
+# --- the plan of the shards and the build's fingerprint -------------------------------------
 
 
 def fingerprint_of(config: BuildConfig, rule, num_shards: int, traj_sha256: str, connectivity: str,
@@ -283,18 +85,6 @@ def fingerprint_of(config: BuildConfig, rule, num_shards: int, traj_sha256: str,
 
 
 # --- the whole build ------------------------------------------------------------------------------
-
-
-def package_versions() -> dict:
-    import importlib.metadata as md
-
-    out = {"python": platform.python_version()}
-    for dist in ("syfis", "numpy", "pyarrow"):
-        try:
-            out[dist] = md.version(dist)
-        except md.PackageNotFoundError:
-            out[dist] = None
-    return out
 
 
 class EmptyBuild(SyfisError):
@@ -421,6 +211,18 @@ def _build_locked(config: BuildConfig, out: OutputDir, started: float, say, prog
 
 
 def _finish(p: Prepared, spill_dir: Path, started: float, say, progress_factory, allow_empty: bool) -> dict:
+    """The shard stage and the split's record, from a prepared build."""
+    todo = _shards_to_build(p, say)
+    records = _assemble_and_write(p, todo, spill_dir, progress_factory)
+    entry, counts = _split_entry(p, records, started)
+    write_split(p.work.out, entry)
+    if counts.rows == 0 and not allow_empty:
+        raise EmptyBuild(empty_build_message(entry, counts, p.work.out.root))
+    return entry.to_dict()
+
+
+def _shards_to_build(p: Prepared, say) -> list[int]:
+    """The wanted shards that are not complete yet; foreign shards refused (or removed with --overwrite)."""
     config, out = p.config, p.work.out
     split, n = config.split, p.work.num_shards
     out.prepare()
@@ -434,11 +236,16 @@ def _finish(p: Prepared, spill_dir: Path, started: float, say, progress_factory,
             )
         out.remove_split(split)
     wanted = [config.shard_index] if config.shard_index is not None else list(range(n))
-    done = {i: out.complete_record(split, i, n, p.work.fingerprint) for i in wanted}
-    todo = [i for i in wanted if done[i] is None]
+    todo = [i for i in wanted if out.complete_record(split, i, n, p.work.fingerprint) is None]
     _remove_temporaries(out, split, n, todo)
     if len(todo) < len(wanted):
         say(f"resuming: {len(wanted) - len(todo)} of {len(wanted)} shards of {split} are already complete")
+    return todo
+
+
+def _assemble_and_write(p: Prepared, todo: list[int], spill_dir: Path, progress_factory) -> list[dict]:
+    """Stages plan_shards and assemble_and_write: the records of the shards written now."""
+    config, out = p.config, p.work.out
     with p.reports.timed("plan_shards") as r:
         work = plan_shards(p, todo, spill_dir)
         r.inputs, r.outputs = p.scanned.trajectories, len(todo)
@@ -446,18 +253,26 @@ def _finish(p: Prepared, spill_dir: Path, started: float, say, progress_factory,
         try:
             records = build_shards(work, todo, config.workers, progress_factory)
         except DiskFull as e:
-            _remove_temporaries(out, split, n, todo)  # of the workers stopped mid-shard, too
-            raise SyfisError(_disk_full_message(p, e, todo)) from None
+            n = p.work.num_shards
+            _remove_temporaries(out, config.split, n, todo)  # of the workers stopped mid-shard, too
+            raise SyfisError(disk_full_message(out, config.split, n, p.work.fingerprint,
+                                               p.scanned.trajectories, e, todo)) from None
     if config.workers > 1 and len(todo) > 1:  # the work ran in the workers, not in this process
         r.cpu_seconds = round(sum(rec["cpu_seconds"] for rec in records), 3)
-    for rec in records:
-        done[rec["index"]] = rec
-    all_records = {i: out.complete_record(split, i, n, p.work.fingerprint) for i in range(n)}
-    all_records.update({i: rec for i, rec in done.items() if rec is not None})
-    present = [all_records[i] for i in range(n) if all_records[i] is not None]
+    return records
+
+
+def _split_entry(p: Prepared, written: list[dict], started: float) -> tuple[SplitEntry, ShardCounts]:
+    """The split's info.json entry over every complete shard (written now or by an earlier run)."""
+    config, out = p.config, p.work.out
+    split, n, fingerprint = config.split, p.work.num_shards, p.work.fingerprint
+    records = {i: out.complete_record(split, i, n, fingerprint) for i in range(n)}
+    records.update({rec["index"]: rec for rec in written})
+    present = [records[i] for i in range(n) if records[i] is not None]
     counts = ShardCounts()
     for rec in present:  # complete_record has checked that each record's counts are of this format
         counts.add(ShardCounts.from_dict(rec["counts"]))
+    r = p.reports["assemble_and_write"]
     r.inputs, r.outputs = counts.steps, counts.rows
     r.dropped = dict(sorted(counts.dropped_steps.items()))
     scanned = p.scanned
@@ -466,39 +281,20 @@ def _finish(p: Prepared, spill_dir: Path, started: float, say, progress_factory,
         counts,
         complete=len(present) == n,
         num_shards=n,
-        fingerprint=p.work.fingerprint,
+        fingerprint=fingerprint,
         trajectories_in_file=scanned.records,
         trajectories=scanned.trajectories,
         dropped_trajectories=scanned.skipped.sorted_counts(),
         drop_examples=scanned.skipped.first_examples(),
-        config=_portable_config(config.to_dict(), out.root),
+        config=portable_config(config.to_dict(), out.root),
         detector_id=p.landmarks.detector_id,
-        inputs=_portable_inputs(p.inputs_record, out.root),
+        inputs=portable_inputs(p.inputs_record, out.root),
         landmark_detection=p.landmarks.detection,
         pipeline=p.reports.as_list(),
         shards=[ShardRecord(rec["file"], split, rec["rows"], rec["sha256"], rec["bytes"]) for rec in present],
         seconds=round(time.perf_counter() - started, 3),
     )
-    with out.locked():
-        info = out.read_info()
-        info.format, info.schema_version = INFO_FORMAT, SCHEMA_VERSION
-        info.columns = {f.name: str(f.type) for f in SCHEMA}
-        info.packages = package_versions()
-        info.splits[split] = entry
-        out.write_info(info)
-        write_card(out, info)
-    if counts.rows == 0 and not allow_empty:
-        dropped = sorted(
-            {**entry.dropped_steps, **{f"trajectory {k}": v for k, v in entry.dropped_trajectories.items()}}
-            .items(), key=lambda kv: -kv[1],
-        )
-        why = ", ".join(f"{k}: {v:,}" for k, v in dropped[:4]) or "no steps"
-        raise EmptyBuild(
-            f"the build of {split} into {out.root} wrote 0 rows from {counts.steps:,} steps "
-            f"(dropped {why}); check the inputs and options (see meta/info.json), or pass --allow-empty "
-            "if an empty split is what you want"
-        )
-    return entry.to_dict()
+    return entry, counts
 
 
 def _remove_temporaries(out: OutputDir, split: str, n: int, shards: list[int]) -> None:
@@ -507,61 +303,3 @@ def _remove_temporaries(out: OutputDir, split: str, n: int, shards: list[int]) -
     for i in shards:
         for tmp in out.temp_files(split, i, n):
             tmp.unlink(missing_ok=True)
-
-
-# --- what info.json records: portable paths; the disk-full message -------------------------------
-
-
-def _portable_inputs(inputs: dict, root: Path) -> dict:
-    """``inputs`` with every path as info.json records it (:func:`syfis.dataset.portable_path`)."""
-    out = {}
-    for key, value in inputs.items():
-        if isinstance(value, dict) and isinstance(value.get("file"), str):
-            value = {**value, "file": portable_path(value["file"], root)}
-        elif key == "data_dir" and isinstance(value, str):
-            value = portable_path(value, root)
-        out[key] = value
-    return out
-
-
-def _portable_config(config: dict, root: Path) -> dict:
-    """The config as info.json records it: path flags portable (a ``--clip-pretrained`` checkpoint too)."""
-
-    def portable(key: str, value: object) -> object:
-        if not isinstance(value, str):
-            return value
-        is_path = key in PATH_FLAGS or (key == "clip_pretrained" and Path(value).is_file())
-        return portable_path(value, root) if is_path else value
-
-    out = {k: portable(k, v) for k, v in config.items()}
-    if isinstance(out.get("detector_options"), dict):
-        out["detector_options"] = {k: portable(k, v) for k, v in out["detector_options"].items()}
-    return out
-
-
-def _disk_full_message(p: Prepared, error: DiskFull, todo: list[int]) -> str:
-    """One line: the folder, and roughly how much more space the unfinished shards need."""
-    out, split, n, fingerprint = p.work.out, p.config.split, p.work.num_shards, p.work.fingerprint
-    total = p.scanned.trajectories
-    left = sum(
-        hi - lo
-        for i in todo
-        if out.complete_record(split, i, n, fingerprint) is None
-        for lo, hi in [shard_bounds(total, n, i)]
-    )
-    per_traj = error.bytes_per_trajectory
-    done = [rec for i in range(n) if (rec := out.complete_record(split, i, n, fingerprint))]
-    if done:  # finished shards of this build are the better estimate
-        size = sum(rec["bytes"] for rec in done)
-        trajs = sum(rec["trajectories"][1] - rec["trajectories"][0] for rec in done)
-        per_traj = size / trajs if trajs else per_traj
-    amount = f"about {_size(per_traj * left)}" if per_traj else "more space (size unknown)"
-    return (
-        f"no space left on the device of {out.root}: the build needs {amount} for the {left:,} "
-        f"trajectories still to write ({_size(out.free_bytes())} free now); temporaries were removed — "
-        "free space and rerun the same command, complete shards are kept"
-    )
-
-
-def _size(n: float) -> str:
-    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"

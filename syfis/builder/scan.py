@@ -13,17 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from syfis.builder.ids import SeenIds, natural_order
 from syfis.builder.reports import Reports
+from syfis.builder.resolve import resolve_chunk
 from syfis.builder.spill import Spill, SpillWriter
 from syfis.builder.steps import expand
-from syfis.builder.trajectories import (
-    LayoutChanged,
-    SeenIds,
-    Trajectories,
-    natural_order,
-    read_chunks,
-    resolve_chunk,
-)
+from syfis.builder.trajectories import LayoutChanged, Trajectories, read_chunks
 from syfis.builder.world import GraphCatalog, GraphIndex
 from syfis.counts import Counts
 from syfis.errors import DataError, SyfisError

@@ -11,24 +11,23 @@ from __future__ import annotations
 import os
 import time
 from contextlib import nullcontext
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from syfis.builder import assembly, draws
-from syfis.builder.columns import WRITE_SCHEMA, chunk_table
+from syfis.builder.columns import WRITE_SCHEMA, Dictionaries, Template, chunk_table
 from syfis.builder.executor import Executor
-from syfis.builder.output import is_disk_full
-from syfis.builder.spill import to_trajectories
+from syfis.builder.keytables import Categories, SetTables
+from syfis.builder.output import OutputDir, is_disk_full
+from syfis.builder.scan import Numbering
+from syfis.builder.spill import ShardSource, to_trajectories
 from syfis.builder.steps import expand
 from syfis.builder.trajectories import Trajectories
 from syfis.dataset import SCHEMA_VERSION, ShardCounts, write_json_atomic
 from syfis.errors import SyfisError
 from syfis.hashing import sha256_file
-
-if TYPE_CHECKING:
-    from syfis.builder.pipeline import ShardWork
 
 # Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded;
 # they reach the writer as dictionary arrays (columns.WRITE_SCHEMA), so it stores our codes as they are.
@@ -75,6 +74,34 @@ def shard_bounds(n: int, num_shards: int, i: int) -> tuple[int, int]:
 CHUNK_TRAJECTORIES = 16_384
 
 
+@dataclass(frozen=True)
+class ShardWork:
+    """Everything a shard needs (read-only; forked workers share it): the task of the executor.
+
+    The build's pipeline (:mod:`.pipeline`) makes it; it lives here, with the code that consumes it.
+    """
+
+    split: str
+    seed: int
+    negatives: int
+    hard_negatives: int
+    out: OutputDir
+    num_shards: int
+    fingerprint: str
+    numbering: Numbering
+    categories: Categories
+    sets: SetTables
+    dicts: Dictionaries
+    template: Template
+    source: ShardSource | None = None
+
+    def bounds(self, i: int) -> tuple[int, int]:
+        return int(self.source.bounds[i]), int(self.source.bounds[i + 1])
+
+    def __call__(self, i: int) -> dict:
+        return build_shard(self, i)
+
+
 def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     """The table of the trajectories ``trajs`` (final numbering, id order), updating ``stats``."""
     index = work.numbering.index
@@ -90,7 +117,8 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
         if c and count:
             dropped[sets.reason_names[c]] = dropped.get(sets.reason_names[c], 0) + count
     # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
-    traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.traj_id, trajs.numbers())
+    numbers = trajs.numbers()  # the ids' text is only needed when some id is not a plain number
+    traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.ids() if numbers is None else [], numbers)
     streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
     kept_verbs = assembly.draw_verbs(
         phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives

@@ -32,17 +32,21 @@ SPILL_SCHEMA = pa.schema(
 BUCKET_SCHEMA = SPILL_SCHEMA.append(pa.field("rank", pa.int64()))
 
 
+def _arrow(values: list | pa.Array, type_: pa.DataType) -> pa.Array:
+    return values if isinstance(values, pa.Array) else pa.array(values, type_)
+
+
 def _batch(trajs: Trajectories) -> pa.RecordBatch:
     offsets = pa.array(trajs.path_offsets.astype(np.int32))
     numbers = trajs.int_ids if trajs.int_ids is not None else np.full(len(trajs), -1, dtype=np.int64)
     return pa.RecordBatch.from_arrays(
         [
-            pa.array(trajs.traj_id, pa.string()),
+            _arrow(trajs.traj_id, pa.string()),
             pa.array(numbers, pa.int64()),
             pa.array(trajs.heading, pa.float64()),
             pa.ListArray.from_arrays(offsets, pa.array(trajs.path.astype(np.int32))),
             pa.ListArray.from_arrays(offsets, pa.array(trajs.edges.astype(np.int32))),
-            pa.array(trajs.instructions, pa.list_(pa.string())),
+            _arrow(trajs.instructions, pa.list_(pa.string())),
         ],
         schema=SPILL_SCHEMA,
     )
@@ -153,14 +157,17 @@ def to_trajectories(table: pa.Table, vp_map: np.ndarray, edge_map: np.ndarray) -
     np.cumsum(lengths, out=offsets[1:])
     flat = pc.list_flatten(path).to_numpy(zero_copy_only=False)
     edges = pc.list_flatten(table.column("edges")).to_numpy(zero_copy_only=False)
+    n = table.num_rows
     return Trajectories(
         "",
-        table.column("traj_id").to_pylist(),
-        [],  # scans are not needed downstream: every viewpoint id knows its scan (GraphIndex.vp_scan)
+        table.column("traj_id").combine_chunks(),  # ids and instructions only go on to the columns
+        # Scans are not kept in the spill: every viewpoint id knows its scan (GraphIndex.vp_scan).
+        np.full(n, -1, dtype=np.int32),
+        [],
         table.column("heading").to_numpy(),
         offsets,
         vp_map[flat],
-        table.column("instructions").to_pylist(),
+        table.column("instructions").combine_chunks(),
         edges=edge_map[edges],
         int_ids=table.column("number").to_numpy(),
     )

@@ -1,14 +1,14 @@
-"""Reading R2R-format trajectory files into compact arrays, and checking them against the graphs.
+"""Reading R2R-format trajectory files into compact arrays (:class:`Trajectories`).
 
 A trajectory is one R2R path (``path_id``); its instructions ride along as a list. Files are read
 in bounded chunks (:func:`read_chunks`): one block of lines at a time through Arrow's JSON reader
 when the file holds one record per line, else one record at a time from a streaming JSON-array
-reader; each chunk is resolved against the graphs on its own (:func:`resolve_chunk`), so memory does
-not depend on the length of the file.
+reader; each chunk is resolved against the graphs on its own (:func:`.resolve.resolve_chunk`), so
+memory does not depend on the length of the file.
 
 A record with a wrong shape (no scan, a path that is not a list of strings, a non-numeric heading)
-means the file is wrong and raises :class:`DataError` with file and record. A well-formed record
-the graphs cannot support is skipped with a named, counted reason (see ``SKIP_*``).
+means the file is wrong and raises :class:`DataError` with file and record; checking records against
+the graphs is :mod:`.resolve`'s job, and the ids' numbers and order :mod:`.ids`'.
 """
 
 from __future__ import annotations
@@ -20,16 +20,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
-from syfis.builder.world import GraphCatalog
-from syfis.counts import Counts
+from syfis.builder.ids import numeric_ids, plain_numbers
 from syfis.errors import DataError
-
-SKIP_UNKNOWN_SCAN = "unknown_scan"
-SKIP_UNKNOWN_VIEWPOINT = "unknown_viewpoint"
-SKIP_SINGLE_VIEWPOINT = "path_of_length_1"
-SKIP_NOT_A_CANDIDATE = "target_not_among_candidates"
-SKIP_DUPLICATE_ID = "duplicate_traj_id"
 
 _CHUNK = 1 << 22
 CHUNK_RECORDS = 16_384  # records per chunk of the record-by-record reader
@@ -114,15 +108,22 @@ def iter_json_array(path: Path) -> Iterator[object]:
 
 @dataclass
 class Trajectories:
-    """Trajectories as arrays. ``path`` holds viewpoint ids (interned, or graph gids once resolved)."""
+    """Trajectories as arrays. ``path`` holds viewpoint ids (interned, or graph gids once resolved).
+
+    Scans are codes into ``scans`` (a chunk holds a few dozen scans and a million trajectories: no
+    string per trajectory). ``traj_id`` and ``instructions`` are Python lists as the readers make
+    them, or Arrow arrays (``string``, ``list<string>``) as they come back from the spill, where they
+    only travel on to the output columns.
+    """
 
     file: str
-    traj_id: list[str]
-    scan: list[str]
+    traj_id: list[str] | pa.Array
+    scan_code: np.ndarray  # int32 per trajectory, into ``scans``
+    scans: list[str]
     heading: np.ndarray
     path_offsets: np.ndarray  # len = n + 1
     path: np.ndarray
-    instructions: list[list[str]]
+    instructions: list[list[str]] | pa.Array
     names: list[str] = field(default_factory=list)  # interned viewpoint names (before resolving)
     edges: np.ndarray | None = (
         None  # once resolved: edge id of the move leaving each path position, −1 at the end
@@ -134,13 +135,22 @@ class Trajectories:
     def __len__(self) -> int:
         return len(self.traj_id)
 
+    @property
+    def scan(self) -> list[str]:
+        """The scan of each trajectory (a list built on demand: prefer ``scan_code``)."""
+        return [self.scans[c] for c in self.scan_code.tolist()]
+
+    def ids(self) -> list[str]:
+        """``traj_id`` as a list of strings."""
+        return self.traj_id if isinstance(self.traj_id, list) else self.traj_id.to_pylist()
+
     def lengths(self) -> np.ndarray:
         return np.diff(self.path_offsets)
 
     def numbers(self) -> np.ndarray | None:
         """:func:`numeric_ids` of ``traj_id`` (from ``int_ids`` when the reader kept them)."""
         if self.int_ids is None:
-            return numeric_ids(self.traj_id)
+            return numeric_ids(self.ids())
         return self.int_ids if bool((self.int_ids >= 0).all()) else None
 
     def subset(self, order: np.ndarray) -> Trajectories:
@@ -153,16 +163,23 @@ class Trajectories:
         flat = np.repeat(starts - offsets[:-1], lens) + np.arange(offsets[-1])
         return Trajectories(
             self.file,
-            [self.traj_id[i] for i in order],
-            [self.scan[i] for i in order] if self.scan else [],
+            _take(self.traj_id, order),
+            self.scan_code[order],
+            self.scans,
             self.heading[order],
             offsets,
             self.path[flat],
-            [self.instructions[i] for i in order],
+            _take(self.instructions, order),
             self.names,
             None if self.edges is None else self.edges[flat],
             None if self.int_ids is None else self.int_ids[order],
         )
+
+
+def _take(values: list | pa.Array, order: np.ndarray) -> list | pa.Array:
+    if isinstance(values, list):
+        return [values[i] for i in order.tolist()]
+    return values.take(pa.array(order))
 
 
 def _bad(path: Path, i: int, path_id: object, reason: str) -> DataError:
@@ -253,7 +270,6 @@ def _line_blocks(path: Path) -> Iterator[bytes] | None:
 
 def _line_chunks(blocks: Iterator[bytes]) -> Iterator[Trajectories | None]:
     """One chunk per block of lines; None (and stop) at a block the Arrow reader cannot take."""
-    import pyarrow as pa
     import pyarrow.compute as pc
     import pyarrow.json as pj
 
@@ -306,7 +322,6 @@ def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
     else:
         numbers = plain_numbers(traj_ids)
     codes = scan.combine_chunks().dictionary_encode()
-    names = np.array(codes.dictionary.to_pylist(), dtype=object)
     instr = t.column("instructions")
     counts = pc.list_value_length(instr).to_numpy(zero_copy_only=False)
     if (counts > 0).any():
@@ -318,7 +333,8 @@ def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
     return Trajectories(
         "",
         traj_ids,
-        names[codes.indices.to_numpy()].tolist(),
+        codes.indices.to_numpy().astype(np.int32),
+        codes.dictionary.to_pylist(),
         h.astype(np.float64),
         offsets,
         values.indices.to_numpy().astype(np.int32),
@@ -363,10 +379,14 @@ def _chunk_of_records(batch: list[tuple[str, str, float, list[str], list[str]]])
     offsets = np.zeros(len(batch) + 1, dtype=np.int64)
     np.cumsum(np.array([len(rec[3]) for rec in batch], dtype=np.int64), out=offsets[1:])
     traj_ids = [rec[0] for rec in batch]
+    scans: dict[str, int] = {}
+    scan_code = np.fromiter((scans.setdefault(rec[1], len(scans)) for rec in batch), dtype=np.int32,
+                            count=len(batch))
     return Trajectories(
         "",
         traj_ids,
-        [rec[1] for rec in batch],
+        scan_code,
+        list(scans),
         np.array([rec[2] for rec in batch], dtype=np.float64),
         offsets,
         np.array(flat, dtype=np.int32),
@@ -376,178 +396,3 @@ def _chunk_of_records(batch: list[tuple[str, str, float, list[str], list[str]]])
     )
 
 
-def plain_numbers(traj_ids: list[str]) -> np.ndarray:
-    """Per id its value when it is a plain decimal integer (as :func:`numeric_ids` accepts), else −1."""
-    if not traj_ids:
-        return np.zeros(0, dtype=np.int64)
-    ids = np.array(traj_ids, dtype=np.str_)
-    lengths = np.char.str_len(ids)
-    plain = np.char.isdigit(ids) & (lengths <= 18) & ((lengths == 1) | ~np.char.startswith(ids, "0"))
-    out = np.full(len(traj_ids), -1, dtype=np.int64)
-    out[plain] = ids[plain].astype(np.int64)
-    return out
-
-
-def numeric_ids(traj_ids: list[str]) -> np.ndarray | None:
-    """The ids as int64 when every one is a plain decimal integer (no sign, no leading zero), else None."""
-    if not traj_ids:
-        return np.zeros(0, dtype=np.int64)
-    ids = np.array(traj_ids, dtype=np.str_)
-    lengths = np.char.str_len(ids)
-    plain = np.char.isdigit(ids) & (lengths <= 18) & ((lengths == 1) | ~np.char.startswith(ids, "0"))
-    return ids.astype(np.int64) if plain.all() else None
-
-
-def natural_order(traj_ids: list[str]) -> np.ndarray:
-    """Sort order of trajectory ids: numeric ids by value, then the others as strings."""
-    ints = numeric_ids(traj_ids)
-    if ints is not None:
-        return np.argsort(ints, kind="stable")
-    return np.array(
-        sorted(
-            range(len(traj_ids)),
-            key=lambda i: (0, int(traj_ids[i]), "") if traj_ids[i].isdigit() else (1, 0, traj_ids[i]),
-        ),
-        dtype=np.int64,
-    )
-
-
-class SeenIds:
-    """The trajectory ids met so far, to skip repeats (the first record with an id is kept).
-
-    Plain decimal ids are kept as sorted int64 runs merged like a log-structured tree (8 bytes per
-    id, amortised O(log n) per lookup); other ids (rare: R2R-format files use integers) as a set.
-    For plain ids, equal values mean equal text, so this is equality of the ids as text.
-    """
-
-    def __init__(self) -> None:
-        self.runs: list[np.ndarray] = []
-        self.texts: set[str] = set()
-        self.largest = -1  # of the plain ids met so far: a chunk of larger ids needs no lookup
-
-    def repeated(self, traj_ids: list[str], numbers: np.ndarray) -> np.ndarray:
-        """Per id (in file order) whether it was met before, earlier in this call included; records them."""
-        dup = np.zeros(len(traj_ids), dtype=bool)
-        at = np.flatnonzero(numbers >= 0)
-        values = numbers[at]
-        order = np.argsort(values, kind="stable")
-        ranked = values[order]
-        seen = np.zeros(len(values), dtype=bool)
-        seen[order[1:]] = ranked[1:] == ranked[:-1]
-        if len(values) and ranked[0] <= self.largest:
-            for run in self.runs:
-                pos = np.minimum(np.searchsorted(run, values), len(run) - 1)
-                seen |= run[pos] == values
-        dup[at] = seen
-        new = np.sort(values[~seen])  # distinct: repeats inside the chunk are marked seen
-        if len(new):
-            self.largest = max(self.largest, int(new[-1]))
-            self.runs.append(new)
-            while len(self.runs) > 1 and len(self.runs[-2]) <= 2 * len(self.runs[-1]):
-                last = self.runs.pop()  # runs hold disjoint ids: merging is a sort of two sorted runs
-                self.runs[-1] = np.sort(np.concatenate([self.runs[-1], last]), kind="stable")
-        for i in np.flatnonzero(numbers < 0).tolist():
-            t = traj_ids[i]
-            if t in self.texts:
-                dup[i] = True
-            else:
-                self.texts.add(t)
-        return dup
-
-
-_MOVES_PER_PASS = 1 << 21
-
-
-def _distinct(values: np.ndarray, space: int) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct values (ascending) of non-negative ``values`` < ``space`` and each one's position
-    among them: a marking pass over the dense space (np.unique hashes, which costs seconds here)."""
-    if space > 1 << 26:  # a sparse space: sort instead
-        distinct, inverse = np.unique(values, return_inverse=True)
-        return distinct, inverse.reshape(-1)
-    used = np.zeros(space, dtype=bool)
-    used[values] = True
-    remap = np.cumsum(used, dtype=np.int64) - 1
-    return np.flatnonzero(used), remap[values]
-
-
-def resolve_chunk(trajs: Trajectories, catalog: GraphCatalog, seen: SeenIds, skipped: Counts) -> Trajectories:
-    """The trajectories of a chunk the graphs support (file order), paths and edges as ids of the
-    catalog's running index; what they cannot support is counted in ``skipped`` with a reason.
-
-    The reasons are checked in a fixed order (repeated id, scan, viewpoints, length, moves) and a
-    trajectory counts under the first that applies. Works on whole columns (int32, bounded passes).
-    """
-    n = len(trajs)
-    keep = np.ones(n, dtype=bool)
-
-    def skip(i: int, reason: str, detail: str) -> None:
-        keep[i] = False
-        skipped.add(reason, example=f"path_id {trajs.traj_id[i]}: {detail}")
-
-    numbers = trajs.int_ids if trajs.int_ids is not None else plain_numbers(trajs.traj_id)
-    for i in np.flatnonzero(seen.repeated(trajs.traj_id, numbers)):
-        skip(int(i), SKIP_DUPLICATE_ID, "the id appears earlier in the file; the first one is kept")
-    scan_names = sorted(set(trajs.scan))
-    catalog.add(scan_names)
-    index = catalog.running()
-    scan_row = {s: r for r, s in enumerate(scan_names)}
-    traj_scan = np.fromiter((scan_row[s] for s in trajs.scan), dtype=np.int32, count=n)
-    unknown_scan = np.array([s not in index.graphs for s in scan_names], dtype=bool)
-    for i in np.flatnonzero(keep & unknown_scan[traj_scan]):
-        skip(int(i), SKIP_UNKNOWN_SCAN, f"scan {trajs.scan[i]!r} has no connectivity file")
-    # Interned viewpoint -> gid, per scan (a viewpoint id is only meaningful inside its scan): one
-    # lookup per distinct (scan, name) pair of the chunk.
-    lengths = trajs.lengths()
-    width = max(1, len(trajs.names))
-    pairs, inverse = _distinct(np.repeat(traj_scan.astype(np.int64), lengths) * width + trajs.path,
-                               len(scan_names) * width)
-    pair_gid = np.full(len(pairs), -1, dtype=np.int32)
-    for u, pair in enumerate(pairs.tolist()):
-        row, k = divmod(pair, width)
-        graph = index.graphs.get(scan_names[row])
-        if graph is None:
-            continue
-        name = trajs.names[k]
-        j = graph.index.get(name)
-        if j is not None and name in graph:
-            pair_gid[u] = index.scan_offset[scan_names[row]] + j
-    gid_path = pair_gid[inverse]
-    unknown = np.add.reduceat((gid_path < 0).astype(np.int32), trajs.path_offsets[:-1]) if n else np.zeros(0)
-    for i in np.flatnonzero(keep & (unknown > 0)):
-        a, b = trajs.path_offsets[i], trajs.path_offsets[i + 1]
-        bad = trajs.names[trajs.path[a + int(np.argmax(gid_path[a:b] < 0))]]
-        skip(
-            int(i), SKIP_UNKNOWN_VIEWPOINT, f"viewpoint {bad} is not an included viewpoint of {trajs.scan[i]}"
-        )
-    for i in np.flatnonzero(keep & (lengths == 1)):
-        skip(int(i), SKIP_SINGLE_VIEWPOINT, "a single viewpoint has no move to describe")
-    # Every move must go to a candidate of its viewpoint; the edge of each move is kept for later stages.
-    is_move = np.ones(len(gid_path), dtype=bool)
-    is_move[trajs.path_offsets[1:] - 1] = False
-    is_move &= np.repeat(keep, lengths)
-    edge_at = np.full(len(gid_path), -1, dtype=np.int32)
-    owner_of = np.repeat(np.arange(n, dtype=np.int32), lengths)
-    for lo in range(0, len(gid_path), _MOVES_PER_PASS):
-        pos = lo + np.flatnonzero(is_move[lo : lo + _MOVES_PER_PASS])
-        edges = index.edge_of(gid_path[pos], gid_path[pos + 1])
-        edge_at[pos] = edges
-        for p in pos[edges < 0]:
-            i = int(owner_of[p])
-            if keep[i]:
-                skip(
-                    i,
-                    SKIP_NOT_A_CANDIDATE,
-                    f"{trajs.names[trajs.path[p + 1]]} is not a candidate of {trajs.names[trajs.path[p]]}",
-                )
-    resolved = Trajectories(
-        trajs.file,
-        trajs.traj_id,
-        trajs.scan,
-        trajs.heading,
-        trajs.path_offsets,
-        gid_path,
-        trajs.instructions,
-        edges=edge_at,
-        int_ids=numbers,
-    )
-    return resolved if keep.all() else resolved.subset(np.flatnonzero(keep))

@@ -1,0 +1,120 @@
+"""Stage 2 of a build: the tables computed once per distinct key, which every shard reads.
+
+- categories: the motion phrases and the category of every distinct move key (:mod:`.keyed`);
+- landmarks: the landmark table of every view the landmark sets look at (detecting what it lacks);
+- landmark sets: the sets of every distinct set key and why a key cannot make a row.
+
+Each is a frozen dataclass, shared read-only by forked shard workers (:class:`.shards.ShardWork`).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from syfis.builder.config import BuildConfig
+from syfis.builder.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
+from syfis.builder.reports import Reports
+from syfis.builder.verbs import PhraseIndex
+from syfis.builder.world import GraphIndex
+from syfis.hashing import sha256_file
+
+REASON_NO_PHRASES = "category_has_no_phrases"
+
+
+@dataclass(frozen=True)
+class Categories:
+    """Motion phrases and the category of every distinct move key (a dense lookup table)."""
+
+    phrases: PhraseIndex
+    phrase_files: dict[str, str]  # file name -> sha256
+    move_lut: np.ndarray  # category id at move key + 1 (slot 0 = STOP)
+
+    def of(self, move_keys: np.ndarray) -> np.ndarray:
+        return self.move_lut[move_keys + 1].astype(np.int64)
+
+
+def _phrase_index(phrases_file: str | None) -> tuple[PhraseIndex, dict]:
+    from syfis.motion import CATEGORIES, PhraseBook
+    from syfis.motion.phrasebook import SUPPLEMENT_FILE, VERBS_FILE, default_vocab_dir
+
+    book = PhraseBook.load(phrases_file)
+    main = Path(phrases_file) if phrases_file else default_vocab_dir() / VERBS_FILE
+    files = {main.name: sha256_file(main)}
+    if (main.parent / SUPPLEMENT_FILE).is_file():
+        files[SUPPLEMENT_FILE] = sha256_file(main.parent / SUPPLEMENT_FILE)
+    # A build draws motion indicators: each phrase with its spatial indicator ("turn left towards").
+    return PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of), files
+
+
+def categories_stage(config: BuildConfig, rule, index: GraphIndex, move_keys: np.ndarray,
+                     reports: Reports) -> Categories:
+    with reports.timed("categories") as r:
+        phrases, files = _phrase_index(config.phrases)
+        move_cat = move_categories(move_keys, index, rule, phrases.categories)
+        r.inputs = r.outputs = len(move_keys)
+        moves = move_keys >= 0
+        lut = np.full(int(move_keys.max(initial=0)) + 2, -1, dtype=np.int8)
+        lut[move_keys[moves] + 1] = move_cat[moves]
+        lut[0] = phrases.category_id("STOP")
+    return Categories(phrases, files, lut)
+
+
+@dataclass(frozen=True)
+class Landmarks:
+    """The landmark lookup of the build and where it came from."""
+
+    table: object  # syfis.landmarks.LandmarkTable (None once the landmark sets are built)
+    table_path: Path
+    detector_id: dict
+    detection: dict  # counts of the detection run (views needed, cached, computed, skipped)
+
+
+def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray, reports: Reports,
+                    say, progress: bool) -> Landmarks:
+    """Look up (detecting what the table lacks) every view the landmark sets need."""
+    from syfis.landmarks import LandmarkTable, detect, make_detector
+
+    with reports.timed("landmarks") as r:
+        views = views_of_keys(set_keys, index)
+        table_path = Path(config.landmark_table)
+        detection: dict = {"needed": len(views)}
+        if config.detector is None:
+            table = LandmarkTable.read(table_path)
+        else:
+            kwargs = config.detector_options.detector_kwargs()
+            if config.top_k is not None:
+                kwargs["top_k"] = config.top_k
+            detector = make_detector(config.detector, **kwargs)
+            say(f"landmarks: {len(views):,} views needed, detector {detector.name}, table {table_path}")
+            table, counts = detect(views, detector, table_path, progress=progress)
+            detection = {**dict(counts), "examples": counts.examples}
+        r.inputs, r.outputs = len(views), sum(1 for v in views if table.lookup(*v) is not None)
+        if r.inputs != r.outputs:
+            r.dropped = {"view_not_in_table": r.inputs - r.outputs}
+    return Landmarks(table, table_path, dict(table.detector_id), detection)
+
+
+@dataclass(frozen=True)
+class SetTables:
+    """Landmark sets of every distinct set key and the drop reason of each (0 = has a positive)."""
+
+    keyed: KeyedSets
+    reason_names: list[str]  # [OK, reasons of keyed sets..., REASON_NO_PHRASES]
+    reason_code: np.ndarray  # per keyed row
+
+
+def landmark_sets_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray, landmarks: Landmarks,
+                        reports: Reports) -> SetTables:
+    with reports.timed("landmark_sets") as r:
+        keyed = keyed_sets(set_keys, index, landmarks.table.lookup, config.no_distinctive)
+        reason_names = [OK] + sorted(set(keyed.reason) - {OK}) + [REASON_NO_PHRASES]
+        code_of = {name: i for i, name in enumerate(reason_names)}
+        reason_code = np.array([code_of[x] for x in keyed.reason], dtype=np.int64)
+        r.inputs = len(keyed.keys)
+        r.outputs = int((reason_code == 0).sum())
+        r.dropped = dict(sorted(Counter(x for x in keyed.reason if x != OK).items()))
+    return SetTables(keyed, reason_names, reason_code)
