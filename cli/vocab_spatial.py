@@ -34,21 +34,31 @@ def register(vocab_app: typer.Typer) -> None:
                                       help="Nouns named less often also fit their kind's relations."),
         spacy_model: str = typer.Option(None, "--spacy-model", help="spaCy pipeline to use "
                                         "(default en_core_web_sm if installed, else the re-upload)."),
+        stoplist: Path = typer.Option(VOCAB_DIR / "landmark_stoplist.txt", "--stoplist",
+                                      help="Words that are never landmarks (as for `vocab landmarks`)."),
+        head_stoplist: Path = typer.Option(VOCAB_DIR / "landmark_head_stoplist.txt", "--head-stoplist",
+                                           help="Words that are no landmark as a phrase's head."),
         batch_size: int = typer.Option(256, "--batch-size", help="Texts per nlp.pipe batch."),
     ) -> None:
         """Learn the spatial words ("into", "through", "past", "next to") people use before each landmark."""
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 
         from syfis.cli.vocab_motion import _split_file
+        from syfis.hashing import sha256_file
+        from syfis.landmarks.vocab_build import read_stoplist
         from syfis.motion.spatial_vocab import build_spatial_vocab, write_spatial_vocab
+
+        # The landmark vocabulary's stop-lists: "left", "front", "end" are not landmarks here either.
+        stop, head_stop = read_stoplist(stoplist), read_stoplist(head_stoplist)
+        stoplists = {p.name: sha256_file(p) for p in (stoplist, head_stoplist)}
 
         source = instructions if instructions is not None else _split_file(data_dir, split)
         with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
                       TimeRemainingColumn(), console=console, transient=True) as progress:
             task = progress.add_task(f"parsing {source.name}", total=None)
             doc = build_spatial_vocab(
-                source, spacy_model, curation, min_count=min_count, min_share=min_share,
-                learn_min=learn_min, batch_size=batch_size,
+                source, spacy_model, curation, stop, head_stop, stoplists, min_count=min_count,
+                min_share=min_share, learn_min=learn_min, batch_size=batch_size,
                 on_start=lambda n: progress.update(task, total=n),
                 progress=lambda done: progress.update(task, completed=done) if done % 64 == 0 else None,
             )

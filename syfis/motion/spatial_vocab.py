@@ -124,13 +124,16 @@ def noun_entries(counts: dict[str, Counter], curation: SpatialCuration, stop: se
 
 
 def build_spatial_vocab(instruction_file: str | Path, model: str | None, curation: str | Path | None = None,
-                        stoplist: str | Path | None = None, head_stoplist: str | Path | None = None,
-                        min_count: int = DEFAULT_MIN_COUNT, min_share: float = DEFAULT_MIN_SHARE,
-                        learn_min: int = DEFAULT_LEARN_MIN, batch_size: int = 256,
-                        on_start: Callable[[int], None] | None = None,
+                        stop: set[str] | None = None, head_stop: set[str] | None = None,
+                        stoplists: dict[str, str] | None = None, min_count: int = DEFAULT_MIN_COUNT,
+                        min_share: float = DEFAULT_MIN_SHARE, learn_min: int = DEFAULT_LEARN_MIN,
+                        batch_size: int = 256, on_start: Callable[[int], None] | None = None,
                         progress: Callable[[int], None] | None = None) -> dict:
-    """The document of ``vocab/landmark_spatial.json`` from an R2R-schema instruction file."""
-    from syfis.landmarks.vocab_build import read_stoplist
+    """The document of ``vocab/landmark_spatial.json`` from an R2R-schema instruction file.
+
+    ``stop`` / ``head_stop``: words that are no landmark (anywhere / as a head noun) — the landmark
+    vocabulary's stop-lists, read by the caller; ``stoplists`` names them with their sha256 for ``source``.
+    """
     from syfis.motion.extract import load_motion_pipeline
     from syfis.motion.phrasebook import default_vocab_dir
     from syfis.motion.spatial_extract import count_relations
@@ -142,10 +145,7 @@ def build_spatial_vocab(instruction_file: str | Path, model: str | None, curatio
                         "--min-share in [0, 1)")
     vocab = default_vocab_dir()
     curation_path = Path(curation) if curation is not None else vocab / SPATIAL_CURATION_FILE
-    stop_path = Path(stoplist) if stoplist is not None else vocab / "landmark_stoplist.txt"
-    head_path = Path(head_stoplist) if head_stoplist is not None else vocab / "landmark_head_stoplist.txt"
     corrections = SpatialCuration.read(curation_path)
-    stop, head_stop = read_stoplist(stop_path), read_stoplist(head_path)
     path = Path(instruction_file)
     texts = read_instructions(path)
     model = resolve_spacy_model(model)
@@ -153,7 +153,8 @@ def build_spatial_vocab(instruction_file: str | Path, model: str | None, curatio
     if on_start is not None:
         on_start(len(texts))
     counts, done = count_relations(texts, nlp, batch_size=batch_size, progress=progress)
-    nouns, dropped = noun_entries(counts, corrections, stop, head_stop, min_count, min_share, learn_min)
+    nouns, dropped = noun_entries(counts, corrections, stop or set(), head_stop or set(), min_count,
+                                  min_share, learn_min)
     return {
         "schema": SPATIAL_SCHEMA,
         "source": {
@@ -165,7 +166,7 @@ def build_spatial_vocab(instruction_file: str | Path, model: str | None, curatio
             "min_share": min_share,
             "learn_min": learn_min,
             "curation": {"file": curation_path.name, "sha256": sha256_file(curation_path)},
-            "stoplists": {p.name: sha256_file(p) for p in (stop_path, head_path)},
+            "stoplists": dict(sorted((stoplists or {}).items())),
         },
         "object_safe": sorted(OBJECT_SAFE),
         "kinds": {k: sorted(corrections.relations_of(k)) for k in KINDS},
