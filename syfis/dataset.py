@@ -203,8 +203,8 @@ class ShardCounts:
     trajectories_with_rows: int = 0
     fallback: int = 0
     anchor_missing: int = 0
-    # positives (with their anchors) and negatives whose phrase came from a fallback list: no phrase of
-    # the category fits the landmark (syfis.builder.fit), so an object-safe one ("towards") or any was used
+    # positives, anchors and negatives whose phrase came from a fallback list: no phrase of the category
+    # (for an anchor: of another verb) fits the landmark (syfis.builder.fit), so an object-safe one or any
     phrase_fallback: int = 0
     hard_negatives: int = 0
     easy_negatives: int = 0

@@ -196,7 +196,8 @@ def test_build_counts_the_object_safe_fallback(tmp_path):
     assert forward and other
     assert all(relation(r["verb"]) == "into" for r in forward)
     assert all(relation(r["verb"]) in OBJECT_SAFE for r in other)
-    expected = len(other) + sum(len(r["negatives"]) for r in other)
+    # every positive, anchor and negative of the other categories came from the fallback list
+    expected = sum(1 + (r["anchor"] is not None) + len(r["negatives"]) for r in other)
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["splits"]["val_unseen"]["phrase_fallback"] == expected
     assert f"(fallback) {expected:,}" in result.output
@@ -233,3 +234,24 @@ def test_anchor_block_skip_equals_the_search():
     split = PhraseIndex.build(["FORWARD"], lambda c: ["go past", "head to", "walk to"],
                               lambda p: "go" if p != "head to" else "head")
     assert PhraseFit.build(split, ["chair"], index.spatial).verb_skip is None
+
+
+def test_anchor_falls_back_to_another_verb_when_none_fits():
+    """Of these only "walk past" fits the door (DOC: past, through, towards): the anchor takes another
+    verb's object-safe phrase ("head to"), and with none of those any other verb ("go into"); counted.
+    The kitchen fits "walk past" and "go into": a fitting anchor, no fallback."""
+    vocab = SpatialVocab.from_doc(DOC)
+    for book, expected in (({"FORWARD": ["walk past", "go into", "head to"]}, "head to"),
+                           ({"FORWARD": ["walk past", "go into"]}, "go into")):
+        index = PhraseIndex.build(list(book), lambda c, b=book: b[c], lambda p: p.split()[0], vocab)
+        fit = PhraseFit.build(index, ["door", "kitchen"], vocab)
+        traj, step, cat, lab, neg, streams = _rows(50, [0], [0], [[-1]])
+        v = assembly.draw_verbs(index, cat, traj, step, streams, 1, fit, lab, neg)
+        assert {index.phrases[p] for p in v.positive} == {"walk past"}
+        assert {index.phrases[a] for a in v.anchor} == {expected} and v.anchor_fallback.all()
+        assert not v.positive_fallback.any() and v.fallbacks() == 50
+        kitchen = np.ones_like(lab)
+        w = assembly.draw_verbs(index, cat, traj, step, streams, 1, fit, kitchen, neg)
+        assert w.fallbacks() == 0
+        assert {(index.phrases[p], index.phrases[a]) for p, a in zip(w.positive, w.anchor, strict=True)} \
+            <= {("walk past", "go into"), ("go into", "walk past")}

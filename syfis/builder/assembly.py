@@ -40,8 +40,13 @@ class VerbDraws:
     positive: np.ndarray
     anchor: np.ndarray
     negatives: np.ndarray  # (rows, N)
-    positive_fallback: np.ndarray  # (rows,) bool: the positive's and the anchor's list
+    positive_fallback: np.ndarray  # (rows,) bool
+    anchor_fallback: np.ndarray  # (rows,) bool
     negative_fallback: np.ndarray  # (rows, N) bool
+
+    def fallbacks(self) -> int:
+        """How many phrases were drawn from a fallback list (positives, anchors and negatives)."""
+        return int(self.positive_fallback.sum() + self.anchor_fallback.sum() + self.negative_fallback.sum())
 
 
 @dataclass(frozen=True)
@@ -107,6 +112,18 @@ def draw_verbs(
         other = draws.nth_unused(u, same)
     anchor_local = np.where(n_other > 0, other, -1)
     anchor = np.where(anchor_local >= 0, fit.flat[start + np.maximum(anchor_local, 0)], -1)
+    fallback = has_phrase & (fit.level[np.maximum(label, 0), category] != FITS)
+    anchor_fallback = fallback & (anchor >= 0)
+    # No phrase of another verb fits the landmark: one of another verb whose relation is object-safe,
+    # else any of another verb (what every anchor was before the fit); counted as fallbacks.
+    lost = has_phrase & (anchor < 0)
+    for table, count in fit.anchor_fallbacks:
+        need = np.flatnonzero(lost & (count[safe_pos] > 0))
+        if need.size:
+            u = draws.randint(streams[need], DRAW_ANCHOR, count[safe_pos[need]])
+            anchor[need] = table[safe_pos[need], u]
+            anchor_fallback[need] = True
+            lost[need] = False
 
     negatives = np.full((rows, num_negatives), -1, dtype=np.int64)
     for i in range(num_negatives):
@@ -119,9 +136,8 @@ def draw_verbs(
         pick = draws.nth_unused(draws.randint(streams, DRAW_NEGATIVE_VERBS + i, avail), avoid)
         pick = np.minimum(pick, np.maximum(m - 1, 0))  # repeats in ``taken`` (a tiny list) must not overrun
         negatives[:, i] = np.where(has_phrase & (m > 0), fit.flat[neg_start + pick], -1)
-    fallback = fit.level[np.maximum(label, 0), category] != FITS
     neg_fallback = fit.level[np.maximum(negative_labels, 0), category[:, None]] != FITS
-    return VerbDraws(positive, anchor, negatives, has_phrase & fallback,
+    return VerbDraws(positive, anchor, negatives, fallback, anchor_fallback,
                      (negatives >= 0) & (negative_labels >= 0) & neg_fallback)
 
 

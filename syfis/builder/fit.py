@@ -35,6 +35,9 @@ class PhraseFit:
     # phrases sharing p's verb are one block of every list: it starts at verb_skip[0][l, p] and holds
     # verb_skip[1][l, p] phrases, so the anchor's draw skips a block instead of searching (None otherwise).
     verb_skip: tuple[np.ndarray, np.ndarray] | None = None
+    # An anchor's fallbacks when no phrase of another verb fits: per phrase p, the global ids (ascending,
+    # −1 padded) and number of its category's phrases of another verb — object-safe ones, then any.
+    anchor_fallbacks: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
     @classmethod
     def build(cls, index: PhraseIndex, labels: list[str], vocab=None) -> PhraseFit:
@@ -78,8 +81,10 @@ class PhraseFit:
             rank[:, cols] = np.cumsum(usable[:, cols], axis=1) - 1
         position = np.where(usable, rank, -1)
         same_verb = _same_verb(index)
+        safe_phrase = safe_rel[rel_of] & ~passage if n_phrases else np.zeros(0, dtype=bool)
+        fallbacks = (_other_verb(index, safe_phrase), _other_verb(index, np.ones(n_phrases, dtype=bool)))
         return cls(start, count, flat.astype(np.int64), position, level, same_verb,
-                   _verb_blocks(index, usable, same_verb))
+                   _verb_blocks(index, usable, same_verb), fallbacks)
 
     def lists(self, labels: np.ndarray, category: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(start, count) of each row's list; labels −1 (no landmark) read label 0's, masked by callers."""
@@ -112,6 +117,18 @@ def _verb_blocks(index: PhraseIndex, usable: np.ndarray,
     block_start = before[:, lo] - before[:, cat_start]
     block_len = before[:, first + 1] - before[:, lo]
     return block_start, block_len
+
+
+def _other_verb(index: PhraseIndex, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per phrase the allowed phrases of its category with another head verb (global ids), and how many."""
+    cats = np.repeat(np.arange(len(index.categories)), index.count)
+    lists = [[q for q in range(int(index.start[c]), int(index.start[c] + index.count[c]))
+              if allowed[q] and index.verbs[q] != index.verbs[p]]
+             for p, c in enumerate(cats.tolist())]
+    table = np.full((len(lists), max([len(x) for x in lists] + [1])), -1, dtype=np.int64)
+    for p, q in enumerate(lists):
+        table[p, : len(q)] = q
+    return table, np.array([len(x) for x in lists], dtype=np.int64)
 
 
 def _same_verb(index: PhraseIndex) -> np.ndarray:

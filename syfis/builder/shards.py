@@ -149,7 +149,7 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     stats.trajectories_with_rows += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
     stats.fallback += int(k.fallback[kr].sum())
     stats.anchor_missing += int((kept_verbs.anchor < 0).sum())
-    stats.phrase_fallback += int(kept_verbs.positive_fallback.sum() + kept_verbs.negative_fallback.sum())
+    stats.phrase_fallback += kept_verbs.fallbacks()
     stats.hard_negatives += int(negatives.hard.sum())
     stats.easy_negatives += int((negatives.labels >= 0).sum() - negatives.hard.sum())
     cats = stats.categories
