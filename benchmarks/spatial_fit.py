@@ -3,7 +3,8 @@
     syfis build --split val_unseen --data-dir ../shared/data --detector annotations --out /tmp/vu
     python benchmarks/spatial_fit.py measure /tmp/vu --name after_val_unseen \\
         --out benchmarks/results/spatial_fit.json
-    python benchmarks/spatial_fit.py sample /tmp/vu --rows 100 --out benchmarks/results/spatial_sample.tsv
+    python benchmarks/spatial_fit.py sample /tmp/vu --rows 100 --out /tmp/spatial_sample.tsv
+    # judge the texts by hand, save as benchmarks/results/spatial_judged.tsv (+ the key file), then
     python benchmarks/spatial_fit.py summarise benchmarks/results/spatial_judged.tsv \\
         --key benchmarks/results/spatial_sample_key.tsv
 
