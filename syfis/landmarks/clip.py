@@ -1,6 +1,7 @@
 """The CLIP detector: p(c) = softmax(cos(b, w_c) / τ) over the label vocabulary, top-k (docs/design.md §4).
 
-Text embeddings are computed once per run; view images stream through a DataLoader (decoding in
+Text embeddings are computed once per model, weights, vocabulary and prompt, and cached beside the
+landmark table (:mod:`syfis.landmarks.label_cache`); view images stream through a DataLoader (decoding in
 workers, batched inference, autocast on CUDA), or precomputed view vectors are read from any feature
 file :func:`syfis.features.open_features` reads (HDF5 or the R2R TSV) and mapped into CLIP's joint space
 (:mod:`syfis.landmarks.clip_features`).
@@ -97,6 +98,7 @@ class ClipDetector(Detector):
         self.device_option = device
         self.fast_decode = bool(fast_decode)
         self.rank = rank
+        self.table_path: Path | None = None  # set by detect(): the label embeddings are cached beside it
         self._loaded = False
         self._writer = None
 
@@ -126,12 +128,31 @@ class ClipDetector(Detector):
 
         self.device = pick_device(self.device_option)
         self.model, self.preprocess, self.tokenizer = clip_model.load(self.spec, self.device)
-        self.text = self.embed_vocabulary()
+        self.text = self.label_embeddings()
         self.embed_dim = int(self.text.shape[1])
         self.labels = self.vocab.labels
         self._autocast = (torch.autocast("cuda", dtype=torch.float16) if self.device.startswith("cuda")
                           else contextlib.nullcontext())
         self._loaded = True
+
+    def label_embeddings(self):
+        """:meth:`embed_vocabulary`, read from the cache beside the landmark table when it is there
+        (:mod:`syfis.landmarks.label_cache`), else computed and cached."""
+        import torch
+
+        from syfis.landmarks import label_cache
+
+        if self.table_path is None:
+            return self.embed_vocabulary()
+        key = {"model": self.spec.name, "model_config": self.spec.config_digest,
+               "weights": self.spec.weights_id, "vocabulary": self.vocab.digest(), "prompt": self.prompt}
+        path = label_cache.cache_path(self.table_path, key)
+        cached = label_cache.read(path, key, len(self.vocab.synonyms))
+        if cached is not None:
+            return torch.from_numpy(cached).to(self.device)
+        text = self.embed_vocabulary()
+        label_cache.write(path, key, text.cpu().numpy())
+        return text
 
     def embed_vocabulary(self, batch: int = 256):
         """One unit vector per landmark: the normalised mean of its synonyms' normalised embeddings."""

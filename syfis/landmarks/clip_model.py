@@ -8,6 +8,7 @@ checkpoint file, or None / ``none`` for random weights (seeded, for benchmarks).
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import hashlib
 import json
@@ -178,8 +179,38 @@ def check_weights_available(spec: ClipSpec) -> None:
                          f"on first use, are not in its local cache, and {reason} ({OFFLINE_HINT})")
 
 
+@contextlib.contextmanager
+def skipped_random_init():
+    """While it is active, torch's initialisers (``torch.nn.init.*_``) leave tensors as they are.
+
+    For building a model whose every parameter is then overwritten by a strict checkpoint load:
+    ViT-B-32's random initialisation is seconds of CPU spent on values that are thrown away. Only
+    parameters are left uninitialised — buffers (attention masks) are computed as usual — and a strict
+    load fails on any parameter the checkpoint lacks, so none can stay uninitialised unnoticed.
+    """
+    import torch.nn.init as init
+
+    names = [n for n in dir(init) if n.endswith("_") and not n.startswith("_") and callable(getattr(init, n))]
+    saved = {n: getattr(init, n) for n in names}
+
+    def keep(tensor, *args, **kwargs):
+        return tensor
+
+    try:
+        for n in names:
+            setattr(init, n, keep)
+        yield
+    finally:
+        for n, f in saved.items():
+            setattr(init, n, f)
+
+
 def load(spec: ClipSpec, device: str):
-    """(model in eval mode, image preprocess, tokenizer)."""
+    """(model in eval mode, image preprocess, tokenizer).
+
+    A checkpoint file is loaded strictly (open_clip's ``load_checkpoint``) into a model built without
+    its random initialisation (:func:`skipped_random_init`).
+    """
     import open_clip
     import torch
 
@@ -187,9 +218,11 @@ def load(spec: ClipSpec, device: str):
 
     if spec.pretrained is None:
         torch.manual_seed(0)  # random weights are only meaningful when reproducible
+    init = skipped_random_init() if spec.is_file else contextlib.nullcontext()
     try:
-        model, _, preprocess = open_clip.create_model_and_transforms(
-            spec.name, pretrained=spec.pretrained, device=device)
+        with init:
+            model, _, preprocess = open_clip.create_model_and_transforms(
+                spec.name, pretrained=spec.pretrained, device=device)
     except Exception as e:  # open_clip raises RuntimeError/KeyError/pickle errors for bad weights
         if spec.is_file:
             raise DataError(spec.pretrained, "", f"cannot load this checkpoint into {spec.name}: "

@@ -57,6 +57,7 @@ def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, 
     table_path = Path(table_path)
     ctx = ctx or dist_context(getattr(detector, "device_option", "cpu"))
     detector.rank = ctx.rank
+    detector.table_path = table_path  # where a detector may keep what it derives once (CLIP label embeddings)
     detector_id = detector.detector_id
     existing = read_table_if_present(table_path, expected_id=detector_id) or LandmarkTable(detector_id)
     wanted = sorted(set(views))
