@@ -14,9 +14,10 @@ from test_inspect_fixtures import rows_schema, sha256, write_fake_dataset, write
 
 from syfis.errors import SyfisError
 from syfis.inspect.dataset import BuiltDataset
+from syfis.inspect.rows import verb_of_sentence
 from syfis.inspect.samples import sample_rows
 from syfis.inspect.stats import summarize
-from syfis.inspect.validate import validate_dataset, verb_of_sentence
+from syfis.inspect.validate import validate_dataset
 from syfis.inspect.where import apply_where, parse_where
 
 
