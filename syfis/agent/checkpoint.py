@@ -16,10 +16,16 @@ from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
 from syfis.checkpointing import load_checkpoint_file, load_state_checked, save_checkpoint_file, training_state
 from syfis.errors import DataError
-from syfis.text.pretrained import map_pretrained_keys, unwrap_state_dict
+from syfis.text.pretrained import (
+    AGENT_FORMAT,
+    is_agent_checkpoint,
+    map_pretrained_keys,
+    read_weights,
+    unwrap_state_dict,
+)
 from syfis.text.tokenizer import AgentTokenizer, tokenizer_from_dict
 
-FORMAT = "syfis-agent"
+FORMAT = AGENT_FORMAT
 VERSION = 1
 
 
@@ -137,13 +143,8 @@ def load_pretrained_weights(
     The word embeddings must have one row per token of ``tokenizer``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "", "pretrained weights not found")
-    try:
-        raw = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise DataError(path, "", f"cannot read weights: {e}") from None
-    if isinstance(raw, dict) and raw.get("format") == FORMAT:
+    raw = read_weights(path, "pretrained weights not found")
+    if is_agent_checkpoint(raw):
         if raw["tokenizer"]["digest"] != tokenizer.digest():
             raise DataError(path, "tokenizer", "the agent checkpoint's vocabulary differs from this run's",
                             "use the checkpoint's tokenizer (train-agent does so for --pretrained CKPT)")

@@ -45,6 +45,7 @@ from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.jsonio import dumps_finite
 from syfis.progress import JobProgress
+from syfis.text.pretrained import is_agent_checkpoint
 from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 
 LATEST = "latest.pt"
@@ -133,7 +134,7 @@ def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer
     given, else the project's word vocabulary of the training instructions."""
     if setup.pretrained is not None and Path(setup.pretrained).is_file():
         raw = torch.load(setup.pretrained, map_location="cpu", weights_only=False)
-        if isinstance(raw, dict) and raw.get("format") == "syfis-agent":
+        if is_agent_checkpoint(raw):
             return tokenizer_from_dict(raw["tokenizer"])
     if setup.vocab_txt is not None:
         return WordPieceTokenizer.from_file(setup.vocab_txt)

@@ -25,7 +25,7 @@ from syfis.env import instruction_words
 from syfis.errors import DataError
 from syfis.text.bert import BertEmbeddings, BertLayer, extended_mask
 from syfis.text.config import TextConfig
-from syfis.text.pretrained import map_pretrained_keys, unwrap_state_dict
+from syfis.text.pretrained import is_agent_checkpoint, map_pretrained_keys, read_weights, unwrap_state_dict
 from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
 
 PREFIXES = ("vln_bert.embeddings.", "vln_bert.lalayer.")
@@ -132,14 +132,9 @@ def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
 
     Returns (encoder, its tokenizer, a description saved in the translator checkpoint)."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "", "text encoder weights not found",
-                        "pass an agent checkpoint (`syfis train-agent`) or PREVALENT's pytorch_model.bin")
-    try:
-        raw = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise DataError(path, "", f"cannot read weights: {e}") from None
-    if isinstance(raw, dict) and raw.get("format") == "syfis-agent":
+    raw = read_weights(path, "text encoder weights not found",
+                       "pass an agent checkpoint (`syfis train-agent`) or PREVALENT's pytorch_model.bin")
+    if is_agent_checkpoint(raw):
         config, tokenizer, state = _from_agent_checkpoint(raw, path)
     else:
         config, tokenizer, state = _from_prevalent(raw, path, Path(vocab_txt) if vocab_txt else None)

@@ -1,5 +1,6 @@
-"""PREVALENT / Recurrent-VLN-BERT weight files: unwrapping their state dicts and mapping their key names
-onto the names syfis uses (``vln_bert.embeddings.*``, ``vln_bert.lalayer.{i}.*``, ...).
+"""The weight files a BERT language branch comes from: PREVALENT / Recurrent-VLN-BERT (their state dicts
+unwrapped, their key names mapped onto the names syfis uses: ``vln_bert.embeddings.*``,
+``vln_bert.lalayer.{i}.*``, ...) or a ``syfis train-agent`` checkpoint.
 
 Read by the agent (``syfis.agent.checkpoint.load_pretrained_weights``) and by the frozen text encoder
 (``syfis.text.encoder.load_text_encoder``).
@@ -12,6 +13,25 @@ from pathlib import Path
 import torch
 
 from syfis.errors import DataError
+
+# The format tag of `syfis train-agent` checkpoints (syfis.agent.checkpoint writes it). Its home is here,
+# below the agent, because the frozen text encoder reads an agent checkpoint's language branch too.
+AGENT_FORMAT = "syfis-agent"
+
+
+def read_weights(path: Path, missing: str, hint: str = "") -> object:
+    """What ``torch.load`` finds in a weight file (on the CPU); one-line errors when it is not there
+    (``missing``, ``hint``) or cannot be read."""
+    if not path.is_file():
+        raise DataError(path, "", missing, hint)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise DataError(path, "", f"cannot read weights: {e}") from None
+
+
+def is_agent_checkpoint(raw: object) -> bool:
+    return isinstance(raw, dict) and raw.get("format") == AGENT_FORMAT
 
 
 def unwrap_state_dict(obj: object, path: Path) -> dict:
