@@ -11,7 +11,6 @@ path. An episode ends at STOP or after ``max_actions`` decisions (15, as in the 
 
 from __future__ import annotations
 
-import re
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -25,16 +24,10 @@ from syfis.episodes import FgEpisode, check_episodes_against_graphs, read_episod
 from syfis.errors import ProblemSink
 from syfis.features import ANGLE_DIM, ANGLE_REPEAT, FeatureStore, feature_key
 from syfis.graph import Candidate, NavGraph
+from syfis.text.vocab import instruction_words
 
 MAX_ACTIONS = 15
 IGNORE = -100
-_WORD = re.compile(r"[a-z0-9]+(?:'[a-z]+)?|[^\sa-z0-9]")
-
-
-def instruction_words(text: str) -> list[str]:
-    """Lower-cased words and punctuation marks (the unit every tokenizer of the agent starts from)."""
-    return _WORD.findall(text.lower())
-
 
 # --- sub-instruction alignment (FG-R2R) -------------------------------------------------------------
 

@@ -14,11 +14,11 @@ from syfis.env import (
     IGNORE,
     NavEnv,
     align_sub_instructions,
-    instruction_words,
     load_nav_episodes,
     sub_instruction_at,
 )
 from syfis.features import open_features, write_hdf5_features
+from syfis.text.vocab import instruction_words
 
 FEATURE_DIM = 8
 SPACING = 2.5

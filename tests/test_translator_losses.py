@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Vocab, tokenize
+from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID, UNK_ID, Vocab, instruction_words
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.losses import dsl_loss, masked_mean, sig_loss
 from syfis.translator.model import Translator, TranslatorShape
@@ -58,7 +58,7 @@ def test_vocab_is_deterministic_and_encodes_unknown_words():
     assert vocab.tokens[:4] == ["<pad>", "<unk>", "<bos>", "<eos>"]
     assert vocab.tokens[4:8] == ["left", "sofa", "to", "turn"]  # by count, then alphabetical
     assert vocab.encode_words("turn to piano") == [vocab.index["turn"], vocab.index["to"], UNK_ID]
-    assert tokenize("Walk past the bed-frame.") == ["walk", "past", "the", "bed", "-", "frame", "."]
+    assert instruction_words("Walk past the bed-frame.") == ["walk", "past", "the", "bed", "-", "frame", "."]
     assert Vocab.build(["b a", "a"]).digest() == Vocab.build(["a", "a b"]).digest()
     assert {BOS_ID, EOS_ID, PAD_ID} == {2, 3, 0}
 

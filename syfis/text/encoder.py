@@ -21,12 +21,12 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from syfis.env import instruction_words
 from syfis.errors import DataError
 from syfis.text.bert import BertEmbeddings, BertLayer, extended_mask
 from syfis.text.config import TextConfig
 from syfis.text.pretrained import is_agent_checkpoint, map_pretrained_keys, read_weights, unwrap_state_dict
 from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
+from syfis.text.vocab import instruction_words
 
 PREFIXES = ("vln_bert.embeddings.", "vln_bert.lalayer.")
 

@@ -1,6 +1,6 @@
 """Instruction tokenizers of the text model: the project's word vocabulary, or a BERT ``vocab.txt`` WordPiece.
 
-Both start from :func:`syfis.env.instruction_words` (lower-cased words and punctuation, as BERT's
+Both start from :func:`syfis.text.vocab.instruction_words` (lower-cased words and punctuation, as BERT's
 uncased basic tokenizer splits them) and return, for every token, the index of the word it came from, so
 word-level labels (sub-instruction spans, translator targets) carry over to tokens.
 """

@@ -14,8 +14,10 @@ PAD_ID, UNK_ID, BOS_ID, EOS_ID = range(4)
 _WORD = re.compile(r"[a-z0-9]+(?:'[a-z]+)?|[^\sa-z0-9]")
 
 
-def tokenize(text: str) -> list[str]:
-    """Lower-cased words; punctuation marks are tokens of their own."""
+def instruction_words(text: str) -> list[str]:
+    """Lower-cased words and punctuation marks, each a token of its own (as BERT's uncased basic tokenizer
+    splits them): the unit every tokenizer of the text model starts from, and the words the FG-R2R
+    sub-instruction spans of the environment are aligned to."""
     return _WORD.findall(text.lower())
 
 
@@ -32,7 +34,7 @@ class Vocab:
 
     @classmethod
     def build(cls, texts: Iterable[str], min_count: int = 1) -> Vocab:
-        counts = Counter(tok for text in texts for tok in tokenize(text))
+        counts = Counter(tok for text in texts for tok in instruction_words(text))
         words = sorted((w for w, c in counts.items() if c >= min_count and w not in SPECIALS),
                        key=lambda w: (-counts[w], w))
         return cls(list(SPECIALS) + words)
@@ -41,7 +43,7 @@ class Vocab:
         return len(self.tokens)
 
     def encode_words(self, text: str) -> list[int]:
-        return [self.index.get(t, UNK_ID) for t in tokenize(text)]
+        return [self.index.get(t, UNK_ID) for t in instruction_words(text)]
 
     # the interface the translator's data pipeline reads (shared with ``syfis.text.encoder.TextCodec``)
     encode = encode_words
