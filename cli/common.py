@@ -130,14 +130,19 @@ def setup_compute(threads: int, progress_every: float | None = None, *, torch_ve
     return n
 
 
+SAMPLE_PREFIX = "sample:"  # --data-dir sample:<preset>: a cached sample world of that preset
+
+
 def open_data_dir(data_dir: Path | None, *, features: bool = False):
     """The ``DataDir`` at ``--data-dir``; without one, the built-in sample world (built once, cached),
-    with per-view features when ``features``."""
+    with per-view features when ``features``; ``sample:<preset>`` (e.g. ``sample:ablation``) names a
+    preset's cached world (docs/sample_world.md)."""
     from syfis.datadir import DataDir
 
-    if data_dir is not None:
+    if data_dir is not None and not str(data_dir).startswith(SAMPLE_PREFIX):
         return DataDir.open(data_dir)
-    from syfis.sample import default_sample_world
+    from syfis.sample import cached_sample_world
 
-    return default_sample_world(features=features)
+    preset = "default" if data_dir is None else str(data_dir)[len(SAMPLE_PREFIX) :]
+    return cached_sample_world(preset, features=features)
 

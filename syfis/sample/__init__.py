@@ -10,6 +10,7 @@ from syfis.sample.world import (
     SampleWorldConfig,
     build_sample_world,
     cache_root,
+    cached_sample_world,
     default_sample_world,
 )
 
@@ -18,5 +19,6 @@ __all__ = [
     "SampleWorldConfig",
     "build_sample_world",
     "cache_root",
+    "cached_sample_world",
     "default_sample_world",
 ]

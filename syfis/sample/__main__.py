@@ -1,4 +1,5 @@
-"""``python -m syfis.sample OUT [--images] [--features] [--plans]``: write a sample world into OUT."""
+"""``python -m syfis.sample OUT [--preset default|ablation] [--images] [--features] [--plans]``: write a
+sample world into OUT (``--preset ablation``: the world where landmarks decide moves)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from syfis.errors import SyfisError
 
 
 def main(argv: list[str] | None = None) -> int:
+    from syfis.sample.presets import PRESETS
     from syfis.sample.world import SampleWorldConfig, build_sample_world
 
     d = SampleWorldConfig()
@@ -18,12 +20,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--images", action="store_true", help="also render the 36 view images per viewpoint")
     parser.add_argument("--features", action="store_true", help="also write features/sample_features.h5")
     parser.add_argument("--plans", action="store_true", help="also draw plans/<scan>.png floor plans")
+    parser.add_argument(
+        "--preset", choices=sorted(PRESETS), default=d.preset,
+        help="default: the small world of the tests; ablation: more houses, per-view rooms, landmark cues",
+    )
     parser.add_argument("--feature-dim", type=int, default=d.feature_dim)
     parser.add_argument("--seed", type=int, default=d.seed)
-    parser.add_argument("--train-houses", type=int, default=d.num_train_houses)
-    parser.add_argument("--unseen-houses", type=int, default=d.num_unseen_houses)
-    parser.add_argument("--test-houses", type=int, default=d.num_test_houses)
-    parser.add_argument("--paths-per-house", type=int, default=d.paths_per_house)
+    # counts default to the preset's (None: not given)
+    parser.add_argument("--train-houses", type=int, default=None)
+    parser.add_argument("--unseen-houses", type=int, default=None)
+    parser.add_argument("--test-houses", type=int, default=None)
+    parser.add_argument("--paths-per-house", type=int, default=None)
     args = parser.parse_args(argv)
     start = time.perf_counter()
     try:
@@ -39,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
             plans=args.plans,
             feature_dim=args.feature_dim,
             progress=True,
+            preset=args.preset,
         )
     except SyfisError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -44,8 +44,11 @@ class _HouseObjects:
         self.floors = [{r.floor, 1 - r.floor} if r.kind == "staircase" else {r.floor} for r in kinds]
 
 
-def viewpoint_annotations(house: House, vp: Viewpoint, table: _HouseObjects | None = None) -> dict[str, dict]:
-    """``{objId: {name, visible_pos, bbox2d}}`` for one viewpoint, objects in id order."""
+def viewpoint_annotations(
+    house: House, vp: Viewpoint, table: _HouseObjects | None = None, reach: float = RANGE
+) -> dict[str, dict]:
+    """``{objId: {name, visible_pos, bbox2d}}`` for one viewpoint, objects in id order, seen objects
+    within ``reach`` metres."""
     t = table or _HouseObjects(house)
     fp = t.footprints
     dx = np.maximum(np.maximum(fp[:, 0] - vp.x, 0.0), vp.x - fp[:, 2])
@@ -60,7 +63,7 @@ def viewpoint_annotations(house: House, vp: Viewpoint, table: _HouseObjects | No
         & (t.bottom <= vp.z)
         & (vp.z <= t.top)
     )
-    near = (dist <= RANGE) & (np.abs(t.z - vp.z) <= 4.0) & ~around
+    near = (dist <= reach) & (np.abs(t.z - vp.z) <= 4.0) & ~around
     if vp.kind == "stair":
         near &= t.in_stair_hall
     listed = np.nonzero(near)[0]
@@ -133,7 +136,7 @@ def reverie_json(viewpoint: str, objects: dict[str, dict]) -> str:
     return "{\n  " + json.dumps(viewpoint) + ": " + body + "\n}"
 
 
-def house_annotations(house: House) -> dict[str, dict[str, dict]]:
+def house_annotations(house: House, reach: float = RANGE) -> dict[str, dict[str, dict]]:
     """Annotations of every included viewpoint: ``{viewpoint: {objId: {...}}}``."""
     table = _HouseObjects(house)
-    return {vp.vid: viewpoint_annotations(house, vp, table) for vp in house.viewpoints if vp.included}
+    return {vp.vid: viewpoint_annotations(house, vp, table, reach) for vp in house.viewpoints if vp.included}

@@ -8,8 +8,9 @@ import random
 from syfis.determinism import stable_seed
 from syfis.errors import ProblemSink
 from syfis.graph import NavGraph, parse_connectivity
+from syfis.sample.cues import ViewEvidence
 from syfis.sample.house import House
-from syfis.sample.instructions import lemma_tokens, make_instruction, path_facts
+from syfis.sample.instructions import Instruction, lemma_tokens, make_instruction, path_facts
 
 MIN_MOVES = 4
 MAX_MOVES = 7
@@ -88,6 +89,25 @@ def sample_paths(
     return out
 
 
+def path_instructions(
+    house: House,
+    graph: NavGraph,
+    path: list[str],
+    heading: float,
+    path_id: int,
+    seed: int,
+    evidence: ViewEvidence | None = None,
+) -> list[Instruction]:
+    """The three instructions of a path, each from its own seeded generator."""
+    facts = path_facts(house, graph, path, heading, evidence)
+    return [
+        make_instruction(
+            facts, random.Random(stable_seed("syfis-sample-instr", seed, house.scan, path_id, j))
+        )
+        for j in range(3)
+    ]
+
+
 def episode_record(
     house: House,
     graph: NavGraph,
@@ -96,15 +116,11 @@ def episode_record(
     path_id: int,
     seed: int,
     test: bool = False,
+    evidence: ViewEvidence | None = None,
 ) -> tuple[dict, dict]:
-    """The R2R record and the FG-R2R record of one path (three instructions each)."""
-    facts = path_facts(house, graph, path, heading)
-    instructions = [
-        make_instruction(
-            facts, random.Random(stable_seed("syfis-sample-instr", seed, house.scan, path_id, j))
-        )
-        for j in range(3)
-    ]
+    """The R2R record and the FG-R2R record of one path (three instructions each); with ``evidence``
+    (the ablation world) the instructions cue the path's motion-ambiguous moves."""
+    instructions = path_instructions(house, graph, path, heading, path_id, seed, evidence)
     texts = [ins.text for ins in instructions]
     if test:
         r2r = {

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from syfis import geometry
 from syfis.determinism import stable_seed
 from syfis.sample.floorplan import (
     CAMERA_HEIGHT,
@@ -227,7 +228,32 @@ def _connected(n: int, edges: set[tuple[int, int]], nodes: list[int]) -> bool:
     return all(i in seen for i in nodes)
 
 
-def _try_house(seed: int, index: int, attempt: int) -> House | None:
+def _one_edge_per_view(house: House, keep: set[tuple[int, int]]) -> None:
+    """Drop edges, longest first, while another edge leaves one of their ends through the same view
+    (pointId) and the house stays connected: the features cannot tell two such candidates apart.
+    Edges in ``keep`` (the flight) stay."""
+    n = len(house.viewpoints)
+    pos = np.array([vp.position for vp in house.viewpoints], dtype=np.float32)
+
+    def neighbours(i: int) -> list[int]:
+        return [b if a == i else a for a, b in house.edges if i in (a, b)]
+
+    def view_of(i: int, j: int) -> int:
+        dx, dy, dz = (float(v) for v in pos[j] - pos[i])
+        return geometry.point_id(geometry.heading_of(dx, dy), geometry.elevation_of(dx, dy, dz))
+
+    def shares_view(i: int, j: int) -> bool:
+        v = view_of(i, j)
+        return any(k != j and view_of(i, k) == v for k in neighbours(i))
+
+    lengths = {e: float(np.linalg.norm(pos[e[0]] - pos[e[1]])) for e in house.edges}
+    for e in sorted(house.edges - keep, key=lambda e: (-lengths[e], e)):
+        i, j = e
+        if (shares_view(i, j) or shares_view(j, i)) and _connected(n, house.edges - {e}, list(range(n))):
+            house.edges.discard(e)
+
+
+def _try_house(seed: int, index: int, attempt: int, one_edge_per_view: bool = False) -> House | None:
     rng = random.Random(stable_seed("syfis-sample-house", seed, index, attempt))
     scan = scan_id(seed, index)
     plan = generate_floorplan(rng)
@@ -249,13 +275,17 @@ def _try_house(seed: int, index: int, attempt: int) -> House | None:
                 house.visible.add((i, j))
             if ok and 0.5 <= d <= MAX_EDGE:
                 house.edges.add((i, j))
+    flight = set()
     for chain in chains:
         for i, j in zip(chain, chain[1:], strict=False):
             house.edges.add((i, j))
             house.visible.add((i, j))
+            flight.add((i, j))
         house.visible.add((chain[0], chain[-1]))
     if not _connected(n, house.edges, list(range(n))):
         return None
+    if one_edge_per_view:
+        _one_edge_per_view(house, flight)
     _add_excluded(house, rng)
     return house
 
@@ -284,10 +314,13 @@ def _add_excluded(house: House, rng: random.Random) -> None:
         house.visible.add((i, k))
 
 
-def generate_house(seed: int, index: int) -> House:
-    """House number ``index`` of the world with ``seed`` (regenerated until fully connected)."""
+def generate_house(seed: int, index: int, one_edge_per_view: bool = False) -> House:
+    """House number ``index`` of the world with ``seed`` (regenerated until fully connected).
+
+    ``one_edge_per_view`` (the ablation world) thins the edges so that, where the house stays connected,
+    no two candidates of a viewpoint lie in the same view."""
     for attempt in range(50):
-        house = _try_house(seed, index, attempt)
+        house = _try_house(seed, index, attempt, one_edge_per_view)
         if house is not None:
             return house
     raise RuntimeError(f"could not generate a connected sample house (seed {seed}, index {index})")

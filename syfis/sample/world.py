@@ -28,9 +28,11 @@ from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
 from syfis.errors import SyfisError
 from syfis.sample.annotations import house_annotations, reverie_json
+from syfis.sample.cues import ViewEvidence, sector_weights
 from syfis.sample.derived import write_derived
 from syfis.sample.episodes import connectivity_records, episode_record, house_graph, sample_paths
-from syfis.sample.house import generate_house
+from syfis.sample.house import House, generate_house
+from syfis.sample.presets import world_preset
 
 SAMPLE_WORLD_VERSION = 4  # bump whenever the generated files change, so cached worlds are rebuilt
 MARKER = "sample_world.json"
@@ -51,6 +53,15 @@ class SampleWorldConfig:
     feature_dim: int = 512
     plans: bool = False
     version: int = SAMPLE_WORLD_VERSION
+    preset: str = "default"  # syfis.sample.presets: what the features and instructions show
+
+    def marker(self) -> dict:
+        """The record of ``sample_world.json``. The default preset is left out, so the default world's
+        files stay those of the worlds built before presets existed."""
+        d = asdict(self)
+        if d["preset"] == "default":
+            del d["preset"]
+        return d
 
 
 DEFAULT_CONFIG = SampleWorldConfig()
@@ -77,22 +88,32 @@ def build_sample_world(
     out_dir: str | Path,
     *,
     seed: int = 0,
-    num_train_houses: int = 8,
-    num_unseen_houses: int = 3,
-    num_test_houses: int = 2,
-    paths_per_house: int = 40,
-    val_seen_paths_per_house: int = 8,
+    num_train_houses: int | None = None,
+    num_unseen_houses: int | None = None,
+    num_test_houses: int | None = None,
+    paths_per_house: int | None = None,
+    val_seen_paths_per_house: int | None = None,
     images: bool = False,
     features: bool = False,
     feature_dim: int = 512,
     plans: bool = False,
     progress: bool = False,
+    preset: str = "default",
 ) -> DataDir:
     """Generate the sample world into ``out_dir`` (created; must be empty or an earlier sample world).
 
     Train and val_seen episodes come from the train houses (different paths); val_unseen and test
     each from their own held-out houses. The same arguments always give byte-identical files.
+    ``preset`` (:data:`syfis.sample.presets.PRESETS`) picks the house and path counts not given and
+    what the features and instructions show: ``default`` or ``ablation``.
     """
+    p = world_preset(preset)
+    num_train_houses = p.num_train_houses if num_train_houses is None else num_train_houses
+    num_unseen_houses = p.num_unseen_houses if num_unseen_houses is None else num_unseen_houses
+    num_test_houses = p.num_test_houses if num_test_houses is None else num_test_houses
+    paths_per_house = p.paths_per_house if paths_per_house is None else paths_per_house
+    if val_seen_paths_per_house is None:
+        val_seen_paths_per_house = p.val_seen_paths_per_house
     cfg = SampleWorldConfig(
         seed,
         num_train_houses,
@@ -104,6 +125,7 @@ def build_sample_world(
         features,
         feature_dim,
         plans,
+        preset=preset,
     )
     if min(num_train_houses, num_unseen_houses) < 1 or num_test_houses < 0 or paths_per_house < 1:
         raise SyfisError(
@@ -117,7 +139,7 @@ def build_sample_world(
         (root / sub).mkdir(parents=True, exist_ok=True)
 
     n_houses = num_train_houses + num_unseen_houses + num_test_houses
-    houses = [generate_house(seed, i) for i in range(n_houses)]
+    houses = [generate_house(seed, i, p.one_edge_per_view) for i in range(n_houses)]
     split_houses = {
         "train": houses[:num_train_houses],
         "val_unseen": houses[num_train_houses : num_train_houses + num_unseen_houses],
@@ -127,14 +149,19 @@ def build_sample_world(
     fg: dict[str, list[dict]] = {s: [] for s in ("train", "val_seen")}
     path_id = 0
     annotations: dict[str, dict] = {}
+    room_evidence: dict[str, ViewEvidence] = {}  # ablation: per house, what each view's sector shows
     for house in houses:
         records = connectivity_records(house)
         _dump(root / "connectivity" / f"{house.scan}_connectivity.json", records, "compact")
         graph = house_graph(house, records)
-        ann = house_annotations(house)
+        ann = house_annotations(house, p.annotation_range)
         annotations[house.scan] = ann
         for vp, objs in ann.items():
             _write_text(root / "reverie_bbox" / f"{house.scan}_{vp}.json", reverie_json(vp, objs))
+        evidence = None
+        if p.view_rooms or p.landmark_moves:
+            evidence = house_evidence(house, ann)
+            room_evidence[house.scan] = evidence
         rng = random.Random(stable_seed("syfis-sample-paths", seed, house.scan))
         taken: set[tuple[str, str]] = set()
         if house in split_houses["train"]:
@@ -146,7 +173,10 @@ def build_sample_world(
         for split, count in plan:
             for path, heading in sample_paths(house, graph, count, rng, taken):
                 path_id += 1
-                rec, fg_rec = episode_record(house, graph, path, heading, path_id, seed, test=split == "test")
+                rec, fg_rec = episode_record(
+                    house, graph, path, heading, path_id, seed, test=split == "test",
+                    evidence=evidence if p.landmark_moves else None,
+                )
                 r2r[split].append(rec)
                 if split in fg:
                     fg[split].append(fg_rec)
@@ -171,13 +201,29 @@ def build_sample_world(
     if features:
         from syfis.sample.features import write_features
 
-        write_features(root / "features" / "sample_features.h5", houses, annotations, seed, feature_dim)
+        write_features(
+            root / "features" / "sample_features.h5", houses, annotations, seed, feature_dim,
+            evidence=room_evidence if p.view_rooms else None,
+            room_weight=p.room_weight,
+            noise_std=p.noise_std,
+        )
     if plans:
         from syfis.sample.plans import write_floor_plans
 
         write_floor_plans(root / "plans", houses)
-    _dump(root / MARKER, asdict(cfg), "2")
+    _dump(root / MARKER, cfg.marker(), "2")
     return DataDir.open(root)
+
+
+def house_evidence(house: House, annotations: dict[str, dict[str, dict]]) -> ViewEvidence:
+    """What each view's sector of the house's included viewpoints shows (objects, room shares)."""
+    from syfis.sample.view_rooms import view_room_evidence
+
+    included = [vp for vp in house.viewpoints if vp.included]
+    return ViewEvidence(
+        {vp.vid: sector_weights(annotations[vp.vid]) for vp in included},
+        {vp.vid: view_room_evidence(house, vp) for vp in included},
+    )
 
 
 def _prepare(root: Path) -> None:
@@ -216,14 +262,37 @@ def default_sample_world(images: bool = False, features: bool = False) -> DataDi
     renamed into place, so an interrupted build is never mistaken for a complete one; a folder whose
     recorded config differs from the current one is rebuilt.
     """
-    cfg = replace(DEFAULT_CONFIG, images=images, features=features)
+    return cached_sample_world("default", images=images, features=features)
+
+
+def preset_config(preset: str) -> SampleWorldConfig:
+    """The full config of a preset's world (its house and path counts, default seed and options)."""
+    if preset == "default":
+        return DEFAULT_CONFIG
+    p = world_preset(preset)
+    return SampleWorldConfig(
+        num_train_houses=p.num_train_houses,
+        num_unseen_houses=p.num_unseen_houses,
+        num_test_houses=p.num_test_houses,
+        paths_per_house=p.paths_per_house,
+        val_seen_paths_per_house=p.val_seen_paths_per_house,
+        preset=preset,
+    )
+
+
+def cached_sample_world(preset: str = "default", images: bool = False, features: bool = False) -> DataDir:
+    """A preset's world, built once into the cache like :func:`default_sample_world`: the ablation
+    world lives in ``sample-world-ablation-v<N>[-images][-features]``."""
+    cfg = replace(preset_config(preset), images=images, features=features)
     name = (
-        f"sample-world-v{SAMPLE_WORLD_VERSION}"
+        "sample-world"
+        + ("" if preset == "default" else f"-{preset}")
+        + f"-v{SAMPLE_WORLD_VERSION}"
         + ("-images" if images else "")
         + ("-features" if features else "")
     )
     final = cache_root() / name
-    if _read_marker(final) == asdict(cfg):
+    if _read_marker(final) == cfg.marker():
         return DataDir.open(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=final.parent))
@@ -231,7 +300,7 @@ def default_sample_world(images: bool = False, features: bool = False) -> DataDi
         fields = {k: v for k, v in asdict(cfg).items() if k != "version"}
         build_sample_world(tmp, **fields, progress=images)
         os.chmod(tmp, 0o755)  # mkdtemp makes it private; the finished world is an ordinary folder
-        if _read_marker(final) == asdict(cfg):  # another process finished the same build meanwhile
+        if _read_marker(final) == cfg.marker():  # another process finished the same build meanwhile
             return DataDir.open(final)
         if final.exists():
             stale = final.with_name(f".{name}.stale.{os.getpid()}")
@@ -241,7 +310,7 @@ def default_sample_world(images: bool = False, features: bool = False) -> DataDi
             os.replace(tmp, final)
         except OSError:
             # another process finished the same build first; keep theirs if it is complete
-            if _read_marker(final) != asdict(cfg):
+            if _read_marker(final) != cfg.marker():
                 raise
     finally:
         if tmp.exists():
