@@ -13,8 +13,9 @@ recipe, :mod:`syfis.sample.features`). Shares over the cases:
   1 / number of candidates);
 - ``both``: ``motion``, or a landmark is named and the target scores highest among the candidates of
   its category (``both_chance``: 1 where motion decides, else 1 / candidates of that category);
-- over the motion-ambiguous cases: the share naming a landmark and the share the detector decides among
-  the same-category candidates.
+- over the motion-ambiguous cases: the share naming a landmark, the share the detector decides among
+  the same-category candidates, and the share with a *distinctive* object at all (an annotated class
+  seen in the target's pointId view and in no other candidate's, ``reverie_bbox/``), named or not.
 
 The instructions are regenerated from the world's recorded config and checked against its R2R file,
 so the landmarks are exactly those the words name.
@@ -43,6 +44,7 @@ class MoveCase:
     categories: Sequence[str]
     target: int
     scores: Sequence[float] | None = None
+    distinctive: bool = False  # some annotated object class is seen toward the target only
 
 
 def _top(scores: Sequence[float], among: Sequence[int], target: int) -> bool:
@@ -54,7 +56,7 @@ def ceiling_shares(cases: Iterable[MoveCase]) -> dict[str, float | int]:
     """The shares of :mod:`syfis.sample.ceiling` over ``cases`` (see the module doc)."""
     n = motion = detector = both = named = 0
     chance = both_chance = 0.0
-    ambiguous = ambiguous_named = ambiguous_decided = 0
+    ambiguous = ambiguous_named = ambiguous_decided = ambiguous_distinctive = 0
     named_chance = named_detector = 0.0
     for c in cases:
         cats = list(c.categories)
@@ -77,6 +79,7 @@ def ceiling_shares(cases: Iterable[MoveCase]) -> dict[str, float | int]:
             ambiguous += 1
             ambiguous_named += c.scores is not None
             ambiguous_decided += top_same
+            ambiguous_distinctive += c.distinctive
     if n == 0:
         raise SyfisError("no moves to measure: the split has no episodes with moves")
 
@@ -96,6 +99,7 @@ def ceiling_shares(cases: Iterable[MoveCase]) -> dict[str, float | int]:
         "ambiguous": share(ambiguous, n),
         "ambiguous_named": share(ambiguous_named, ambiguous),
         "ambiguous_decided": share(ambiguous_decided, ambiguous),
+        "ambiguous_distinctive": share(ambiguous_distinctive, ambiguous),
     }
 
 
@@ -158,11 +162,19 @@ def world_cases(root: str | Path, split: str, rule: MotionRule | None = None) ->
                 "the world was built by another syfis version: rebuild it"
             )
         views = agent_views(graph, path, rec["heading"])
+        moves = []
+        for k in range(len(path) - 1):
+            cands = graph.candidates(path[k])
+            cats = [category_from_angles(c.rel_heading(views[k]), c.elevation, rule) for c in cands]
+            target = next(i for i, c in enumerate(cands) if c.viewpoint == path[k + 1])
+            seen = _classes_per_view(data.annotations_dir / f"{rec['scan']}_{path[k]}.json")
+            shown = [seen.get(c.point_id, set()) for c in cands]
+            distinctive = any(
+                all(name not in shown[i] for i in range(len(cands)) if i != target) for name in shown[target]
+            )
+            moves.append((cands, cats, target, distinctive))
         for ins in instructions:
-            for k in range(len(path) - 1):
-                cands = graph.candidates(path[k])
-                cats = [category_from_angles(c.rel_heading(views[k]), c.elevation, rule) for c in cands]
-                target = next(i for i, c in enumerate(cands) if c.viewpoint == path[k + 1])
+            for k, (cands, cats, target, distinctive) in enumerate(moves):
                 chunk = move_chunk(ins.chunks, k)
                 cue = None if chunk is None else ins.named[chunk]
                 scores = None
@@ -172,7 +184,17 @@ def world_cases(root: str | Path, split: str, rule: MotionRule | None = None) ->
                         vectors[cue] = unit_vector(seed, kind, cue.name, features.dim)
                     feats = features.get(rec["scan"], path[k])
                     scores = [float(feats[c.point_id] @ vectors[cue]) for c in cands]
-                yield MoveCase(cats, target, scores)
+                yield MoveCase(cats, target, scores, distinctive)
+
+
+def _classes_per_view(path: Path) -> dict[int, set[str]]:
+    """``{view: object classes seen in it}`` from one REVERIE BBox file."""
+    out: dict[int, set[str]] = {}
+    for objects in json.loads(path.read_text(encoding="utf-8")).values():
+        for rec in objects.values():
+            for ix in rec["visible_pos"]:
+                out.setdefault(ix, set()).add(rec["name"])
+    return out
 
 
 def landmark_ceiling(root: str | Path, splits: Sequence[str] = ("train", "val_unseen")) -> dict[str, dict]:
