@@ -16,6 +16,7 @@ from test_translator_toy import make_toy_dataset
 
 from syfis.errors import DataError
 from syfis.features import open_features, write_hdf5_features
+from syfis.text.vocab import PAD_ID, Vocab
 from syfis.translator.checkpoint import load_checkpoint, load_translator
 from syfis.translator.config import load_config
 from syfis.translator.data import (
@@ -25,7 +26,6 @@ from syfis.translator.data import (
     collate,
     read_rows,
 )
-from syfis.translator.tokenizer import PAD_ID, Vocab
 from syfis.translator.train import StepBatches, train
 
 TINY = {"hidden": 16, "embed": 8, "steps": 6, "batch_size": 4, "eval_every": 0, "checkpoint_every": 0,
@@ -191,7 +191,7 @@ def test_ddp_two_cpu_processes(toy, tmp_path):
         sock.bind(("127.0.0.1", 0))
         port = str(sock.getsockname()[1])
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", port,
-           "-m", "syfis.translator.train", "--data", str(data), "--features", str(feats), "--out",
+           "-m", "syfis.cli.app", "train-translator", "--data", str(data), "--features", str(feats), "--out",
            str(tmp_path / "ddp"), "--preset", "small", "--config", str(cfg), "--no-curve"]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=180, cwd=REPO)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
