@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 from conftest import run_cli
@@ -25,6 +26,16 @@ from syfis.derive.r2r_last import derive_r2r_last, last_sentence, sentences
         ('Go to the "Lounge." Then wait', ['Go to the "Lounge."', "Then wait"]),  # no final period
         ("Go down... then stop.", ["Go down...", "then stop."]),
         ("Why stop? Go on!", ["Why stop?", "Go on!"]),
+        # a line break ends a sentence (annotators wrote steps one per line, without periods)
+        ("Go to the white rug\r\nGo to the brown rug\r\nGo to the table. ",
+         ["Go to the white rug", "Go to the brown rug", "Go to the table."]),
+        ("Walk on\nstop here\n", ["Walk on", "stop here"]),
+        ("Go left.\r\nthen wait", ["Go left.", "then wait"]),
+        # stray punctuation after the end is dropped; the first terminator run is kept
+        ("Stop right before the rug.,. ", ["Stop right before the rug."]),
+        ("Turn left,. Then wait ,", ["Turn left.", "Then wait"]),
+        ("Walk on?! ", ["Walk on?!"]),
+        ("Wait near the table . ", ["Wait near the table ."]),  # only stray marks go, not blanks
     ],
 )
 def test_sentence_rule(text, expected):
@@ -68,6 +79,13 @@ def test_real_r2r_last(shared_data):
     assert short == {"train": 496, "val_seen": 34, "val_unseen": 72}
     train = {r["path_id"]: r for r in json.loads(data.r2r_file("train").read_text())}
     val_seen = {r["path_id"]: r for r in json.loads(data.r2r_file("val_seen").read_text())}
+    val_unseen = {r["path_id"]: r for r in json.loads(data.r2r_file("val_unseen").read_text())}
+    # no last sentence keeps a line break or the blank R2R texts end with
+    for recs in (train, val_seen, val_unseen):
+        for r in recs.values():
+            for t in r["instructions"]:
+                assert not re.search(r"[\r\n]|\s$", last_sentence(t)), (r["path_id"], t)
+
     checked = {  # (split records, path_id, instruction) -> its last sentence, read by hand
         (0, 3158, 2): "Then go up the right hand side of the red steps and wait at the top.",  # "stairs.Then"
         (0, 828, 2): "turn right and go into bedroom.",  # "hard left.turn right"
@@ -76,7 +94,15 @@ def test_real_r2r_last(shared_data):
         (1, 5057, 0): "Stop.",
         (1, 2603, 1): "Wait here.",  # after a double blank
         (1, 4599, 2): "Stop at the bottom of the stairs.",  # "patio.Stop"
+        # val texts written one step per line ("Go to the white rug\r\nGo to the brown rug\r\n...")
+        (2, 1125, 2): "Go to the pool table.",
+        (1, 82, 2): "stop in between the two pillars looking at the bed.",
+        (2, 774, 1): "continue forward and go up 1 2 steps.",
+        (2, 1616, 0): "Turn into the first doorway on the left, stop.",  # periods and line breaks
+        # stray ",." after the last period
+        (2, 6007, 1): "Walk all the way to the bottom on both flight of stairs, Walk straigh the the "
+                      "hallway to your left, and stop right before the rug.",
     }
     for (which, pid, j), expected in checked.items():
-        text = (train, val_seen)[which][pid]["instructions"][j]
+        text = (train, val_seen, val_unseen)[which][pid]["instructions"][j]
         assert last_sentence(text) == expected, (pid, j, text)
