@@ -1,5 +1,6 @@
 """Shared pieces of the command line: consoles, error reporting, help metavars, the options every compute
-verb shares (``--threads``, ``--progress-every``; docs/cli.md), the data dir or the sample world."""
+verb shares (``--threads``, ``--progress-every``, ``--device``, ``--preset``; docs/cli.md), the data dir
+or the sample world."""
 
 from __future__ import annotations
 
@@ -83,6 +84,23 @@ def progress_option():
     return typer.Option(None, "--progress-every", min=0.001, metavar="<seconds>",
                         help="Seconds between plain progress lines when stdout is not a terminal "
                         "(default $SYFIS_PROGRESS_SECONDS or 30).")
+
+
+def device_option():
+    from syfis.devices import DEVICE_HELP
+
+    return typer.Option("auto", "--device", help=DEVICE_HELP)
+
+
+def preset_option():
+    from syfis.devices import PRESET_HELP
+
+    return typer.Option(None, "--preset", help=PRESET_HELP, show_default=False)
+
+
+def wandb_option():
+    return typer.Option(False, "--wandb", help="Also log to Weights & Biases (pip install wandb; project "
+                        "$WANDB_PROJECT or syfis). TensorBoard event files are always written to --out.")
 
 
 def free_cores() -> int:

@@ -9,7 +9,14 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, err_console, open_data_dir, setup_compute, threads_option
+from syfis.cli.common import (
+    console,
+    device_option,
+    err_console,
+    open_data_dir,
+    setup_compute,
+    threads_option,
+)
 
 
 def print_metrics(title: str, metrics: dict[str, float]) -> None:
@@ -57,6 +64,12 @@ def register(app: typer.Typer) -> None:
         allow_missing: bool = typer.Option(False, "--allow-missing",
                                            help="Score only the instructions the file predicts."),
         batch_size: int = typer.Option(32, "--batch-size"),
+        max_episodes: int = typer.Option(
+            0, "--max-episodes", min=0, metavar="N",
+            help="Run the agent on the split's first N navigable instructions only (file order), for a "
+                 "quick look; 0: all.",
+        ),
+        device: str = device_option(),
         threads: int = threads_option(),
     ) -> None:
         """NE, SR, SPL, OSR, nDTW, sDTW and CLS of an agent (or of a predictions file) on a split."""
@@ -64,6 +77,9 @@ def register(app: typer.Typer) -> None:
 
         if (checkpoint is None) == (predictions is None):
             raise SyfisError("give an agent CHECKPOINT or --predictions FILE (exactly one)")
+        if predictions is not None and max_episodes:
+            raise SyfisError("--max-episodes runs an agent CHECKPOINT on fewer instructions; a --predictions "
+                             "file is scored as it is (--allow-missing scores only what it predicts)")
         if checkpoint is not None:
             setup_compute(threads)
         data = open_data_dir(data_dir, features=True)
@@ -80,7 +96,7 @@ def register(app: typer.Typer) -> None:
 
             metrics, preds, skips = evaluate_checkpoint(
                 checkpoint, data.root, split, features, batch_size,
-                dataset=dataset, episodes_file=episodes_file,
+                dataset=dataset, episodes_file=episodes_file, device=device, max_episodes=max_episodes,
             )
             for line in skips.lines():
                 err_console.print(f"[yellow]{line}[/]", highlight=False)

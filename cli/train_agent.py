@@ -8,11 +8,14 @@ import typer
 
 from syfis.cli.common import (
     console,
+    device_option,
     err_console,
     open_data_dir,
+    preset_option,
     progress_option,
     setup_compute,
     threads_option,
+    wandb_option,
 )
 
 
@@ -31,7 +34,7 @@ def register(app: typer.Typer) -> None:
             help="Pre-trained translator checkpoint; without it the agent is plain Recurrent VLN-BERT.",
         ),
         config_file: Path = typer.Option(None, "--config", help="YAML/JSON file of config overrides."),
-        preset: str = typer.Option("small", "--preset", help="small (CPU) or paper (BERT-base)."),
+        preset: str = preset_option(),
         out: Path = typer.Option(Path("runs/agent"), "--out", help="Run folder (checkpoints, log.jsonl)."),
         iters: int = typer.Option(None, "--iters", help="Train until this iteration."),
         resume: bool = typer.Option(
@@ -63,6 +66,8 @@ def register(app: typer.Typer) -> None:
         ),
         batch_size: int = typer.Option(None, "--batch-size"),
         seed: int = typer.Option(None, "--seed"),
+        device: str = device_option(),
+        wandb: bool = wandb_option(),
         threads: int = threads_option(),
         progress_every: float = progress_option(),
     ) -> None:
@@ -73,9 +78,18 @@ def register(app: typer.Typer) -> None:
         from syfis.agent.config import load_config
         from syfis.agent.train import TrainSetup, train
         from syfis.cli.eval_agent import print_metrics
+        from syfis.devices import default_preset, resolve_device
 
+        if wandb:
+            from syfis.tracking import require_wandb
+
+            require_wandb()  # before any work
         setup_compute(threads, progress_every)
+        torch_device = resolve_device(device)
+        preset = default_preset(preset, torch_device)
         data = open_data_dir(data_dir, features=True)
+        if not resume:  # a resumed run keeps its checkpoint's config
+            console.print(f"preset {preset} on {torch_device}", highlight=False)
         config = load_config(
             preset,
             config_file,
@@ -91,7 +105,8 @@ def register(app: typer.Typer) -> None:
         train_files = [train_file, *aug] if aug or episodes else []
         setup = TrainSetup(
             data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume,
-            val_file=val_episodes, strict_pretrained=strict_pretrained,
+            val_file=val_episodes, strict_pretrained=strict_pretrained, device=device,
+            wandb=wandb,
         )
         summary = train(config, setup)
         for line in summary["skipped"]:

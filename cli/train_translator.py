@@ -6,7 +6,15 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, progress_option, setup_compute, threads_option
+from syfis.cli.common import (
+    console,
+    device_option,
+    preset_option,
+    progress_option,
+    setup_compute,
+    threads_option,
+    wandb_option,
+)
 
 
 def resolve_features(data: Path, features: Path | None, split: str = "train") -> Path:
@@ -38,7 +46,7 @@ def register(app: typer.Typer) -> None:
         split: str = typer.Option("train", "--split", help="Split to train on."),
         val_split: list[str] = typer.Option([], "--val-split", help="Split(s) evaluated periodically."),
         config_file: Path = typer.Option(None, "--config", help="YAML/JSON file of config overrides."),
-        preset: str = typer.Option("paper", "--preset", help="paper (hidden 768, lr 1e-5) or small."),
+        preset: str = preset_option(),
         out: Path = typer.Option(Path("runs/translator"), "--out",
                                  help="Run folder (checkpoint, log, curve)."),
         steps: int = typer.Option(None, "--steps", help="Train until this global step."),
@@ -47,7 +55,8 @@ def register(app: typer.Typer) -> None:
         blind_vision: bool = typer.Option(False, "--blind-vision",
                                           help="Zero the visual features: the language-only baseline."),
         workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
-        device: str = typer.Option("cpu", "--device", help="torch device (cpu, cuda)."),
+        device: str = device_option(),
+        wandb: bool = wandb_option(),
         no_curve: bool = typer.Option(False, "--no-curve", help="Do not draw curve.png at the end."),
         threads: int = threads_option(),
         progress_every: float = progress_option(),
@@ -62,10 +71,17 @@ def register(app: typer.Typer) -> None:
         Multi-process: torchrun --nproc_per_node N -m syfis.translator.train --data OUT --features F --out RUN
         (the same options: that module entry point runs this command).
         """
+        from syfis.devices import default_preset, resolve_device
         from syfis.translator.config import load_config
         from syfis.translator.train import CHECKPOINT_NAME, train
 
+        if wandb:
+            from syfis.tracking import require_wandb
+
+            require_wandb()  # before any work
         setup_compute(threads, progress_every)
+        torch_device = resolve_device(device)
+        preset = default_preset(preset, torch_device)
         resume_from = None
         if resume:
             from syfis.errors import SyfisError
@@ -74,10 +90,12 @@ def register(app: typer.Typer) -> None:
             if not resume_from.is_file():
                 raise SyfisError(f"--resume: no {CHECKPOINT_NAME} in {out}; start a run without --resume")
         feature_path = resolve_features(data, features, split)
+        if resume_from is None:  # a resumed run keeps its checkpoint's config
+            console.print(f"preset {preset} on {torch_device}", highlight=False)
         config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
                              num_workers=workers)
         ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
                      resume=resume_from, steps=steps, console=console, device=device, curve=not no_curve,
-                     text_encoder=text_encoder, vocab_txt=vocab)
+                     text_encoder=text_encoder, vocab_txt=vocab, wandb=wandb)
         curve = "" if no_curve else f"\ncurve: {out / 'curve.png'}"
         console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}{curve}")

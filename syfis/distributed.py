@@ -25,15 +25,17 @@ class Dist:
         return self.rank == 0
 
 
-def init_distributed() -> Dist:
-    """Join the process group torchrun describes (nccl on GPUs, gloo on CPUs)."""
+def init_distributed(device_type: str | None = None) -> Dist:
+    """Join the process group torchrun describes (nccl on GPUs, gloo on CPUs; ``device_type`` "cpu"
+    picks gloo on a machine with GPUs too, for ``--device cpu``)."""
     world = int(os.environ.get("WORLD_SIZE", "1"))
     if world <= 1:
         return Dist()
     import torch.distributed as tdist
 
     if not tdist.is_initialized():
-        tdist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+        gpu = torch.cuda.is_available() and device_type != "cpu"
+        tdist.init_process_group("nccl" if gpu else "gloo")
     return Dist(tdist.get_rank(), tdist.get_world_size())
 
 

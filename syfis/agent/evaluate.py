@@ -16,6 +16,7 @@ from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, greedy_rollout
 from syfis.atomicfile import write_text_atomic
 from syfis.datadir import DataDir
+from syfis.devices import resolve_device
 from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
 from syfis.errors import DataError
 from syfis.features import FeatureStore, open_features
@@ -99,9 +100,14 @@ def evaluate_checkpoint(
     blank_instructions: bool | None = None,
     dataset: str | None = None,
     episodes_file: str | Path | None = None,
+    device: str = "auto",
+    max_episodes: int = 0,
 ) -> tuple[dict[str, float], list[dict], SkipReport]:
     """Metrics and predictions of a checkpoint on ``split`` of ``dataset`` (default: the one it was trained
-    on), or on ``episodes_file``; episodes without features are counted skips."""
+    on), or on ``episodes_file``; episodes without features are counted skips. ``device`` is a
+    ``--device`` value (syfis.devices); ``max_episodes`` > 0 keeps the first that many navigable
+    instructions, in file order."""
+    torch_device = resolve_device(device)
     ckpt = load_checkpoint(ckpt_path)
     agent, tokenizer, _ = build_agent(ckpt, str(ckpt_path))
     agent.eval()
@@ -122,6 +128,8 @@ def evaluate_checkpoint(
     episodes = load_split(data, split, store, skips, graphs, dataset, file)
     if not episodes:
         raise DataError(file, "", f"no episode of {split} can be navigated: {skips.lines()}")
+    if max_episodes > 0:
+        episodes = episodes[:max_episodes]
     blank = agent.config.blank_instructions if blank_instructions is None else blank_instructions
     encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank)
     # the action budget is the benchmark's (R4R: 30), not necessarily the one the agent was trained with
@@ -132,5 +140,5 @@ def evaluate_checkpoint(
         max_actions = int(DATASET_DEFAULTS[dataset].get("max_actions", AgentConfig.max_actions))
     env = NavEnv(graphs, store, max_actions)
     with torch.no_grad():
-        metrics, preds = evaluate(agent, episodes, env, encoder, batch_size, torch.device("cpu"))
+        metrics, preds = evaluate(agent.to(torch_device), episodes, env, encoder, batch_size, torch_device)
     return metrics, preds, skips

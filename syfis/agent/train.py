@@ -39,6 +39,7 @@ from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokeni
 from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
+from syfis.devices import resolve_device
 from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
 from syfis.env import NavEnv, NavEpisode, SkipReport
 from syfis.errors import DataError, SyfisError
@@ -46,6 +47,7 @@ from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.jsonio import dumps_finite
 from syfis.progress import JobProgress
+from syfis.tracking import Tracker
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -67,6 +69,8 @@ class TrainSetup:
     resume: bool = False
     val_file: Path | None = None  # default: the dataset's file of val_split
     strict_pretrained: bool = False  # a backbone tensor missing from --pretrained is an error
+    device: str = "auto"  # --device (syfis.devices)
+    wandb: bool = False  # also log to Weights & Biases (syfis.tracking)
 
 
 # --- data order -------------------------------------------------------------------------------------
@@ -138,12 +142,8 @@ def _log(out_dir: Path, record: dict) -> None:
 
 def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict:
     """Run (or resume) a training run; returns a summary (final metrics, skips, paths)."""
-    dist = init_distributed()
-    device = (
-        torch.device("cuda", dist.rank % max(torch.cuda.device_count(), 1))
-        if torch.cuda.is_available()
-        else torch.device("cpu")
-    )
+    device = resolve_device(setup.device)
+    dist = init_distributed(device.type)
     out_dir = Path(setup.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
 
@@ -271,14 +271,18 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
         set_rng_state(saved)
         record = {"iter": iteration, "split": setup.val_split, **metrics}
         _log(out_dir, {"eval": record})
+        tracker.log(f"eval/{setup.val_split}", iteration, metrics)
+        tracker.flush()
         history.append(record)
         return metrics
 
+    tracker = Tracker(out_dir, enabled=dist.main, wandb=setup.wandb, config=config.to_dict(),
+                      start_step=start_iter, job="train-agent")
     bar = JobProgress("train-agent", config.iters, completed=start_iter, unit="iterations",
                       enabled=progress and dist.main)
     t0 = time.time()
     last_metrics: dict = {}
-    with StopOnSignal() as stop, bar:
+    with StopOnSignal() as stop, bar, tracker:
         for it in range(start_iter, config.iters):
             agent.train()
             batch = [
@@ -293,6 +297,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             done = it + 1
             if dist.main and (done % config.log_every == 0 or done == config.iters):
                 _log(out_dir, {"train": {"iter": done, "time": round(time.time() - t0, 2), **logs}})
+                tracker.log("train", done, {**logs, "lr": optimizer.param_groups[0]["lr"]}, rate="iterations")
             bar.update(done, info=f"loss {logs['loss']:.3f}")
             is_eval = config.eval_every and (done % config.eval_every == 0 or done == config.iters)
             if is_eval and dist.main:

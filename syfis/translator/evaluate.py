@@ -70,7 +70,9 @@ def evaluate(model: Translator, batches, max_new: int = 8) -> dict:
     neg_counts: list[int] = []
     pairs: dict[str, list[int]] = {}  # negative kind -> [triples ordered right, triples]
     landmarks: set[tuple[int, ...]] = set()
+    device = next(model.parameters()).device  # batches come from the loader on the CPU
     for batch in batches:
+        batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
         out = run_batch(model, batch)
         targets = batch["targets"]
         pad = batch.get("pad_id", PAD_ID)

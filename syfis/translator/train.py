@@ -20,11 +20,13 @@ import torch
 
 from syfis.checkpointing import load_state_checked, set_rng_state
 from syfis.determinism import stable_seed
+from syfis.devices import resolve_device
 from syfis.distributed import barrier, cleanup, gather_rng_states, init_distributed
 from syfis.errors import DataError, SyfisError
 from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.progress import JobProgress
+from syfis.tracking import Tracker
 from syfis.translator.checkpoint import checkpoint_vocab, load_checkpoint, save_checkpoint
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.data import (
@@ -114,15 +116,17 @@ def _print_report(console, split: str, report: SkipReport) -> None:
 def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, *,
           config: TranslatorConfig, split: str = "train", val_splits: tuple[str, ...] = (),
           resume: str | Path | None = None, steps: int | None = None, console=None,
-          device: str = "cpu", curve: bool = True, text_encoder: str | Path | None = None,
-          vocab_txt: str | Path | None = None) -> Path:
+          device: str = "auto", curve: bool = True, text_encoder: str | Path | None = None,
+          vocab_txt: str | Path | None = None, wandb: bool = False) -> Path:
     """Train (or resume) and return the path of the final checkpoint ``OUT/checkpoint.pt``.
 
     ``text_encoder``: an agent checkpoint or PREVALENT ``pytorch_model.bin`` (+ ``vocab_txt``) whose
     frozen language branch encodes every text; the translator's LSTM reads those token states, as it
-    reads the agent's X inside the agent (``syfis.translator.text_encoder``)."""
+    reads the agent's X inside the agent (``syfis.translator.text_encoder``). ``wandb``: also log to
+    Weights & Biases (``syfis.tracking``; TensorBoard event files are always written)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    dist_info = init_distributed()
+    torch_device = resolve_device(device)
+    dist_info = init_distributed(torch_device.type)
     console = console if dist_info.main else None
 
     # --- resume: the checkpoint's config, vocabulary and feature slice win --------------------------------
@@ -175,7 +179,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     model = Translator(config, shape)
     if encoder is not None:
         model.attach_text_encoder(encoder, vocab.pad_id, vocab.bos_id, vocab.eos_id)
-    model.to(device)
+    model.to(torch_device)
     batch_collate = collate_for(vocab, close_text=encoder is not None, dsl_fallback=config.dsl_fallback)
     # the frozen text encoder is not optimised
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr,
@@ -218,6 +222,8 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
             metrics = evaluate_dataset(model, ds, config.batch_size, config.eval_max_examples,
                                        collate_fn=batch_collate)
             log.write({"step": at_step, "eval": name, **metrics})
+            tracker.log(f"eval/{name}", at_step, metrics)
+            tracker.flush()
             if console is not None:
                 console.print(f"  step {at_step} {name}: token acc {metrics['sig_token_accuracy']:.3f} "
                               f"ppl {metrics['sig_perplexity']:.2f} "
@@ -232,6 +238,8 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     log.write({"data": data_record})
     if console is not None:
         console.print(data_line(data_record), highlight=False)
+    tracker = Tracker(out_dir, enabled=dist_info.main, wandb=wandb, config=config.to_dict(), start_step=step,
+                      job="train-translator")
     progress = JobProgress("train-translator", config.steps, completed=step, unit="steps",
                            console=console, enabled=console is not None)
     window = {"loss": 0.0, "sig": 0.0, "dsl": 0.0, "n": 0, "data_s": 0.0, "step_s": 0.0}
@@ -241,7 +249,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
             t0 = time.perf_counter()
             batch = next(loader)
             t1 = time.perf_counter()
-            batch = {k: v.to(device) if torch.is_tensor(v) else v for k, v in batch.items()}
+            batch = {k: v.to(torch_device) if torch.is_tensor(v) else v for k, v in batch.items()}
             out = run_batch(net, batch)
             loss, sig, dsl = losses(out, batch, config.alpha_sig, config.alpha_dsl, config.margin)
             optimizer.zero_grad(set_to_none=True)
@@ -262,6 +270,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
                           "dsl": window["dsl"] / n, "lr": optimizer.param_groups[0]["lr"],
                           "step_s": window["step_s"] / n, "data_s": window["data_s"] / n}
                 log.write(record)
+                tracker.log("train", step, record, rate="steps")
                 progress.update(step, info=f"loss {record['loss']:.3f} sig {record['sig']:.3f} "
                                 f"dsl {record['dsl']:.3f}")
                 window = dict.fromkeys(window, 0.0)
@@ -276,6 +285,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
                 save(step)
     save(step)
     run_eval(step)
+    tracker.close()
     if dist_info.main and curve:
         from syfis.translator.plot import plot_curves
 
