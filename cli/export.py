@@ -1,0 +1,100 @@
+"""`syfis export` — a built SyFiS split or an R2R / R4R / R2R-Last file in HAMT, DUET or FG-R2R's layout."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from syfis.cli.common import console, open_data_dir
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("export")
+    def export(
+        fmt: str = typer.Argument(..., metavar="FORMAT", help="hamt, duet or fgr2r."),
+        split: str = typer.Option(..., "--split", help="Split to export (train, val_seen, val_unseen, ...)."),
+        out: Path = typer.Option(..., "--out", help="Folder to write (the agent's annotation dir)."),
+        data: Path = typer.Option(
+            None, "--data", help="A built SyFiS dataset (OUT of `syfis build`): export its --split."
+        ),
+        data_dir: Path = typer.Option(
+            None, "--data-dir", help="Data dir whose --dataset file to export (default: the sample world)."
+        ),
+        dataset: str = typer.Option(
+            "r2r", "--dataset", help="r2r, r4r or r2r-last: the episode file of --data-dir (not with --data)."
+        ),
+        episodes: Path = typer.Option(
+            None, "--episodes", help="An R2R-schema file to export in --dataset's place (its layout name)."
+        ),
+        vocab: Path = typer.Option(
+            None, "--vocab",
+            help="BERT vocab.txt (bert-base-uncased, the one PREVALENT ships) for the token ids HAMT and "
+                 "DUET read (instr_encodings); not needed for fgr2r.",
+        ),
+    ) -> None:
+        """Write the layout another agent's loader reads (docs/data.md "Export")."""
+        from syfis.errors import SyfisError
+        from syfis.export import FORMATS, SOURCES, out_name
+
+        fmt = fmt.lower()
+        if fmt not in FORMATS:
+            raise SyfisError(f"FORMAT {fmt!r}: use {', '.join(FORMATS)}")
+        if data is not None and (data_dir is not None or episodes is not None):
+            raise SyfisError("--data (a SyFiS build) exports its own split: drop --data-dir / --episodes")
+        source = "syfis" if data is not None else dataset
+        if source not in SOURCES:
+            raise SyfisError(f"--dataset {dataset!r}: use r2r, r4r or r2r-last")
+        target = out / out_name(fmt, source, split)  # an impossible pair fails before any reading
+        if fmt != "fgr2r" and vocab is None:
+            raise SyfisError(f"{fmt} reads BERT token ids (instr_encodings): pass --vocab vocab.txt of "
+                             "bert-base-uncased (the one that comes with PREVALENT's weights)")
+        records, fg = _read(source, split, data, data_dir, dataset, episodes)
+        if fmt == "fgr2r":
+            from syfis.export import with_fg
+
+            records = with_fg(records, *fg)
+        else:
+            from syfis.export import with_encodings
+            from syfis.text.tokenizer import WordPieceTokenizer
+
+            records = with_encodings(records, WordPieceTokenizer.from_file(vocab))
+        from syfis.export import write_records
+
+        write_records(records, target)
+        n = sum(len(r["instructions"]) for r in records)
+        console.print(f"{len(records):,} paths, {n:,} instructions -> {target}", highlight=False)
+
+
+def _read(source: str, split: str, data: Path | None, data_dir: Path | None, dataset: str,
+          episodes: Path | None):
+    """(records, (sub-instructions, chunks) or None) of the source."""
+    from syfis.errors import DataError
+    from syfis.export import check_records, r2r_last_fg, syfis_trajectories
+    from syfis.jsonio import read_json
+
+    if source == "syfis":
+        from syfis.dataset import load_info
+        from syfis.export import read_steps
+
+        info = load_info(data, missing_ok=True)
+        entry = info.splits.get(split) if info is not None else None
+        file = entry.input_path("trajectories", data) if entry is not None else None
+        if file is None or not file.is_file():
+            raise DataError(data, split, f"the trajectory file the split was built from is missing ({file})",
+                            "export on the machine that built it, or rebuild the split")
+        built = syfis_trajectories(read_steps(data, split), read_json(file))
+        if built.no_rows or built.uncovered_steps:
+            from syfis.cli.common import err_console
+
+            err_console.print(f"[yellow]{built.no_rows:,} trajectories without rows left out; "
+                              f"{built.uncovered_steps:,} steps without a row are covered by the previous "
+                              "sub-instruction[/]", highlight=False)
+        check_records(built.records, file)
+        return built.records, (built.subs, built.chunks)
+    file = episodes if episodes is not None else open_data_dir(data_dir).episodes_file(dataset, split)
+    records = read_json(file)
+    if not isinstance(records, list):
+        raise DataError(file, "", "not an R2R-schema list of records")
+    check_records(records, file)
+    return records, (r2r_last_fg(records) if source == "r2r-last" else None)
