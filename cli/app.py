@@ -15,6 +15,7 @@ from syfis.cli import (
     eval_motion,
     eval_translator,
     export,
+    features,
     info,
     inspect,
     landmarks,
@@ -40,7 +41,7 @@ vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                         help="Derive the vocabularies syfis ships in vocab/ (motion verbs, landmarks).")
 
 for module in (info, validate, download, eval_motion, landmarks, build, paths, inspect,
-               train_translator, eval_translator, train_agent, eval_agent, derive, export):
+               train_translator, eval_translator, train_agent, eval_agent, derive, export, features):
     module.register(app)
 for module in (vocab_motion, vocab_landmarks):
     module.register(vocab_app)

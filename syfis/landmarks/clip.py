@@ -48,6 +48,21 @@ def pick_device(device: str) -> str:
     return device
 
 
+def image_encoder(model, device: str):
+    """The detector's image path as a function: a batch of preprocessed views -> float32 rows of
+    ``model.encode_image`` (fp16 autocast on CUDA). ``syfis features`` encodes views with it too."""
+    import torch
+
+    autocast = (torch.autocast("cuda", dtype=torch.float16) if device.startswith("cuda")
+                else contextlib.nullcontext())
+
+    def encode(batch):
+        with torch.inference_mode(), autocast:
+            return model.encode_image(batch.to(device, non_blocking=True)).float()
+
+    return encode
+
+
 class ClipDetector(Detector):
     name = "clip"
 
@@ -122,15 +137,13 @@ class ClipDetector(Detector):
         """Load the model and embed the vocabulary (once)."""
         if self._loaded:
             return
-        import torch
 
         self.device = pick_device(self.device_option)
         self.model, self.preprocess, self.tokenizer = clip_model.load(self.spec, self.device)
         self.text = self.embed_vocabulary()
         self.embed_dim = int(self.text.shape[1])
         self.labels = self.vocab.labels
-        self._autocast = (torch.autocast("cuda", dtype=torch.float16) if self.device.startswith("cuda")
-                          else contextlib.nullcontext())
+        self._encode = image_encoder(self.model, self.device)
         self._loaded = True
 
     def embed_vocabulary(self, batch: int = 256):
@@ -155,10 +168,7 @@ class ClipDetector(Detector):
     # --- image side -----------------------------------------------------------------------------
 
     def encode_images(self, batch):
-        import torch
-
-        with torch.inference_mode(), self._autocast:
-            return self.model.encode_image(batch.to(self.device, non_blocking=True)).float()
+        return self._encode(batch)
 
     def score(self, image_embeddings) -> list[tuple[tuple[str, ...], tuple[float, ...]]]:
         """Top-k (labels, probabilities) per row of raw image embeddings."""

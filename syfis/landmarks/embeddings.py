@@ -33,9 +33,12 @@ def parts_dir(path: Path) -> Path:
 class EmbeddingWriter:
     """Collects computed embeddings into parts; ``merge`` folds them into the HDF5 file."""
 
-    def __init__(self, path: str | Path, embed_dim: int, model: str, weights: str, rank: int = 0) -> None:
+    def __init__(self, path: str | Path, embed_dim: int, model: str, weights: str, rank: int = 0,
+                 attrs: dict | None = None) -> None:
+        """``attrs``: more file attributes (``syfis features`` records its encoder and stage)."""
         self.path = Path(path)
         self.embed_dim, self.model, self.weights, self.rank = embed_dim, model, weights, rank
+        self.attrs = dict(attrs or {})
         if self.path.exists():
             # Validates width and provenance before any work is done.
             from syfis.features import open_features
@@ -95,7 +98,7 @@ class EmbeddingWriter:
         try:
             with h5py.File(tmp, "w") as out:
                 out.attrs.update({"model": self.model, "weights": self.weights, "embed_dim": self.embed_dim,
-                                  "layout": LAYOUT})
+                                  "layout": LAYOUT, **self.attrs})
                 old = h5py.File(self.path, "r") if self.path.is_file() else None
                 try:
                     for key in sorted(set(new) | set(old.keys() if old else ())):

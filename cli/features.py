@@ -1,0 +1,75 @@
+"""`syfis features` — encode view images into the per-view feature files training and CLIP read."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from syfis.cli.common import console, device_option, err_console, open_data_dir, setup_compute, threads_option
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("features")
+    def features(
+        out: Path = typer.Option(..., "--out", help="HDF5 file to write: \"<scan>_<viewpoint>\" -> (36, D)."),
+        views: Path = typer.Option(
+            None, "--views", help="View images <scan>/<viewpoint>/<ix>.jpg|png (default: DATA/views/)."
+        ),
+        data_dir: Path = typer.Option(None, "--data-dir", help="Data dir whose views/ to encode."),
+        encoder: str = typer.Option("clip", "--encoder", help="clip (any open_clip model) or resnet152."),
+        model: str = typer.Option("ViT-B-32", "--model", help="clip: open_clip model name or config JSON."),
+        pretrained: str = typer.Option(
+            None, "--pretrained",
+            help="clip: open_clip weights tag or checkpoint file (default openai); resnet152: imagenet "
+                 "(default) or none (random weights, for tests).",
+        ),
+        stage: str = typer.Option(
+            "joint", "--stage", help="clip: joint (encode_image) or pre-proj (the class token before proj)."
+        ),
+        image_size: str = typer.Option(
+            "480x640", "--image-size", metavar="HxW", help="resnet152: views are resized to this first."
+        ),
+        tsv: Path = typer.Option(None, "--tsv", help="Also write the R2R TSV layout here."),
+        batch_size: int = typer.Option(64, "--batch-size", min=1),
+        workers: int = typer.Option(2, "--workers", min=0, help="Image-decoding worker processes."),
+        device: str = device_option(),
+        threads: int = threads_option(),
+    ) -> None:
+        """Encode the 36 views of every viewpoint (open_clip or ResNet-152): --features / --image-embeddings.
+
+        Multi-GPU: torchrun --nproc_per_node N -m syfis.cli.app features ... (rank r takes every N-th scan).
+        Rerunning the same command resumes: views already in --out are not encoded again.
+        """
+        from syfis.devices import resolve_device
+        from syfis.errors import SyfisError
+        from syfis.viewfeatures import ENCODERS, clip_encoder, make_features, resnet152_encoder, write_tsv
+
+        if encoder not in ENCODERS:
+            raise SyfisError(f"--encoder {encoder!r}: use {' or '.join(ENCODERS)}")
+        if views is None:
+            found = open_data_dir(data_dir).views_dirs()
+            if not found:
+                raise SyfisError("no --views given and the data dir has no views/ folder: pass --views DIR")
+            views = found[0]
+        setup_compute(threads)
+        dev = str(resolve_device(device))
+        if encoder == "clip":
+            enc = clip_encoder(model, pretrained or "openai", stage, dev)
+        else:
+            try:
+                h, w = (int(x) for x in image_size.lower().split("x"))
+            except ValueError:
+                raise SyfisError(f"--image-size {image_size!r}: use HxW, e.g. 480x640") from None
+            enc = resnet152_encoder(pretrained or "imagenet", dev, (h, w))
+        run = make_features(views, out, enc, batch_size=batch_size, workers=workers, device=dev)
+        for reason, n in sorted(run.skipped.items()):
+            err_console.print(f"[yellow]{n:,} views skipped: {reason} (e.g. {run.examples[0]}); their rows "
+                              "stay NaN[/]", highlight=False)
+        console.print(f"{enc.model} {enc.stage} ({enc.width}-d, {enc.weights}): {run.encoded:,} views "
+                      f"encoded, {run.present:,} already in {out}", highlight=False)
+        if tsv is not None:
+            from syfis.landmarks.distributed import dist_context
+
+            if dist_context(dev).is_main:
+                console.print(f"R2R TSV: {write_tsv(out, tsv):,} viewpoints -> {tsv}", highlight=False)
