@@ -8,7 +8,7 @@ import typer
 
 from syfis.cli.common import console
 from syfis.errors import DataError
-from syfis.resources import vocab_dir
+from syfis.resources import read_stoplist, vocab_dir
 
 VOCAB_DIR = vocab_dir()
 
@@ -43,8 +43,8 @@ def register(vocab_app: typer.Typer) -> None:
 
             instructions = DataDir.open(data_dir).r2r_file("train")
         texts = vocab_build.instructions_of(instructions)
-        stop = vocab_build.read_stoplist(stoplist)
-        head_stop = vocab_build.read_stoplist(head_stoplist)
+        stop = read_stoplist(stoplist)
+        head_stop = read_stoplist(head_stoplist)
         spacy_model = resolve_spacy_model(spacy_model)
         nlp = load_spacy(spacy_model, disable=("ner",))
         with console.status(f"parsing {len(texts)} instructions with spaCy"):

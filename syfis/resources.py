@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from syfis.errors import DataError
+
 
 def vocab_dir() -> Path:
     """The ``vocab/`` folder: the source checkout's (editable installs), else the copy a wheel puts
@@ -13,3 +15,13 @@ def vocab_dir() -> Path:
     if checkout.is_dir():
         return checkout
     return Path(sys.prefix) / "share" / "syfis" / "vocab"
+
+
+def read_stoplist(path: str | Path) -> set[str]:
+    """The lower-cased entries of a curated word list (one a line, ``#`` comments and blanks skipped)."""
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as e:
+        raise DataError(path, "", f"cannot read the stop-list: {e}") from None
+    return {line.strip().lower() for line in lines if line.strip() and not line.lstrip().startswith("#")}

@@ -10,6 +10,7 @@ from connectivity_helpers import write_json
 
 from syfis.errors import DataError
 from syfis.landmarks.vocabulary import parse_vocabulary, read_vocabulary
+from syfis.resources import read_stoplist
 
 VOCAB_DIR = Path(__file__).resolve().parents[1] / "vocab"
 
@@ -37,8 +38,8 @@ def nlp():
 def test_nouns_and_compounds_are_counted_and_stop_words_dropped(nlp):
     from syfis.landmarks import vocab_build
 
-    stop = vocab_build.read_stoplist(VOCAB_DIR / "landmark_stoplist.txt")
-    heads = vocab_build.read_stoplist(VOCAB_DIR / "landmark_head_stoplist.txt")
+    stop = read_stoplist(VOCAB_DIR / "landmark_stoplist.txt")
+    heads = read_stoplist(VOCAB_DIR / "landmark_head_stoplist.txt")
     texts = ["Walk past the dining room table and stop at the living room.",
              "Exit bedroom and turn left at the swimming pool.",
              "Go to the side table next to the stairs. Take two steps to the left of the stair."]

@@ -14,8 +14,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from syfis.errors import DataError
-
 MAX_PHRASE_WORDS = 3
 
 
@@ -23,15 +21,6 @@ MAX_PHRASE_WORDS = 3
 class VocabEntry:
     forms: tuple[str, ...]  # the landmark first, then its other surface forms by frequency
     count: int
-
-
-def read_stoplist(path: str | Path) -> set[str]:
-    path = Path(path)
-    try:
-        lines = path.read_text(encoding="utf-8").splitlines()
-    except OSError as e:
-        raise DataError(path, "", f"cannot read the stop-list: {e}") from None
-    return {line.strip().lower() for line in lines if line.strip() and not line.lstrip().startswith("#")}
 
 
 def _usable(token, stop: set[str]) -> bool:
