@@ -3,7 +3,7 @@ demand, `nice`d.
 
     python benchmarks/bench_build.py [--data-dir ../shared/data] [--work /tmp/syfis-bench-build]
                                      [--num 1076818] [--big 4900000] [--workers 2]
-                                     [--baseline-src DIR] [--density]
+                                     [--baseline-src DIR | --baseline-commit REV] [--density]
 
 1. samples 1,076,818 and 4,900,000 augmentation trajectories with `syfis paths` (untimed; it streams
    its records to the file, so generating them needs no memory to speak of);
@@ -13,8 +13,10 @@ demand, `nice`d.
 3. times, from that warm table and side by side in one run, `syfis build` of R2R train, of the
    1,076,818 and of the 4,900,000 trajectories — the memory of the largest process and of all
    processes, and the CPU time, which a streaming build keeps flat and linear in the input;
-4. with ``--baseline-src DIR`` (a copy of an older checkout with ``cli/`` copied to ``syfis/cli``),
-   runs R2R train and the 1,076,818 build with that code too, alternating with this code;
+4. with ``--baseline-src DIR`` (a copy of an older checkout with ``cli/`` copied to ``syfis/cli``), or
+   ``--baseline-commit REV`` (that copy made here from ``git worktree add`` of REV), runs R2R train,
+   the sample world's train split and the 1,076,818 build with that code too, alternating with this
+   code (this, before, this again);
 5. with ``--density``, repeats the 1,076,818 build (with 1 and with --workers processes) from a
    *density-filled* copy of the table — every view that REVERIE leaves empty gets the five largest
    objects seen from its viewpoint — so that most steps become rows, closer to CLIP top-5 labels on
@@ -125,13 +127,34 @@ def timed(cmd: list[str], log: Path) -> dict:
             "peak_pss_process_tree_bytes": peak[1]}
 
 
+# With --this-commit: "this code" is a copy of that commit too, so the working tree may change meanwhile.
+THIS_SRC: list[Path] = []
+
+
 def syfis(*args: str) -> list[str]:
-    return ["nice", "-n", "10", sys.executable, "-m", "syfis.cli.app", *args]
+    env = ["env", f"PYTHONPATH={THIS_SRC[0]}"] if THIS_SRC else []
+    return [*env, "nice", "-n", "10", sys.executable, "-m", "syfis.cli.app", *args]
+
+
+def baseline_src(commit: str, work: Path) -> Path:
+    """A copy of the code at ``commit`` importable as ``syfis`` (with its CLI and vocab/): PYTHONPATH."""
+    src = work / f"before-{commit}-src"
+    if (src / "syfis" / "cli" / "app.py").is_file():
+        return src
+    tree = work / f"before-{commit}"
+    if not tree.is_dir():
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), commit], cwd=REPO, check=True,
+                       capture_output=True)
+    shutil.rmtree(src, ignore_errors=True)
+    shutil.copytree(tree / "syfis", src / "syfis")
+    shutil.copytree(tree / "cli", src / "syfis" / "cli")  # installed as syfis.cli (pyproject package-dir)
+    shutil.copytree(tree / "vocab", src / "vocab")  # syfis.resources.vocab_dir: beside the package
+    return src
 
 
 def baseline(src: Path, *args: str) -> list[str]:
     """The same command run with the code at ``src`` (``src`` first on sys.path)."""
-    return ["env", f"PYTHONPATH={src}", *syfis(*args)]
+    return ["env", f"PYTHONPATH={src}", "nice", "-n", "10", sys.executable, "-m", "syfis.cli.app", *args]
 
 
 def split_summary(out: Path, split: str) -> dict:
@@ -144,9 +167,17 @@ def split_summary(out: Path, split: str) -> dict:
             "bytes_per_row": round(disk / max(1, entry["rows"]), 1),
             "dropped_steps": entry["dropped_steps"], "fallback_rate": round(entry["fallback_rate"], 4),
             "negatives_per_row": round(entry["negatives_per_row"], 3), "categories": entry["categories"],
+            # One digest of every shard file's sha256: equal digests = byte-identical files (so rows).
+            "shards_sha256": _digest_of([s["sha256"] for s in entry["shards"]]),
             "stages": {s["name"]: {"seconds": round(s["seconds"], 2), "cpu_seconds": s.get("cpu_seconds"),
                                    "in": s["inputs"], "out": s["outputs"], "peak_rss_mb": s["peak_rss_mb"]}
                        for s in entry["pipeline"]}}
+
+
+def _digest_of(values: list[str]) -> str:
+    import hashlib
+
+    return hashlib.sha256("\n".join(values).encode()).hexdigest()
 
 
 def unloaded_wall_estimate(run: dict, workers: int) -> float:
@@ -269,11 +300,21 @@ def main() -> None:
     ap.add_argument("--big", type=int, default=4_900_000, help="the ScaleVLN-sized input (0: skip)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--baseline-src", type=Path, default=None)
+    ap.add_argument("--baseline-commit", default=None, help="e.g. 419b2bd: the code before issue 21")
+    ap.add_argument("--this-commit", default=None,
+                    help="run 'this code' from a copy of this commit, not the working tree")
+    ap.add_argument("--only", default=None,
+                    help="comma-separated builds to run (r2r_train, sample_world_train, paths_N)")
     ap.add_argument("--density", action="store_true", help="also the density-filled runs")
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "build.json")
     args = ap.parse_args()
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
+    if args.baseline_commit is not None:
+        args.baseline_src = baseline_src(args.baseline_commit, work)
+    if args.this_commit is not None:
+        THIS_SRC.append(baseline_src(args.this_commit, work))
+        sys.path.insert(0, str(THIS_SRC[0]))  # the in-process profile below imports that code too
     data = ["--data-dir", str(args.data_dir)]
     result: dict = {"machine": {"cpus": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
                     "targets": TARGETS, "reference_json_bytes": REFERENCE_JSON_BYTES, "workers": args.workers}
@@ -294,16 +335,19 @@ def main() -> None:
         cmd = syfis("build", "--split", "train", *data, "--detector", "annotations",
                     "--out", str(work / "warm_train"))
         result["train_table_warmup"] = timed(cmd, work / "warm_train.log")
-    builds = [("r2r_train", "train", [], train_table)] + [
+    builds = [("r2r_train", "train", [], train_table), ("sample_world_train", "train", [], None)] + [
         (f"paths_{n}", "aug", ["--trajectories", str(paths[n])], table) for n in sizes]
+    if args.only:
+        builds = [b for b in builds if b[0] in args.only.split(",")]
     runs = {}
 
-    def run(name: str, split: str, extra: list[str], tab: Path, workers: int,
+    def run(name: str, split: str, extra: list[str], tab: Path | None, workers: int,
             src: Path | None = None) -> None:
         out = work / name
         shutil.rmtree(out, ignore_errors=True)
-        args_ = ["build", "--split", split, *data, "--landmark-table", str(tab), "--out", str(out),
-                 "--workers", str(workers), *extra]
+        # No table: the sample world (no --data-dir), its REVERIE-style annotations detected each time.
+        inputs = [*data, "--landmark-table", str(tab)] if tab is not None else []
+        args_ = ["build", "--split", split, *inputs, "--out", str(out), "--workers", str(workers), *extra]
         cmd = baseline(src, *args_) if src is not None else syfis(*args_)
         runs[name] = measured(cmd, work / f"{name}.log", out, split, workers)
         shutil.rmtree(out, ignore_errors=True)  # the 4.9M output is ~0.5 GB
@@ -320,12 +364,16 @@ def main() -> None:
         for workers in sorted({1, args.workers}):
             run(f"paths_{args.num}_density_filled_workers{workers}", "aug",
                 ["--trajectories", str(paths[args.num])], dense, workers)
+    for name, run_ in runs.items():
+        if name.endswith("_baseline"):  # the speed work must not move a single byte of the output
+            base = name[: -len("_baseline")]
+            run_["same_files_as_this_code"] = run_["shards_sha256"] == runs[base]["shards_sha256"]
     for run_ in runs.values():
         run_["steps_per_wall_s"] = round(run_["steps"] / run_["wall_s"])
         run_["steps_per_cpu_s"] = round(run_["steps"] / run_["cpu_s"])
         run_["disk_vs_reference_json"] = round(run_["disk_bytes"] / REFERENCE_JSON_BYTES, 4)
     result["runs"] = runs
-    if args.big:
+    if args.big and f"paths_{args.num}" in runs and f"paths_{args.big}" in runs:
         small, big = runs[f"paths_{args.num}"], runs[f"paths_{args.big}"]
         result["scaling"] = {
             "trajectories_ratio": round(args.big / args.num, 3),
