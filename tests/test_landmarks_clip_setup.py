@@ -98,3 +98,18 @@ def test_a_cache_file_of_another_key_is_not_trusted(tmp_path):
     assert label_cache.read(path, key, 2) is None  # another vocabulary size
     assert label_cache.read(path, {**key, "weights": "x"}, 3) is None  # a copied file of another key
     assert label_cache.cache_path(tmp_path / "t.parquet", {**key, "prompt": "q {label}"}) != path
+
+
+def test_a_table_read_for_some_views_holds_exactly_their_rows(tmp_path):
+    """What a build does with an all-views table: only the views it looks up become Python rows."""
+    from syfis.landmarks.table import LandmarkTable, write_part
+
+    rows = {("s1", "a", 0): (("door",), (0.5,)), ("s1", "a", 1): (("bed", "rug"), (0.25, 0.125)),
+            ("s1", "b", 0): ((), ()), ("s2", "a", 0): (("sofa",), (0.75,))}
+    path = tmp_path / "t.parquet"
+    write_part(path, {"detector": "test"}, rows)  # a pending part: read like the main file
+    wanted = [("s1", "a", 1), ("s2", "a", 0), ("s1", "b", 0), ("s9", "x", 3)]
+    table = LandmarkTable.read(path, only=wanted)
+    assert sorted(table.rows) == sorted(wanted[:3])
+    assert all(table.lookup(*v) == rows[v] for v in wanted[:3]) and table.lookup("s9", "x", 3) is None
+    assert len(LandmarkTable.read(path)) == 4 and len(LandmarkTable.read(path, only=[])) == 0

@@ -83,7 +83,7 @@ def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray
         table_path = Path(config.landmark_table)
         detection: dict = {"needed": len(views)}
         if config.detector is None:
-            table = LandmarkTable.read(table_path)
+            table = LandmarkTable.read(table_path, only=views)
         else:
             kwargs = config.detector_options.detector_kwargs()
             if config.top_k is not None:

@@ -71,9 +71,13 @@ class LandmarkTable:
     # --- reading ------------------------------------------------------------------------------
 
     @classmethod
-    def read(cls, path: str | Path) -> LandmarkTable:
-        """Read a table (main file and pending parts). A missing table is a :class:`DataError`."""
-        table = read_table_if_present(path)
+    def read(cls, path: str | Path, only: Iterable[ViewKey] | None = None) -> LandmarkTable:
+        """Read a table (main file and pending parts). A missing table is a :class:`DataError`.
+
+        With ``only``, just those views' rows become Python objects (a build looks up a fraction of
+        an all-views table; the filtering is done in Arrow).
+        """
+        table = read_table_if_present(path, only=only)
         if table is None:
             raise DataError(path, "", "no landmark table here",
                             "make it with `syfis landmarks --table PATH ...`")
@@ -186,10 +190,12 @@ def _rows_of(data, rows: dict[ViewKey, Detection], interned: dict[str, str]) -> 
         rows.setdefault(key, (labs, scs))
 
 
-def read_table_if_present(path: str | Path, expected_id: dict | None = None) -> LandmarkTable | None:
+def read_table_if_present(path: str | Path, expected_id: dict | None = None,
+                          only: Iterable[ViewKey] | None = None) -> LandmarkTable | None:
     """The table at ``path`` (main file + parts), or None when there is none.
 
-    With ``expected_id`` every file must carry exactly that detector id.
+    With ``expected_id`` every file must carry exactly that detector id; with ``only``, only the rows
+    of those views are read (:func:`_only_views`).
     """
     path = Path(path)
     files = _table_files(path)
@@ -206,8 +212,23 @@ def read_table_if_present(path: str | Path, expected_id: dict | None = None) -> 
             raise DataError(file, "", "landmark table made by a different detector: "
                             + describe_id_difference(file_id, detector_id),
                             "use another --table for this detector, or delete the old table to recompute")
-        _rows_of(data, rows, interned)
+        _rows_of(data if only is None else _only_views(data, only), rows, interned)
     return LandmarkTable(detector_id, rows)
+
+
+def _only_views(data, views: Iterable[ViewKey]):
+    """The rows of ``data`` (an Arrow table of this format) whose view is among ``views``.
+
+    Each view becomes one "scan/viewpoint/ix" key, matched with Arrow's hash set at C speed. A "/"
+    inside a name can only let an extra row through, never hold a wanted one back: lookups stay exact.
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    wanted = pa.array([f"{scan}/{vp}/{ix}" for scan, vp, ix in views], pa.string())
+    keys = pc.binary_join_element_wise(data.column("scan"), data.column("viewpoint"),
+                                       pc.cast(data.column("ix"), pa.string()), "/")
+    return data.filter(pc.is_in(keys, value_set=wanted))
 
 
 # --- writing --------------------------------------------------------------------------------------
