@@ -18,6 +18,9 @@ Not a test: run on demand, `nice`d. Issue 21 ("CLIP model set-up").
 4. with ``--baseline-commit``, the same cold command with the code of that commit (which builds the
    model with its random initialisation and encodes the prompts on every run).
 
+``--vocab-lines N`` labels with the first N vocabulary lines only, so that the cold runs encode fewer
+prompts (encoding is linear in the prompts; a warm start reads the cached matrix whatever its size).
+
 Wall and CPU seconds (user + sys, the process tree) and peak RSS per run go to
 benchmarks/results/clip_setup.json. The machine is shared: wall times are loaded, CPU seconds compare.
 """
@@ -55,6 +58,9 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "syfis-bench-clipsetup")
     ap.add_argument("--model", default="ViT-B-32")
     ap.add_argument("--baseline-commit", default=None)
+    ap.add_argument("--vocab-lines", type=int, default=0,
+                    help="use only the first N lines of the vocabulary (0: all): on a loaded machine the "
+                         "cold runs encode fewer prompts; a warm start reads the cache whatever its size")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
     work = args.work
@@ -72,7 +78,15 @@ def main() -> None:
         name = f"{record['scan']}_connectivity.json"
         shutil.copy(args.data_dir / "connectivity" / name, connectivity / name)
         write_synthetic_features(connectivity, features, 512)
-    command = ["landmarks", "--data-dir", str(args.data_dir), "--trajectories", str(one_path),
+    vocab: list[str] = []
+    if args.vocab_lines:
+        from syfis.landmarks.clip import default_vocabulary_path
+
+        lines = [ln for ln in default_vocabulary_path().read_text().splitlines()
+                 if ln.strip() and not ln.lstrip().startswith("#")][: args.vocab_lines]
+        (work / "vocab.txt").write_text("\n".join(lines) + "\n")
+        vocab = ["--vocab", str(work / "vocab.txt")]
+    command = ["landmarks", "--data-dir", str(args.data_dir), "--trajectories", str(one_path), *vocab,
                "--detector", "clip", "--clip-model", args.model, "--clip-pretrained", str(checkpoint),
                "--image-embeddings", str(features), "--device", "cpu", "--no-progress"]
     runs: dict = {}
@@ -93,6 +107,7 @@ def main() -> None:
         src = baseline_src(args.baseline_commit, work)
         run("before_cold", work / "before" / "clip.parquet", src)
     result = {"machine": {"cpus": os.cpu_count()}, "model": args.model, "targets": TARGETS,
+              "vocabulary_lines": args.vocab_lines or "all",
               "checkpoint_bytes": checkpoint.stat().st_size, "runs": runs}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
