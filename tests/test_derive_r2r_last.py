@@ -106,3 +106,24 @@ def test_real_r2r_last(shared_data):
     for (which, pid, j), expected in checked.items():
         text = (train, val_seen, val_unseen)[which][pid]["instructions"][j]
         assert last_sentence(text) == expected, (pid, j, text)
+
+
+@pytest.mark.shared_data
+def test_real_val_unseen_through_the_command(shared_data, tmp_path):
+    """The 12 line-separated val texts, through a real `syfis derive r2r-last` process."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    out = tmp_path / "last.json"
+    cmd = [sys.executable, "-m", "syfis.cli.app", "derive", "r2r-last", "--split", "val_unseen",
+           "--data-dir", str(shared_data), "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=REPO,
+                          env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    last = {r["path_id"]: r["instructions"] for r in json.loads(out.read_text())}
+    assert last[1125][2] == "Go to the pool table."
+    assert last[6007][1].endswith("and stop right before the rug.")
+    assert not any("\n" in t or "\r" in t for texts in last.values() for t in texts)
