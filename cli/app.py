@@ -14,6 +14,8 @@ from syfis.cli import (
     eval_agent,
     eval_motion,
     eval_translator,
+    export,
+    features,
     info,
     inspect,
     landmarks,
@@ -41,7 +43,7 @@ vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                         "spatial words per landmark).")
 
 for module in (info, validate, download, eval_motion, landmarks, build, paths, inspect,
-               train_translator, eval_translator, train_agent, eval_agent, derive):
+               train_translator, eval_translator, train_agent, eval_agent, derive, export, features):
     module.register(app)
 for module in (vocab_motion, vocab_landmarks, vocab_spatial):
     module.register(vocab_app)
