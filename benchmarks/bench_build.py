@@ -1,5 +1,6 @@
-"""Benchmark of `syfis build` at R2R, PREVALENT and ScaleVLN scale (issues #5, #12). Not a test: run on
-demand, `nice`d.
+"""Benchmark of `syfis build` at R2R, PREVALENT and ScaleVLN scale (issues #5, #12, #21). Not a test: run
+on demand. Its builds run under `nice -n 10` already: do not nice the script too (nice values add up,
+and at 19 a loaded machine starves the builds).
 
     python benchmarks/bench_build.py [--data-dir ../shared/data] [--work /tmp/syfis-bench-build]
                                      [--num 1076818] [--big 4900000] [--workers 2]

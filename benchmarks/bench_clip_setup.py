@@ -1,6 +1,7 @@
 """CLIP model set-up: from the start of `syfis landmarks` to its first labels, with a local checkpoint.
 
-Not a test: run on demand, `nice`d. Issue 21 ("CLIP model set-up").
+Not a test: run on demand. Its commands run under `nice -n 10` already (do not nice the script too:
+nice values add up, and at 19 a loaded machine starves them). Issue 21 ("CLIP model set-up").
 
     python benchmarks/bench_clip_setup.py [--data-dir ../shared/data] [--work /tmp/syfis-bench-clipsetup]
                                           [--model ViT-B-32] [--baseline-commit 419b2bd]
