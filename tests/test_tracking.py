@@ -81,6 +81,7 @@ def test_translator_run_logs_losses_lr_rate_and_metrics(toy, tmp_path):
     for name in ("loss", "sig", "dsl", "lr"):
         assert got[f"train/{name}"] == [(r["step"], pytest.approx(r[name])) for r in train_log]
     assert [s for s, _ in got["train/steps_per_s"]] == [2, 4]
+    assert "train/step" not in got  # the x axis, not a scalar
     evals = [r for r in log if r.get("eval") == "val_unseen"]
     assert [s for s, _ in got["eval/val_unseen/sig_token_accuracy"]] == [r["step"] for r in evals] == [2, 4]
 

@@ -270,7 +270,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
                           "dsl": window["dsl"] / n, "lr": optimizer.param_groups[0]["lr"],
                           "step_s": window["step_s"] / n, "data_s": window["data_s"] / n}
                 log.write(record)
-                tracker.log("train", step, record, rate="steps")
+                tracker.log("train", step, {k: v for k, v in record.items() if k != "step"}, rate="steps")
                 progress.update(step, info=f"loss {record['loss']:.3f} sig {record['sig']:.3f} "
                                 f"dsl {record['dsl']:.3f}")
                 window = dict.fromkeys(window, 0.0)
