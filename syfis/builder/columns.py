@@ -16,6 +16,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from syfis.builder.assembly import NegativeDraws, VerbDraws
+from syfis.builder.fit import PhraseFit
 from syfis.builder.keyed import KeyedSets
 from syfis.builder.steps import Steps, elevation_deg, rel_heading_deg
 from syfis.builder.trajectories import Trajectories
@@ -179,6 +180,8 @@ class Dictionaries:
         self.labels = pa.array(labels, pa.string())
         self.kinds = pa.array(["easy", "hard"], pa.string())
         self.keyed = {name: KeyedList(keyed.columns[name]) for name in KEYED_LIST_COLUMNS}
+        # Which phrases each landmark label may take, per category (the draws of syfis.builder.assembly).
+        self.fit = PhraseFit.build(phrases, labels, phrases.spatial)
 
 
 def render_pairs(
@@ -212,6 +215,11 @@ def render_pairs(
     return pa.DictionaryArray.from_arrays(indices, rendered)
 
 
+def _arrow(values: list | pa.Array, type_: pa.DataType) -> pa.Array:
+    """Readers give lists, the spill gives Arrow arrays (:class:`.trajectories.Trajectories`)."""
+    return values if isinstance(values, pa.Array) else pa.array(values, type_)
+
+
 def chunk_table(
     split: str,
     trajs: Trajectories,
@@ -227,7 +235,7 @@ def chunk_table(
 ) -> pa.Table:
     """The rows of ``steps`` (all kept) as a table with :data:`WRITE_SCHEMA` (strings dictionary-coded)."""
     n = len(steps)
-    traj_ids = dictionary_array(steps.traj, pa.array(trajs.traj_id, pa.string()))
+    traj_ids = dictionary_array(steps.traj, _arrow(trajs.traj_id, pa.string()))
     label = keyed.positive[key_rows]
 
     valid = negatives.labels >= 0
@@ -244,8 +252,7 @@ def chunk_table(
     np.cumsum(valid.sum(axis=1), out=neg_offsets[1:])
 
     cand_offsets, cand_flat = gather_lists(dicts.cand_start, dicts.cand_count, steps.viewpoint)
-    instructions = pa.array(trajs.instructions, pa.list_(pa.string()))
-    instr = KeyedList(instructions)
+    instr = KeyedList(_arrow(trajs.instructions, pa.list_(pa.string())))
     rel = rel_heading_deg(steps, index)
     elev = elevation_deg(steps, index)
     columns = {
