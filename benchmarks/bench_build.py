@@ -103,7 +103,9 @@ def timed(cmd: list[str], log: Path) -> dict:
     """
     start = time.perf_counter()
     with log.open("w") as out:
-        proc = subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
+        # Not from the repository: `python -m` puts the working directory first on sys.path, ahead of
+        # PYTHONPATH, so a run meant for another copy of the code would import this checkout's.
+        proc = subprocess.Popen(cmd, cwd=log.parent, stdout=out, stderr=subprocess.STDOUT,
                                 env={**os.environ, "COLUMNS": "120"})
     peak = [0, 0]
     done = threading.Event()
