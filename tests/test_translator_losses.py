@@ -86,6 +86,40 @@ def test_attention_ignores_padded_candidates_and_padded_tokens():
     assert model.generate_logits(out).shape == (1, 5, 10)
 
 
+def test_attention_is_the_speakers_soft_dot_attention_on_a_hand_computed_case():
+    # H = 2, W = I, one token x~ = (1, 0), two views e1, e2: scores (1, 0), weights (e, 1) / (e + 1),
+    # ctx = (0.731059, 0.268941); W_o = [[1, 0, 0, 1], [0, 1, -1, 0]] on [ctx; x~] gives
+    # (0.731059 + 0, 0.268941 - 1) and X~' = tanh of it = (0.623713, -0.623713)
+    model = Translator(TranslatorConfig(hidden=2, embed=2, dropout=0.0),
+                       TranslatorShape(vocab_size=10, feature_dim=5)).eval()
+    with torch.no_grad():
+        model.attention.weight.copy_(torch.eye(2))
+        model.attention_out.weight.copy_(torch.tensor([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, -1.0, 0.0]]))
+    text = torch.tensor([[[1.0, 0.0]]])
+    views = torch.tensor([[[1.0, 0.0], [0.0, 1.0], [9.0, 9.0]]])  # the third view is padding
+    out, weights = model.attend_states(text, views, torch.tensor([[True, True, False]]))
+    torch.testing.assert_close(weights, torch.tensor([[[0.731059, 0.268941, 0.0]]]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(out, torch.tensor([[[0.623713, -0.623713]]]), atol=1e-6, rtol=0)
+    # the same context with another text state gives another X~': the text state is in X~'
+    out2, _ = model.attend_states(torch.tensor([[[1.0, 0.5]]]), views, torch.tensor([[True, True, False]]))
+    assert not torch.allclose(out2, out)
+
+
+def test_literal_attention_and_old_configs_keep_the_bare_context():
+    model = Translator(TranslatorConfig(hidden=2, embed=2, dropout=0.0, speaker_attention=False),
+                       TranslatorShape(vocab_size=10, feature_dim=5)).eval()
+    with torch.no_grad():
+        model.attention.weight.copy_(torch.eye(2))
+    out, _ = model.attend_states(torch.tensor([[[1.0, 0.0]]]), torch.tensor([[[1.0, 0.0], [0.0, 1.0]]]),
+                                 torch.tensor([[True, True]]))
+    torch.testing.assert_close(out, torch.tensor([[[0.731059, 0.268941]]]), atol=1e-6, rtol=0)
+    assert model.attention_out is None
+    saved = TranslatorConfig().to_dict()
+    del saved["speaker_attention"]  # a checkpoint from before the option
+    assert TranslatorConfig.from_dict(saved).speaker_attention is False
+    assert TranslatorConfig().speaker_attention is True
+
+
 def test_attend_accepts_any_text_representation_and_blind_vision_ignores_features():
     model = _tiny_model(blind_vision=True)
     states = torch.randn(2, 3, 8)  # e.g. an agent's own instruction states, hidden size H

@@ -62,6 +62,9 @@ class AgentConfig(DataclassConfig):
     eval_every: int = 2000
     checkpoint_every: int = 2000
     eval_max_episodes: int = 0  # 0 = the whole validation split
+    # also write each evaluation's trajectories (predictions/{split}_{iter}.json, the submission format):
+    # per-episode scores of every evaluation, e.g. for a bootstrap over paths (the ablation)
+    eval_predictions: bool = False
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:

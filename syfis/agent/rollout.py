@@ -140,7 +140,7 @@ def teacher_rollout(
     obs = env.reset(episodes)
     angle = _start_angle(len(episodes), device)
     il_terms, ss_terms, sig_terms = [], [], []
-    il_count = ss_count = sig_count = 0
+    il_count = ss_count = sig_count = ss_positive = 0
     while not env.done:
         feats, cmask = _tensor(obs, device)
         out = agent.step(state, ctx, angle, feats, cmask)
@@ -152,12 +152,13 @@ def teacher_rollout(
         )
         il_count += int((teacher != IGNORE).sum())
         if agent.translator is not None:
-            ss, ssn, sig, sign = _sub_instruction_losses(
+            ss, ssn, ssp, sig, sign = _sub_instruction_losses(
                 agent, out, ctx, obs, episodes, encoder, text, device
             )
             ss_terms.append(ss)
             sig_terms.append(sig)
             ss_count += ssn
+            ss_positive += ssp
             sig_count += sign
         state = out.state
         angle = _chosen_angles(feats, teacher, c.angle_dim)
@@ -171,7 +172,8 @@ def teacher_rollout(
     if agent.translator is not None:
         res.losses["ss"] = torch.stack(ss_terms).sum() / max(ss_count, 1) if ss_terms else zero
         res.losses["sig"] = torch.stack(sig_terms).sum() / max(sig_count, 1) if sig_terms else zero
-    res.stats.update(il_steps=il_count, ss_tokens=ss_count, sig_tokens=sig_count)
+    # ss_positive: live tokens inside the current span, for the constant predictor's BCE (split_stats)
+    res.stats.update(il_steps=il_count, ss_tokens=ss_count, ss_positive=ss_positive, sig_tokens=sig_count)
     return res
 
 
@@ -184,7 +186,8 @@ def _sub_instruction_losses(
     encoder: EpisodeEncoder,
     text: TextBatch,
     device: torch.device,
-) -> tuple[torch.Tensor, int, torch.Tensor, int]:
+) -> tuple[torch.Tensor, int, int, torch.Tensor, int]:
+    """(SS BCE sum, live tokens, of which in the span, SIG CE sum, SIG targets) of one step."""
     shape = ctx.mask.shape
     span = np.zeros(shape, dtype=np.float32)
     valid = np.zeros(shape, dtype=bool)
@@ -202,8 +205,9 @@ def _sub_instruction_losses(
         out.split_logits, torch.from_numpy(span).to(device), reduction="none"
     )
     ss = (bce * valid_t).sum()
+    positive = int((span * valid).sum())
     if agent.config.freeze_translator:  # a fixed translator has nothing for SIG to train
-        return ss, int(valid.sum()), out.split_logits.sum() * 0.0, 0
+        return ss, int(valid.sum()), positive, out.split_logits.sum() * 0.0, 0
     gen_logits = agent.translator.generate_logits(out.translated, out.translator_text)
     sig_t = torch.from_numpy(sig).to(device)
     ce = F.cross_entropy(
@@ -211,7 +215,7 @@ def _sub_instruction_losses(
     )
     if not (sig_t != IGNORE).any():
         ce = gen_logits.sum() * 0.0  # keeps every parameter in the graph (DDP)
-    return ss, int(valid.sum()), ce, int((sig != IGNORE).sum())
+    return ss, int(valid.sum()), positive, ce, int((sig != IGNORE).sum())
 
 
 def sample_rollout(

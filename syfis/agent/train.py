@@ -32,9 +32,10 @@ from syfis.agent.checkpoint import (
     save_checkpoint,
 )
 from syfis.agent.config import AgentConfig
-from syfis.agent.evaluate import default_features, evaluate, load_split
+from syfis.agent.evaluate import default_features, evaluate, load_split, write_predictions
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
+from syfis.agent.split_stats import SplitWindow
 from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
@@ -267,8 +268,10 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
 
     def run_eval(iteration: int) -> dict:
         saved = rng_state()
-        metrics, _ = evaluate(agent, val_eps, env, encoder, config.batch_size, device)
+        metrics, preds = evaluate(agent, val_eps, env, encoder, config.batch_size, device)
         set_rng_state(saved)
+        if config.eval_predictions:
+            write_predictions(out_dir / "predictions" / f"{setup.val_split}_{iteration}.json", preds)
         record = {"iter": iteration, "split": setup.val_split, **metrics}
         _log(out_dir, {"eval": record})
         history.append(record)
@@ -278,6 +281,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                       enabled=progress and dist.main)
     t0 = time.time()
     last_metrics: dict = {}
+    split_window = SplitWindow()  # ss / ss_prior over each logging window (not one iteration's)
     with StopOnSignal() as stop, bar:
         for it in range(start_iter, config.iters):
             agent.train()
@@ -291,8 +295,11 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                 nn.utils.clip_grad_norm_([p for p in agent.parameters() if p.requires_grad], config.grad_clip)
             optimizer.step()
             done = it + 1
+            split_window.add(logs)
             if dist.main and (done % config.log_every == 0 or done == config.iters):
-                _log(out_dir, {"train": {"iter": done, "time": round(time.time() - t0, 2), **logs}})
+                window = split_window.take()
+                _log(out_dir, {"train": {"iter": done, "time": round(time.time() - t0, 2), **logs,
+                                         **window}})
             bar.update(done, info=f"loss {logs['loss']:.3f}")
             is_eval = config.eval_every and (done % config.eval_every == 0 or done == config.iters)
             if is_eval and dist.main:

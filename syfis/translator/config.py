@@ -30,6 +30,9 @@ class TranslatorConfig(DataclassConfig):
     visual_norm: bool = True
     # "attended" is the paper's X' = softmax(MLP(X~')); "attended+text" also feeds X~ to the MLP
     generator_input: str = "attended"
+    # X~'_i = tanh(W_o [ctx_i; x~_i]) (the authors' Speaker attention); false: X~'_i = ctx_i (the paper's
+    # equation read literally: no text state in X~', so SS cannot learn; docs/agent.md)
+    speaker_attention: bool = True
     blind_vision: bool = False  # zero the visual features (angle features kept): the language-only baseline
     # losses (paper §3.3)
     alpha_sig: float = 1.0
@@ -66,6 +69,9 @@ class TranslatorConfig(DataclassConfig):
         if "visual_norm" not in data:
             # configs saved before visual_norm existed describe models without that LayerNorm
             data = {**data, "visual_norm": False}
+        if "speaker_attention" not in data:
+            # and those saved before speaker_attention existed, models whose X~' is the bare context
+            data = {**data, "speaker_attention": False}
         return super().from_dict(data, source)
 
 

@@ -5,8 +5,15 @@ Shapes: B examples, L tokens, C candidate views, H hidden, D visual + angle feat
 - ``encode_text(tokens) -> X~``                       (B, L, H)
 - ``read_states(states) -> X~``                       (B, L, H): the text LSTM over token states
 - ``encode_views(cand_feats) -> V~``                  (B, C, H)
-- ``attend(text_states, text_mask, cand_feats, cand_mask) -> X~' = softmax(X~ W V~^T) V~``   (B, L, H)
+- ``attend(text_states, text_mask, cand_feats, cand_mask) -> X~'``                        (B, L, H)
 - ``generate_logits(attended, text_states) -> MLP(X~')``  (B, L, vocab): the SIG head
+
+X~' is the Speaker attention of EnvDrop, which the paper says the translator resembles and which the
+authors' code uses (HLR/VLN-trans ``r2r_src_navigator/model.py``, ``SoftDotAttention``): per token i,
+ctx_i = softmax(x~_i W V~^T) V~ and X~'_i = tanh(W_o [ctx_i; x~_i]). The paper's X~' = softmax(X~ W V~^T) V~
+is shorthand for it; taken literally, X~' is a convex mix of view states that carries no text state, so
+the split head, which reads only X~', cannot tell one token from another (docs/agent.md, "SS").
+``speaker_attention: false`` keeps that literal form (configs saved before the option existed).
 
 Two text inputs (``TranslatorShape.text_dim``):
 
@@ -54,6 +61,8 @@ class Translator(nn.Module):
         self.visual_norm = nn.LayerNorm(shape.feature_dim) if config.visual_norm else nn.Identity()
         self.view_lstm = nn.LSTM(self.view_dim, h, batch_first=True)
         self.attention = nn.Linear(h, h, bias=False)  # the W of X~ W V~^T
+        # the W_o of tanh(W_o [ctx; x~]); no bias, as in the Speaker's SoftDotAttention
+        self.attention_out = nn.Linear(2 * h, h, bias=False) if config.speaker_attention else None
         self.dropout = nn.Dropout(config.dropout)
         gen_in = h if config.generator_input == "attended" else 2 * h
         self.generator = nn.Sequential(nn.Linear(gen_in, h), nn.ReLU(), nn.Dropout(config.dropout),
@@ -108,11 +117,15 @@ class Translator(nn.Module):
         scores = torch.einsum("blh,bch->blc", self.attention(text_states), view_states)
         scores = scores.masked_fill(~cand_mask[:, None, :], torch.finfo(scores.dtype).min)
         weights = scores.softmax(dim=-1)
-        return torch.einsum("blc,bch->blh", weights, view_states), weights
+        context = torch.einsum("blc,bch->blh", weights, view_states)
+        if self.attention_out is None:
+            return context, weights
+        return torch.tanh(self.attention_out(torch.cat([context, text_states], dim=-1))), weights
 
     def attend(self, text_states: torch.Tensor, text_mask: torch.Tensor, cand_feats: torch.Tensor,
                cand_mask: torch.Tensor) -> torch.Tensor:
-        """X~' = softmax(X~ W V~^T) V~ for any text representation (B, L, H); padded tokens give zeros."""
+        """X~' (the Speaker attention, module docstring) for any text representation (B, L, H); padded
+        tokens give zeros."""
         attended, _ = self.attend_states(text_states, self.encode_views(cand_feats), cand_mask)
         return attended * text_mask[..., None].to(attended.dtype)
 
