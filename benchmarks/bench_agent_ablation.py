@@ -1,23 +1,24 @@
-"""The VLN-Trans ablation (paper Table 4) on the sample world, several seeds, mean ± standard error.
+"""Ablation v2 (issue 18): does the translator help a navigation agent? Pre-registered in docs/agent.md.
 
-Recipe per seed (docs/agent.md): (1) a baseline Recurrent VLN-BERT agent, no translator; (2) the
-translator pre-trained on SyFiS with the baseline's frozen language branch as text encoder, with SIG
-only and with SIG + DSL; (3) from the baseline's weights, every row trains the same number of further
-iterations:
+Per seed (docs/agent.md, "Ablation v2" — the protocol, written and committed before the runs):
+(1) a baseline Recurrent VLN-BERT from scratch (stage 1); (2) two translators pre-trained with SIG + DSL
+on the world's SyFiS train split, reading that baseline's frozen language branch: one seeing the views,
+one blind (``blind_vision``: same capacity, visual features zeroed, angles kept); (3) from the stage-1
+weights every row trains the same further iterations, evaluated every ``--eval-every``:
 
-- ``baseline``: no translator (the control: same init, same extra iterations);
-- ``+T(SIG) frozen``: translator pre-trained with SIG, kept fixed, no SS (β2 = β3 = 0);
-- ``+T(SIG+DSL) frozen``: pre-trained with SIG + DSL, fixed, no SS;
-- ``+T(SIG+DSL) frozen + SS``: the same, with the SS loss on the split head (β3 = 0.1);
-- ``+T(SIG+DSL) fine-tuned + SIG + SS``: the full model (translator trained on, β2 = 1, β3 = 0.1).
+- ``baseline``: no translator (the control with the same initialisation and budget);
+- ``full``: VLN-Trans — the seeing translator, fine-tuned with SIG + SS (β2 = 1, β3 = 0.1);
+- ``blind``: the same with the blind translator (capacity without grounding);
+- ``frozen`` (optional, ``--rows``): the seeing translator kept fixed, SS only.
 
-Runs go through the real CLI (``python -m syfis.cli.app``) with ``nice`` and ``--threads 1``, at most
-``--jobs`` at once. ``run`` trains (resumable: finished runs are skipped), ``report`` writes
-``benchmarks/results/agent_ablation.json`` and ``.png``::
+A run's score is the mean SR and SPL of its last ``--score-last`` evaluations on the held-out houses;
+rows are compared by paired differences over seeds (t-interval, n − 1 df) and by a bootstrap over the
+held-out paths. Runs go through the real CLI at normal priority, ``--threads 1``, at most ``--jobs`` at
+once; every run's result (its folder, a ``.done`` file with wall and CPU seconds) is written as it
+completes, so an interrupted or extended driver (more seeds) redoes nothing::
 
-    nohup python benchmarks/bench_agent_ablation.py run --work /tmp/ablation --data-dir sw \\
-        --syfis syfis-sw > ablation.log 2>&1 &
-    python benchmarks/bench_agent_ablation.py report --work /tmp/ablation
+    python benchmarks/bench_agent_ablation.py run --work $WORK/ablation --data-dir sw --syfis syfis-sw
+    python benchmarks/bench_agent_ablation.py report --work $WORK/ablation
 """
 
 from __future__ import annotations
@@ -28,58 +29,62 @@ import math
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 RESULTS = Path(__file__).resolve().parent / "results"
 
-ROWS = {
+# translator pre-training per kind: both SIG + DSL; "blind" zeroes the visual features
+TRANSLATORS = {"seeing": {"alpha_dsl": 1.0}, "blind": {"alpha_dsl": 1.0, "blind_vision": True}}
+ROWS: dict[str, dict | None] = {
     "baseline": None,
-    "+T(SIG) frozen": dict(pre="sig", freeze_translator=True, sig_weight=0.0, ss_weight=0.0),
-    "+T(SIG+DSL) frozen": dict(pre="sigdsl", freeze_translator=True, sig_weight=0.0, ss_weight=0.0),
-    "+T(SIG+DSL) frozen + SS": dict(pre="sigdsl", freeze_translator=True, sig_weight=0.0, ss_weight=0.1),
-    "+T(SIG+DSL) fine-tuned + SIG + SS": dict(pre="sigdsl", freeze_translator=False, sig_weight=1.0,
-                                              ss_weight=0.1),
+    "full": dict(translator="seeing", freeze_translator=False, sig_weight=1.0, ss_weight=0.1),
+    "blind": dict(translator="blind", freeze_translator=False, sig_weight=1.0, ss_weight=0.1),
+    "frozen": dict(translator="seeing", freeze_translator=True, sig_weight=0.0, ss_weight=0.1),
 }
-SLUG = {name: name.replace("+", "p").replace(" ", "_").replace("(", "").replace(")", "")
-        for name in ROWS}
+COMPARISONS = {"full - baseline": ("full", "baseline"), "full - blind": ("full", "blind"),
+               "blind - baseline": ("blind", "baseline"), "frozen - baseline": ("frozen", "baseline")}
+PAPER_SMALLEST_GAIN = 2.0  # SR points: the refutation threshold of the decision rule
+T95 = {}  # filled lazily: two-sided 95 % t quantiles by degrees of freedom
 
 
 def cli(*args: str) -> list[str]:
-    return ["nice", "-n", "10", sys.executable, "-m", "syfis.cli.app", *args]
+    # normal priority: the issue-18 ablation runs are the ones the shared machine makes room for
+    return [sys.executable, "-m", "syfis.cli.app", *args]
 
 
 def write_json(path: Path, obj: dict) -> Path:
     from syfis.jsonio import dumps_finite
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(dumps_finite(obj, indent=1) + "\n")
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(dumps_finite(obj, indent=1) + "\n")
+    os.replace(tmp, path)
     return path
 
 
-def _finished(marker: Path) -> bool:
-    """Done, or started by an earlier driver (its log exists): then wait for its final checkpoint."""
-    if marker.exists():
-        return True
-    run = marker.parent
-    started = (run / "log.jsonl").exists() or (run / "config.json").exists()
-    if not started:
-        return False
-    agent_run = (run / "log.jsonl").exists() and not (run / "config.json").exists()
-    final = "latest.pt" if agent_run else "checkpoint.pt"
-    while not (run / final).exists():
-        time.sleep(10)
-    marker.write_text("started by an earlier driver\n")
-    return True
+# --- running ----------------------------------------------------------------------------------------
+
+
+def _run(cmd: list[str], out: Path) -> tuple[int, float, float]:
+    """(exit status, wall s, CPU s of the child: user + sys) of one command."""
+    t0 = time.time()
+    with open(out, "w") as fh:
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT,
+                                env={**os.environ, "OMP_NUM_THREADS": "1"})
+        _, status, usage = os.wait4(proc.pid, 0)
+    return os.waitstatus_to_exitcode(status), time.time() - t0, usage.ru_utime + usage.ru_stime
 
 
 def run_all(tasks: list[tuple[Path, list[str], list[Path]]], jobs: int, log) -> None:
     """Run (done-marker, command, markers it needs) tasks, ``jobs`` at a time, each as soon as what it
-    needs is done; a finished one (marker exists) is skipped, so an interrupted driver resumes."""
-    import threading
-
+    needs is done, in list order otherwise; a task whose marker exists is skipped (resume). A failed task
+    writes ``.failed`` and its dependants are not run."""
     lock = threading.Condition()
-    pending = list(tasks)
+    pending = [t for t in tasks if not t[0].exists()]
 
     def next_task():
         with lock:
@@ -99,14 +104,16 @@ def run_all(tasks: list[tuple[Path, list[str], list[Path]]], jobs: int, log) -> 
     def worker():
         while (task := next_task()) is not None:
             marker, cmd, _ = task
+            run_dir = marker.with_suffix("")
+            if run_dir.exists():  # an interrupted earlier attempt: start the run afresh
+                import shutil
+
+                shutil.rmtree(run_dir)
             marker.parent.mkdir(parents=True, exist_ok=True)
-            if not _finished(marker):
-                t0 = time.time()
-                with open(marker.with_suffix(".out"), "w") as fh:
-                    rc = subprocess.call(cmd, stdout=fh, stderr=subprocess.STDOUT,
-                                         env={**os.environ, "OMP_NUM_THREADS": "1"})
-                log(f"rc {rc} in {time.time() - t0:.0f} s: {' '.join(cmd[3:])}")
-                (marker if rc == 0 else marker.with_suffix(".failed")).write_text(f"{time.time() - t0:.1f}\n")
+            rc, wall, cpu = _run(cmd, marker.with_suffix(".out"))
+            log(f"rc {rc} in {wall:.0f} s wall, {cpu:.0f} s CPU: {run_dir.name}")
+            record = {"rc": rc, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "command": cmd[2:]}
+            write_json(marker if rc == 0 else marker.with_suffix(".failed"), record)
             with lock:
                 lock.notify_all()
 
@@ -117,205 +124,335 @@ def run_all(tasks: list[tuple[Path, list[str], list[Path]]], jobs: int, log) -> 
         t.join()
 
 
-def plan(args: argparse.Namespace) -> dict[str, list[tuple[Path, list[str], list[Path]]]]:
+def plan(args: argparse.Namespace) -> list[tuple[Path, list[str], list[Path]]]:
+    """Every task, seed by seed (so that finished seeds accumulate when the budget runs out)."""
     w = Path(args.work)
     data = ["--data-dir", args.data_dir, "--threads", "1"]
-    stages: dict[str, list] = {"baseline": [], "translator": [], "finetune": []}
+    rows = [r for r in ROWS if r in args.rows]
+    kinds = sorted({ROWS[r]["translator"] for r in rows if ROWS[r]})
+    agent_common = {"eval_every": args.eval_every, "eval_predictions": True, "log_every": 10,
+                    "rl_weight": args.rl_weight}
+    tasks = []
     for seed in args.seeds:
-        base = w / f"base_s{seed}"
-        cfg = write_json(w / "cfg" / f"base_s{seed}.json",
-                         {"seed": seed, "eval_every": args.eval_every, "checkpoint_every": args.base_iters})
-        stages["baseline"].append((base / "DONE", cli("train-agent", *data, "--out", str(base), "--config",
-                                                      str(cfg), "--iters", str(args.base_iters)), []))
-        wanted = {row["pre"] for name, row in ROWS.items() if row and (not args.rows or name in args.rows)}
-        for pre, dsl in (("sig", 0.0), ("sigdsl", 1.0)):
-            if pre not in wanted:
-                continue
-            tr = w / f"tr_{pre}_s{seed}"
-            tcfg = write_json(w / "cfg" / f"tr_{pre}_s{seed}.json",
-                              {"seed": seed, "alpha_dsl": dsl, "eval_every": 0, "generator_input": "attended",
-                               "checkpoint_every": args.translator_steps})
-            stages["translator"].append((tr / "DONE", cli(
+        base = w / f"stage1_s{seed}"
+        cfg = write_json(w / "cfg" / f"stage1_s{seed}.json",
+                         {**agent_common, "seed": seed, "checkpoint_every": args.base_iters})
+        tasks.append((base.with_suffix(".done"), cli("train-agent", *data, "--out", str(base), "--config",
+                                                     str(cfg), "--iters", str(args.base_iters)), []))
+        for kind in kinds:
+            tr = w / f"translator_{kind}_s{seed}"
+            tcfg = write_json(w / "cfg" / f"translator_{kind}_s{seed}.json",
+                              {**TRANSLATORS[kind], "seed": seed, "eval_every": 0,
+                               "generator_input": "attended", "checkpoint_every": args.translator_steps})
+            tasks.append((tr.with_suffix(".done"), cli(
                 "train-translator", "--data", args.syfis, "--features", args.features, "--preset", "small",
                 "--config", str(tcfg), "--steps", str(args.translator_steps), "--out", str(tr),
-                "--text-encoder", str(base / "latest.pt")), [base / "DONE"]))
-        for name, row in ROWS.items():
-            if args.rows and name not in args.rows:
-                continue
-            out = w / f"{SLUG[name]}_s{seed}"
-            over = {"seed": seed, "eval_every": args.finetune_eval_every or args.eval_every,
-                    "checkpoint_every": args.iters}
+                "--text-encoder", str(base / "latest.pt"), "--threads", "1"), [base.with_suffix(".done")]))
+        for name in rows:
+            row = ROWS[name]
+            out = w / f"{name}_s{seed}"
+            over = {**agent_common, "seed": seed, "checkpoint_every": args.iters}
             extra: list[str] = []
-            needs = [base / "DONE"]
+            needs = [base.with_suffix(".done")]
             if row is not None:
-                over |= {k: v for k, v in row.items() if k != "pre"}
-                tr = w / f"tr_{row['pre']}_s{seed}"
+                over |= {k: v for k, v in row.items() if k != "translator"}
+                tr = w / f"translator_{row['translator']}_s{seed}"
                 extra = ["--translator", str(tr / "checkpoint.pt")]
-                needs.append(tr / "DONE")
-            acfg = write_json(w / "cfg" / f"{SLUG[name]}_s{seed}.json", over)
-            stages["finetune"].append((out / "DONE", cli(
+                needs.append(tr.with_suffix(".done"))
+            else:
+                over["use_translator"] = False
+            acfg = write_json(w / "cfg" / f"{name}_s{seed}.json", over)
+            tasks.append((out.with_suffix(".done"), cli(
                 "train-agent", *data, "--out", str(out), "--config", str(acfg), "--iters", str(args.iters),
                 "--pretrained", str(base / "latest.pt"), "--strict-pretrained", *extra), needs))
-    return stages
+    return tasks
 
 
 def cmd_run(args: argparse.Namespace) -> None:
     w = Path(args.work)
     w.mkdir(parents=True, exist_ok=True)
-    stages = plan(args)
-    write_json(w / "plan.json", {"args": vars(args), "commands": {
-        k: [" ".join(["python", *c[4:]]) for _, c, _ in v] for k, v in stages.items()}})
+    tasks = plan(args)
+    plan_file = w / "plan.json"
+    previous = json.loads(plan_file.read_text())["args"] if plan_file.exists() else None
+    fixed = ("base_iters", "translator_steps", "iters", "eval_every", "rl_weight", "score_last", "data_dir")
+    if previous and any(previous.get(k) != vars(args)[k] for k in fixed):
+        raise SystemExit(f"{plan_file}: this work folder was planned with other settings "
+                         f"({ {k: previous.get(k) for k in fixed} }); use another --work")
+    seeds = sorted(set(args.seeds) | set(previous["seeds"] if previous else []))
+    write_json(plan_file, {"args": {**vars(args), "seeds": seeds}, "commands": [
+        " ".join(["python", *c[1:]]) for _, c, _ in tasks]})
 
     def log(msg: str) -> None:
         print(time.strftime("%H:%M:%S"), msg, flush=True)
 
-    # baselines first, then each seed's translators, then the fine-tuning rows as their inputs appear
-    run_all([t for v in stages.values() for t in v], args.jobs, log)
+    run_all(tasks, args.jobs, log)
     log("all done")
 
 
 # --- report -----------------------------------------------------------------------------------------
 
 
-def read_log(path: Path) -> tuple[list[dict], list[dict]]:
-    train, evals = [], []
-    for line in path.read_text().splitlines():
+def read_evals(run: Path) -> list[dict]:
+    out = []
+    for line in (run / "log.jsonl").read_text().splitlines():
         rec = json.loads(line)
         if "eval" in rec:
-            evals.append(rec["eval"])
-        elif "train" in rec:
-            train.append(rec["train"])
-    return train, evals
+            out.append(rec["eval"])
+    return out
 
 
-def _seconds(run: Path) -> float | None:
-    """Wall time of a run: the driver's marker, else the run's own last logged training time."""
-    done = run / "DONE"
-    try:
-        return float(done.read_text())
-    except (OSError, ValueError):
-        train, _ = read_log(run / "log.jsonl")
-        return train[-1]["time"] if train else None
+def t95(df: int) -> float:
+    if df not in T95:
+        from scipy.stats import t
+
+        T95[df] = float(t.ppf(0.975, df))
+    return T95[df]
 
 
-def mean_se(values: list[float]) -> tuple[float, float]:
+def paired(values: list[float]) -> dict:
     n = len(values)
-    mean = sum(values) / n
-    if n < 2:
-        return mean, float("nan")
-    var = sum((v - mean) ** 2 for v in values) / (n - 1)
-    return mean, math.sqrt(var / n)
+    mean = float(np.mean(values)) if n else float("nan")
+    se = float(np.std(values, ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+    half = t95(n - 1) * se if n > 1 else float("nan")
+    return {"n": n, "mean": mean, "se": se, "df": n - 1, "interval": [mean - half, mean + half],
+            "per_seed": values}
 
 
-def summarize(w: Path, reference: dict | None = None) -> tuple[dict, dict, dict]:
-    """(rows, SR curves, plan) of one work folder; rows are compared with its own baseline row, or with
-    ``reference`` (another folder's baseline) when it has none."""
+class PathScores:
+    """Per held-out path, each run's summed SR / SPL over its scored evaluations: for the bootstrap."""
+
+    def __init__(self, data_dir: str, split: str) -> None:
+        from syfis.agent.evaluate import default_features, load_split
+        from syfis.datadir import DataDir
+        from syfis.env import SkipReport
+        from syfis.features import open_features
+
+        data = DataDir.open(data_dir)
+        self.graphs = data.graphs()
+        eps = load_split(data, split, open_features(default_features(data)), SkipReport(), self.graphs)
+        self.episodes = {ep.instr_id: ep for ep in eps}
+        self.paths = sorted({self.path_of(i) for i in self.episodes})
+        self.index = {p: k for k, p in enumerate(self.paths)}
+        self.count = np.zeros(len(self.paths))
+        for i in self.episodes:
+            self.count[self.index[self.path_of(i)]] += 1
+
+    @staticmethod
+    def path_of(instr_id: str) -> str:
+        return instr_id.rsplit("_", 1)[0]
+
+    def sums(self, prediction_files: list[Path]) -> np.ndarray:
+        """(2, paths): SR and SPL summed over each path's episodes, averaged over the files."""
+        from syfis.metrics import score_trajectory
+
+        out = np.zeros((2, len(self.paths)))
+        for f in prediction_files:
+            for p in json.loads(f.read_text()):
+                ep = self.episodes[p["instr_id"]]
+                s = score_trajectory(self.graphs[ep.scan], ep.path, [v[0] for v in p["trajectory"]],
+                                     ep.instr_id)
+                k = self.index[self.path_of(ep.instr_id)]
+                out[0, k] += s.SR
+                out[1, k] += s.SPL
+        return out / len(prediction_files)
+
+
+def summarize(w: Path, with_bootstrap: bool = True, resamples: int = 2000) -> dict:
     planned = json.loads((w / "plan.json").read_text())
-    pargs = planned["args"]
-    seeds = pargs["seeds"]
-    rows: dict[str, dict] = {}
-    curves: dict[str, dict[int, list[float]]] = {}
-    for name in ["stage 1: baseline from scratch", *ROWS]:
-        if pargs.get("rows") and name in ROWS and name not in pargs["rows"]:
-            continue
-        per_seed = {}
-        for seed in seeds:
-            run = w / (f"base_s{seed}" if name.startswith("stage 1") else f"{SLUG[name]}_s{seed}")
-            if not (run / "latest.pt").is_file():  # written at the end of a run only
+    a = planned["args"]
+    last = a["score_last"]
+    runs: dict[str, dict[int, dict]] = {}
+    for name in ["stage 1", *[r for r in ROWS if r in a["rows"]]]:
+        slug = "stage1" if name == "stage 1" else name
+        for seed in a["seeds"]:
+            run = w / f"{slug}_s{seed}"
+            done = run.with_suffix(".done")
+            if not done.exists():
                 continue
-            train, evals = read_log(run / "log.jsonl")
-            if not evals:
-                continue
-            per_seed[seed] = {"final": evals[-1], "curve": [(e["iter"], e["SR"], e["SPL"]) for e in evals],
-                              "seconds": _seconds(run),
-                              "last_train": train[-1] if train else None}
-            for it, sr, _ in per_seed[seed]["curve"]:
-                curves.setdefault(name, {}).setdefault(it, []).append(sr)
-        if not per_seed:
+            cost = json.loads(done.read_text())
+            evals = read_evals(run)
+            scored = evals[-last:]
+            runs.setdefault(name, {})[seed] = {
+                "evals": [{"iter": e["iter"], "SR": 100 * e["SR"], "SPL": 100 * e["SPL"]} for e in evals],
+                "score": {"SR": float(np.mean([100 * e["SR"] for e in scored])),
+                          "SPL": float(np.mean([100 * e["SPL"] for e in scored]))},
+                "scored_iters": [e["iter"] for e in scored],
+                "episodes": int(evals[-1]["episodes"]), "cpu_s": cost["cpu_s"], "wall_s": cost["wall_s"],
+            }
+    pre = {}
+    for kind in TRANSLATORS:
+        for seed in a["seeds"]:
+            done = w / f"translator_{kind}_s{seed}.done"
+            if done.exists():
+                c = json.loads(done.read_text())
+                pre.setdefault(kind, {})[seed] = {"cpu_s": c["cpu_s"], "wall_s": c["wall_s"]}
+    comparisons = {}
+    scorer = PathScores(a["data_dir"], "val_unseen") if with_bootstrap else None
+    path_sums: dict[tuple[str, int], np.ndarray] = {}
+
+    def sums(row: str, seed: int) -> np.ndarray:
+        if (row, seed) not in path_sums:
+            run = w / f"{row}_s{seed}"
+            files = [run / "predictions" / f"val_unseen_{i}.json" for i in runs[row][seed]["scored_iters"]]
+            path_sums[(row, seed)] = scorer.sums(files)
+        return path_sums[(row, seed)]
+
+    for label, (x, y) in COMPARISONS.items():
+        if x not in runs or y not in runs:
             continue
-        first = next(iter(per_seed.values()))
-        summary = {"seeds": sorted(per_seed), "episodes": int(first["final"]["episodes"])}
-        for metric in ("SR", "SPL", "NE", "nDTW"):
-            values = [r["final"][metric] for r in per_seed.values()]
-            m, se = mean_se(values)
-            summary[metric] = {"mean": m, "se": se, "per_seed": values}
-        summary["runs"] = per_seed
-        rows[name] = summary
-    base = rows.get("baseline", reference)
-    for name, summary in rows.items():
-        if base is None or name.startswith("stage 1"):
-            continue
-        for metric in ("SR", "SPL"):
-            d = summary[metric]["mean"] - base[metric]["mean"]
-            se = math.sqrt(summary[metric]["se"] ** 2 + base[metric]["se"] ** 2)
-            # paired by seed: every row of a seed starts from that seed's baseline weights
-            common = [s for s in summary["runs"] if s in base["runs"]]
-            paired = [summary["runs"][s]["final"][metric] - base["runs"][s]["final"][metric] for s in common]
-            pm, pse = mean_se(paired) if paired else (float("nan"), float("nan"))
-            summary[f"{metric}_minus_baseline"] = {"diff": d, "se_unpaired": se, "paired_mean": pm,
-                                                   "paired_se": pse, "paired_per_seed": paired}
-    return rows, curves, planned
+        seeds = sorted(set(runs[x]) & set(runs[y]))
+        comp = {"seeds": seeds}
+        for m in ("SR", "SPL"):
+            comp[m] = paired([runs[x][s]["score"][m] - runs[y][s]["score"][m] for s in seeds])
+        if scorer is not None and seeds:
+            # resample the held-out paths (seeds fixed): the test set's share of the uncertainty
+            rng = np.random.default_rng(0)
+            weights = rng.multinomial(len(scorer.paths), np.full(len(scorer.paths), 1 / len(scorer.paths)),
+                                      size=resamples)  # (R, P)
+            denom = weights @ scorer.count  # (R,)
+            diff = np.mean([(weights @ (sums(x, s) - sums(y, s)).T) for s in seeds], axis=0)  # (R, 2)
+            diff = 100 * diff / denom[:, None]
+            for j, m in enumerate(("SR", "SPL")):
+                lo, hi = np.percentile(diff[:, j], [2.5, 97.5])
+                comp[m]["bootstrap_paths"] = {"interval": [float(lo), float(hi)], "resamples": resamples,
+                                              "paths": len(scorer.paths)}
+        comparisons[label] = comp
+    rows_out = {}
+    for name, per_seed in runs.items():
+        scores = {m: [r["score"][m] for r in per_seed.values()] for m in ("SR", "SPL")}
+        rows_out[name] = {
+            "seeds": sorted(per_seed),
+            **{m: {"mean": float(np.mean(v)),
+                   "se": float(np.std(v, ddof=1) / math.sqrt(len(v))) if len(v) > 1 else float("nan")}
+               for m, v in scores.items()},
+            "runs": {str(s): r for s, r in per_seed.items()},
+        }
+    return {"args": a, "commands": planned["commands"], "rows": rows_out, "translator_pretraining": pre,
+            "comparisons": comparisons}
+
+
+def decide(comparisons: dict, wanted_n: int) -> tuple[str, str]:
+    """The pre-registered rule (docs/agent.md) on SR: (decision, reason)."""
+    fb, fl = comparisons.get("full - baseline"), comparisons.get("full - blind")
+    if fb is None or fl is None:
+        return "inconclusive", "the full, baseline and blind rows are not all complete"
+    b, c = fb["SR"], fl["SR"]
+    n = min(b["n"], c["n"])
+    short = f" (only {n} of {wanted_n} planned seeds)" if n < wanted_n else ""
+    if b["n"] < 2 or c["n"] < 2:
+        return "inconclusive", "fewer than 2 paired seeds" + short
+    if b["mean"] > 2 * b["se"] and c["mean"] > 2 * c["se"]:
+        return "confirmed", (f"full - baseline {b['mean']:+.2f} SR > 2 SE ({2 * b['se']:.2f}) and "
+                             f"full - blind {c['mean']:+.2f} > 2 SE ({2 * c['se']:.2f})" + short)
+    if b["interval"][1] < PAPER_SMALLEST_GAIN:
+        return "refuted", (f"the 95 % t-interval of full - baseline [{b['interval'][0]:+.2f}, "
+                           f"{b['interval'][1]:+.2f}] SR lies below +{PAPER_SMALLEST_GAIN:g}" + short)
+    reasons = []
+    if not b["mean"] > 2 * b["se"]:
+        reasons.append(f"full - baseline {b['mean']:+.2f} SR is within 2 SE ({2 * b['se']:.2f})")
+    elif not c["mean"] > 2 * c["se"]:
+        reasons.append(f"full beats the baseline ({b['mean']:+.2f} > 2 SE) but not the blind control "
+                       f"({c['mean']:+.2f}, 2 SE {2 * c['se']:.2f}): capacity is not separated from "
+                       "grounding")
+    reasons.append(f"and its 95 % interval [{b['interval'][0]:+.2f}, {b['interval'][1]:+.2f}] reaches "
+                   f"+{PAPER_SMALLEST_GAIN:g} SR")
+    return "inconclusive", "; ".join(reasons) + short
 
 
 def cmd_report(args: argparse.Namespace) -> None:
-    rows, curves, planned = summarize(Path(args.work))
-    pargs = planned["args"]
+    w = Path(args.work)
+    result = summarize(w)
+    decision, reason = decide(result["comparisons"], len(result["args"]["seeds"]))
     follow_ups = {}
     for item in args.follow_up:
         label, _, folder = item.partition("=")
-        f_rows, _, f_plan = summarize(Path(folder), rows.get("baseline"))
-        f_rows.pop("stage 1: baseline from scratch", None)  # the same stage-1 runs as the main table
-        follow_ups[label] = {"args": f_plan["args"], "commands": f_plan["commands"], "rows": f_rows}
-        _print_rows(label, f_rows)
-    result = {
-        "what": "VLN-Trans ablation (paper Table 4) on the sample world's held-out houses (val_unseen); "
-                "small preset, imitation only; mean ± standard error over seeds",
-        "machine": "shared 2-core CPU, 1 torch thread per run, 2 runs at once, other helpers' jobs running "
-                   "(timings are loaded-machine timings)",
-        "args": pargs,
-        "commands": planned["commands"],
-        "rows": rows,
-        "follow_ups": follow_ups,
-    }
+        follow_ups[label] = summarize(Path(folder))
+    retired = json.loads(args.retired.read_text()) if args.retired else None
     out = Path(args.out) if args.out else RESULTS / "agent_ablation.json"
-    write_json(out, result)
-    _plot(curves, out.with_suffix(".png"))
-    _print_rows("main", rows)
+    if retired is None and out.exists():
+        old = json.loads(out.read_text())
+        retired = old.get("retired") if "decision" in old else old
+    doc = {
+        "what": "Ablation v2 (issue 18, pre-registered in docs/agent.md): baseline vs VLN-Trans (full) vs a "
+                "blind-vision translator; a run's score = mean SR / SPL (%) of its last "
+                f"{result['args']['score_last']} evaluations on the held-out houses (val_unseen); paired "
+                "differences over seeds with a t-interval (n - 1 df) and a bootstrap over held-out paths",
+        "decision": decision,
+        "decision_reason": reason,
+        "rule": "confirmed: full - baseline and full - blind SR both > 2 SE; refuted: the 95 % t-interval of "
+                "full - baseline SR lies below +2; otherwise inconclusive",
+        "machine": "shared 2-core CPU, 1 torch thread per run, 2 runs at once, normal priority among other "
+                   "engineers' niced jobs: wall seconds are loaded-machine timings, cpu_s (user + sys of the "
+                   "run's process) is the figure to compare",
+        **result,
+        "follow_ups": follow_ups,
+        "retired": {"why": "ablation v1 (issue 11): the translator's X~' was the bare context (no text "
+                           "state: SS could not learn), 3 seeds, one final checkpoint; superseded by v2",
+                    "result": retired} if retired else None,
+    }
+    write_json(out, doc)
+    _plot(doc, out.with_suffix(".png"))
+    print(f"decision: {decision} — {reason}")
+    for name, r in result["rows"].items():
+        print(f"{name:10s} SR {r['SR']['mean']:5.1f} ± {r['SR']['se']:4.1f}  SPL {r['SPL']['mean']:5.1f} ± "
+              f"{r['SPL']['se']:4.1f}  seeds {r['seeds']}")
+    for label, c in result["comparisons"].items():
+        s = c["SR"]
+        print(f"{label:18s} SR {s['mean']:+.2f} ± {s['se']:.2f} (n {s['n']}) t95 [{s['interval'][0]:+.2f}, "
+              f"{s['interval'][1]:+.2f}] boot {s.get('bootstrap_paths', {}).get('interval')}")
 
 
-def _print_rows(label: str, rows: dict) -> None:
-    print(f"--- {label}")
-    for name, s in rows.items():
-        line = (f"{name:40s} SR {100 * s['SR']['mean']:5.1f} ± {100 * s['SR']['se']:4.1f}  "
-                f"SPL {100 * s['SPL']['mean']:5.1f} ± {100 * s['SPL']['se']:4.1f}  seeds {s['seeds']}")
-        if "SR_minus_baseline" in s:
-            d = s["SR_minus_baseline"]
-            line += f"  ΔSR paired {100 * d['paired_mean']:+.1f} ± {100 * d['paired_se']:.1f}"
-        print(line)
+COLORS = {"stage 1": "tab:gray", "baseline": "tab:blue", "full": "tab:red", "blind": "tab:green",
+          "frozen": "tab:purple"}
 
 
-def _plot(curves: dict[str, dict[int, list[float]]], path: Path) -> None:
+def _plot(doc: dict, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for name, by_iter in curves.items():
-        ax = axes[0] if name.startswith("stage 1") else axes[1]
-        its = sorted(by_iter)
-        means = [sum(by_iter[i]) / len(by_iter[i]) for i in its]
-        ses = [mean_se(by_iter[i])[1] if len(by_iter[i]) > 1 else 0.0 for i in its]
-        ax.errorbar(its, [100 * m for m in means], yerr=[100 * s for s in ses], label=name, capsize=2)
-    axes[0].set_title("stage 1: baseline from scratch (val_unseen SR)")
-    axes[1].set_title("stage 3: from the baseline's weights (val_unseen SR)")
-    for ax in axes:
+    fig, axes = plt.subplots(1, 3, figsize=(17, 5), gridspec_kw={"width_ratios": [1, 1.3, 1]})
+    sets = [("", doc)] + [(f"{k}: ", v) for k, v in doc["follow_ups"].items()]
+    for prefix, d in sets:
+        for name, row in d["rows"].items():
+            ax = axes[0] if name == "stage 1" else axes[1]
+            for k, (_seed, run) in enumerate(sorted(row["runs"].items())):
+                its = [e["iter"] for e in run["evals"]]
+                ax.plot(its, [e["SR"] for e in run["evals"]], color=COLORS.get(name, "k"), alpha=0.45,
+                        lw=1, marker=".", ls="-" if not prefix else ":",
+                        label=f"{prefix}{name}" if k == 0 else None)
+    axes[0].set_title("stage 1: every evaluation of every seed")
+    axes[1].set_title("stage 3 (from stage-1 weights): every evaluation of every run")
+    for ax in axes[:2]:
+        ax.set_ylim(0, 100)
         ax.set_xlabel("iteration")
-        ax.set_ylabel("SR %")
+        ax.set_ylabel("held-out SR %")
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
+    ax = axes[2]
+    labels = []
+    for prefix, d in sets:
+        for label, comp in d["comparisons"].items():
+            y = len(labels)
+            labels.append(prefix + label)
+            for j, (m, off) in enumerate((("SR", -0.15), ("SPL", 0.15))):
+                c = comp[m]
+                color = ("tab:red", "tab:orange")[j]
+                ax.scatter(c["per_seed"], [y + off] * len(c["per_seed"]), s=10, color=color, alpha=0.5)
+                ax.errorbar([c["mean"]], [y + off], xerr=[[c["mean"] - c["interval"][0]],
+                                                          [c["interval"][1] - c["mean"]]],
+                            fmt="o", color=color, capsize=3, label=f"{m}: mean, 95 % t-interval" if y == 0
+                            else None)
+    ax.axvline(0, color="k", lw=0.8)
+    ax.axvline(PAPER_SMALLEST_GAIN, color="gray", ls="--", lw=0.8, label="+2 SR (paper's smallest gain)")
+    ax.set_yticks(range(len(labels)), labels, fontsize=8)
+    ax.set_xlabel("paired difference (points), dots: seeds")
+    ax.set_title(f"paired differences; decision: {doc['decision']}")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
 
 
 def main() -> None:
@@ -323,21 +460,23 @@ def main() -> None:
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run")
     r.add_argument("--work", required=True)
-    r.add_argument("--data-dir", required=True, help="the sample world (with features)")
+    r.add_argument("--data-dir", required=True, help="the world (with features)")
     r.add_argument("--syfis", required=True, help="SyFiS build of it (train split)")
     r.add_argument("--features", default=None)
-    r.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    r.add_argument("--seeds", type=int, nargs="+", default=list(range(8)))
     r.add_argument("--base-iters", type=int, default=300)
     r.add_argument("--translator-steps", type=int, default=200)
-    r.add_argument("--iters", type=int, default=100, help="further iterations of every row")
-    r.add_argument("--eval-every", type=int, default=50)
-    r.add_argument("--finetune-eval-every", type=int, default=0, help="default: --eval-every")
+    r.add_argument("--iters", type=int, default=150, help="further iterations of every row")
+    r.add_argument("--eval-every", type=int, default=25)
+    r.add_argument("--score-last", type=int, default=3, help="evaluations a run is scored on")
+    r.add_argument("--rl-weight", type=float, default=0.0, help="0: imitation only")
     r.add_argument("--jobs", type=int, default=2)
-    r.add_argument("--rows", nargs="*", default=None, help="row names to run (default: all)")
+    r.add_argument("--rows", nargs="+", default=["baseline", "full", "blind"], choices=list(ROWS))
     q = sub.add_parser("report")
     q.add_argument("--work", required=True)
     q.add_argument("--out", default=None)
     q.add_argument("--follow-up", nargs="*", default=[], help="LABEL=WORK folders reported alongside")
+    q.add_argument("--retired", type=Path, default=None, help="an earlier result JSON kept as retired")
     args = p.parse_args()
     if args.cmd == "run":
         if args.features is None:

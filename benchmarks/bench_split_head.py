@@ -67,7 +67,8 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("checkpoints", nargs="+", type=Path)
     p.add_argument("--data-dir", type=Path, required=True)
-    p.add_argument("--split", default="val_unseen")
+    p.add_argument("--split", default="val_seen",
+                   help="held-out steps with FG alignments (the sample world: train, val_seen)")
     p.add_argument("--out", type=Path, default=RESULTS / "split_head.json")
     p.add_argument("--note", default="", help="what the checkpoints are (stored in the JSON)")
     args = p.parse_args()

@@ -35,6 +35,12 @@ class AgentConfig(DataclassConfig):
     # translator in the loop (paper §3.4): text input [X; X~'; X'']
     use_translator: bool = True
     freeze_translator: bool = False  # keep the pre-trained translator fixed (VLN-Trans-R2R: also β2 = β3 = 0)
+    # a departure from the paper (docs/agent.md, "SS"): the split head reads [X~'_i; the agent's state]
+    # instead of X~'_i alone, so that it can know how far along the path the agent is
+    split_reads_state: bool = False
+    # the split head's learning rate is lr x this: it starts fresh in fine-tuning and gets one update per
+    # iteration, far fewer than it needs to leave the prior within a short run (docs/agent.md, "SS")
+    split_lr_scale: float = 1.0
     # navigation; ``dataset`` picks the episode files (DataDir.episodes_file) and the defaults below
     dataset: str = "r2r"
     max_actions: int = 15

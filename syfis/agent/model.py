@@ -270,8 +270,10 @@ class NavigationAgent(nn.Module):
             translator.text_encoder = None  # the agent gives the translator its own X
             # Identity at the paper's size (translator hidden = BERT hidden = 768).
             self.translator_to_text = nn.Identity() if ht == c.hidden else nn.Linear(ht, c.hidden)
-            # the Sub-instruction Split head: X_m' = sigmoid(MLP(X~')), one scalar per token
-            self.split_head = nn.Sequential(nn.Linear(ht, ht), nn.ReLU(), nn.Linear(ht, 1))
+            # the Sub-instruction Split head: X_m' = sigmoid(MLP(X~')), one scalar per token (with
+            # split_reads_state, MLP([X~'; state]): the departure of docs/agent.md, "SS")
+            split_in = ht + (c.hidden if c.split_reads_state else 0)
+            self.split_head = nn.Sequential(nn.Linear(split_in, ht), nn.ReLU(), nn.Linear(ht, 1))
 
     def train(self, mode: bool = True) -> NavigationAgent:
         super().train(mode)
@@ -321,7 +323,12 @@ class NavigationAgent(nn.Module):
             views_mask = cand_mask.clone()
             views_mask[torch.arange(cand_mask.shape[0]), cand_mask.sum(dim=1) - 1] = False
             translated = self.translator.attend(translator_text, tmask, cand_feats, views_mask)
-            split_logits = self.split_head(translated).squeeze(-1)  # (B, L-1)
+            split_in = translated
+            if c.split_reads_state:
+                # the step's state (recurrent state + previous action): where the agent is on its path
+                split_in = torch.cat([translated, state_in[:, None, :].expand(-1, translated.shape[1], -1)],
+                                     dim=-1)
+            split_logits = self.split_head(split_in).squeeze(-1)  # (B, L-1)
             gated = torch.sigmoid(split_logits)[..., None] * tokens  # X'' = X_m' ⊙ X
             tokens = torch.cat([tokens, self.translator_to_text(translated), gated], dim=1)
             tmask = torch.cat([tmask, tmask, tmask], dim=1)

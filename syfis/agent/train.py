@@ -132,6 +132,16 @@ def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer
     return WordTokenizer.build([ep.instruction for ep in train])
 
 
+def parameter_groups(agent: NavigationAgent) -> list[dict]:
+    """The trainable tensors; the split head's at ``lr * split_lr_scale`` when that is not 1."""
+    c = agent.config
+    head = {id(p) for p in agent.split_head.parameters()} if agent.translator is not None else set()
+    rest = [p for p in agent.parameters() if p.requires_grad and id(p) not in head]
+    if c.split_lr_scale == 1.0 or not head:
+        return [{"params": [p for p in agent.parameters() if p.requires_grad]}]
+    return [{"params": rest}, {"params": list(agent.split_head.parameters()), "lr": c.lr * c.split_lr_scale}]
+
+
 def _log(out_dir: Path, record: dict) -> None:
     with open(out_dir / LOG, "a", encoding="utf-8") as fh:
         fh.write(dumps_finite(record) + "\n")
@@ -234,7 +244,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
         )
     # a frozen translator's tensors are not optimised at all
     optimizer = torch.optim.AdamW(
-        [p for p in agent.parameters() if p.requires_grad], lr=config.lr, weight_decay=config.weight_decay
+        parameter_groups(agent), lr=config.lr, weight_decay=config.weight_decay
     )
     start_iter, best_spl, history = 0, -1.0, []
     if resume_ckpt is not None:
