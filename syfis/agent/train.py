@@ -36,7 +36,6 @@ from syfis.agent.evaluate import default_features, evaluate, load_split, write_p
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
 from syfis.agent.split_stats import SplitWindow
-from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 from syfis.checkpointing import rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
@@ -47,6 +46,7 @@ from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.jsonio import dumps_finite
 from syfis.progress import JobProgress
+from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -85,6 +85,15 @@ def batch_indices(n: int, iteration: int, batch: int, dist: Dist, seed: int) -> 
             perms[epoch] = np.random.default_rng(stable_seed(seed, "agent-epoch", epoch)).permutation(n)
         out.append(int(perms[epoch][pos]))
     return out
+
+
+def clipped_parameters(agent: NavigationAgent) -> list[nn.Parameter]:
+    """The parameters whose gradient norm ``grad_clip`` bounds: the navigator's, as Recurrent VLN-BERT
+    and VLN-Trans clip ``vln_bert.parameters()`` only — not the critic (its own optimizer there) nor the
+    translator (their speaker encoder / decoder, which holds the split projection)."""
+    others = (agent.critic, agent.translator, getattr(agent, "split_head", None))
+    own = {id(p) for m in others if m is not None for p in m.parameters()}
+    return [p for p in agent.parameters() if p.requires_grad and id(p) not in own]
 
 
 # --- loss -------------------------------------------------------------------------------------------
@@ -302,7 +311,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip > 0:
-                nn.utils.clip_grad_norm_([p for p in agent.parameters() if p.requires_grad], config.grad_clip)
+                nn.utils.clip_grad_norm_(clipped_parameters(agent), config.grad_clip)
             optimizer.step()
             done = it + 1
             split_window.add(logs)
