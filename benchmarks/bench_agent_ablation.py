@@ -7,9 +7,9 @@ one blind (``blind_vision``: same capacity, visual features zeroed, angles kept)
 weights every row trains the same further iterations, evaluated every ``--eval-every``:
 
 - ``baseline``: no translator (the control with the same initialisation and budget);
-- ``full``: VLN-Trans — the seeing translator, fine-tuned with SIG + SS (β2 = 1, β3 = 0.1);
+- ``full``: VLN-Trans — the seeing translator, fine-tuned with SIG + SS (β2 = 1; SS as ``SPLIT``);
 - ``blind``: the same with the blind translator (capacity without grounding);
-- ``frozen`` (optional, ``--rows``): the seeing translator kept fixed, SS only.
+- ``frozen`` (optional, ``--rows``): the seeing translator kept fixed, SS only (β2 = 0).
 
 A run's score is the mean SR and SPL of its last ``--score-last`` evaluations on the held-out houses;
 rows are compared by paired differences over seeds (t-interval, n − 1 df) and by a bootstrap over the
@@ -39,11 +39,14 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 # translator pre-training per kind: both SIG + DSL; "blind" zeroes the visual features
 TRANSLATORS = {"seeing": {"alpha_dsl": 1.0}, "blind": {"alpha_dsl": 1.0, "blind_vision": True}}
+# SS as docs/agent.md "SS" measured it to learn in a short run: the split head reads the agent's state,
+# at 10 x the learning rate, with β3 = 1 (departures from the paper's 0.1, stated in the protocol)
+SPLIT = dict(split_reads_state=True, split_lr_scale=10.0, ss_weight=1.0)
 ROWS: dict[str, dict | None] = {
     "baseline": None,
-    "full": dict(translator="seeing", freeze_translator=False, sig_weight=1.0, ss_weight=0.1),
-    "blind": dict(translator="blind", freeze_translator=False, sig_weight=1.0, ss_weight=0.1),
-    "frozen": dict(translator="seeing", freeze_translator=True, sig_weight=0.0, ss_weight=0.1),
+    "full": dict(translator="seeing", freeze_translator=False, sig_weight=1.0, **SPLIT),
+    "blind": dict(translator="blind", freeze_translator=False, sig_weight=1.0, **SPLIT),
+    "frozen": dict(translator="seeing", freeze_translator=True, sig_weight=0.0, **SPLIT),
 }
 COMPARISONS = {"full - baseline": ("full", "baseline"), "full - blind": ("full", "blind"),
                "blind - baseline": ("blind", "baseline"), "frozen - baseline": ("frozen", "baseline")}

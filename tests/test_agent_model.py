@@ -185,7 +185,9 @@ def test_x_double_prime_is_the_split_head_scalar_times_x():
     import torch.nn.functional as F
 
     torch.manual_seed(0)
-    agent = NavigationAgent(TINY, vocab_size=20, feature_dim=FEAT, translator=_translator()).eval()
+    # the paper's head (X~' alone); the default also reads the state (tests/test_agent_split_stats.py)
+    agent = NavigationAgent(TINY.override(split_reads_state=False), vocab_size=20, feature_dim=FEAT,
+                            translator=_translator()).eval()
     assert not hasattr(agent, "translation_gate")
     ids, mask, cand, cmask = _batch(agent)
     state, ctx = agent.encode_language(ids, mask)

@@ -89,3 +89,31 @@ def test_train_agent_logs_ss_and_its_prior_per_window(world):  # noqa: F811
     for r in records:
         assert 0.0 < r["ss_prior"] <= math.log(2) + 1e-9
         assert r["ss"] > 0.0
+
+
+def test_split_head_reads_the_state_and_trains_at_its_own_rate(world):  # noqa: F811
+    from syfis.agent.train import parameter_groups
+
+    _, _, ckpt_path = world
+    translator, _, tokenizer = load_pretrained_translator(ckpt_path)
+    torch.manual_seed(0)
+    config = AgentConfig(**TINY, split_lr_scale=10.0)
+    agent = NavigationAgent(config, len(tokenizer), 8 + 128, translator).eval()
+    assert agent.split_head[0].in_features == 32 + 32  # [X~'_i; state]
+    ids = torch.tensor([[tokenizer.cls_id, 5, 6, tokenizer.sep_id]])
+    state, ctx = agent.encode_language(ids, torch.ones_like(ids, dtype=torch.bool))
+    feats, mask = torch.randn(1, 3, 136), torch.ones(1, 3, dtype=torch.bool)
+    angle = torch.zeros(1, 128)
+    a = agent.step(state, ctx, angle, feats, mask).split_logits
+    b = agent.step(state + 1.0, ctx, angle, feats, mask).split_logits
+    assert not torch.allclose(a, b)  # another state, another split at the same views
+    groups = parameter_groups(agent)
+    assert groups[1]["lr"] == pytest.approx(10 * config.lr)
+    assert {id(p) for p in groups[1]["params"]} == {id(p) for p in agent.split_head.parameters()}
+    assert sum(len(g["params"]) for g in groups) == len(list(agent.parameters()))
+    # the paper's head (X~' alone) and configs saved before the option
+    assert NavigationAgent(AgentConfig(**TINY, split_reads_state=False), len(tokenizer), 136,
+                           translator).split_head[0].in_features == 32
+    saved = AgentConfig(**TINY).to_dict()
+    del saved["split_reads_state"]
+    assert AgentConfig.from_dict(saved).split_reads_state is False

@@ -29,8 +29,8 @@ class AgentConfig(TextConfig):
     use_translator: bool = True
     freeze_translator: bool = False  # keep the pre-trained translator fixed (VLN-Trans-R2R: also β2 = β3 = 0)
     # a departure from the paper (docs/agent.md, "SS"): the split head reads [X~'_i; the agent's state]
-    # instead of X~'_i alone, so that it can know how far along the path the agent is
-    split_reads_state: bool = False
+    # instead of X~'_i alone — X~' says nothing of how far along its path the agent is, the state does
+    split_reads_state: bool = True
     # the split head's learning rate is lr x this: it starts fresh in fine-tuning and gets one update per
     # iteration, far fewer than it needs to leave the prior within a short run (docs/agent.md, "SS")
     split_lr_scale: float = 1.0
@@ -65,6 +65,13 @@ class AgentConfig(TextConfig):
     # also write each evaluation's trajectories (predictions/{split}_{iter}.json, the submission format):
     # per-episode scores of every evaluation, e.g. for a bootstrap over paths (the ablation)
     eval_predictions: bool = False
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> AgentConfig:
+        if "split_reads_state" not in data and data.get("use_translator", True):
+            # configs saved before the option describe split heads that read X~' alone
+            data = {**data, "split_reads_state": False}
+        return super().from_dict(data, source)
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
