@@ -51,7 +51,10 @@ ROWS: dict[str, dict | None] = {
 COMPARISONS = {"full - baseline": ("full", "baseline"), "full - blind": ("full", "blind"),
                "blind - baseline": ("blind", "baseline"), "frozen - baseline": ("frozen", "baseline")}
 PAPER_SMALLEST_GAIN = 2.0  # SR points: the refutation threshold of the decision rule
-T95 = {}  # filled lazily: two-sided 95 % t quantiles by degrees of freedom
+# two-sided 95 % Student t quantiles t_0.975(df), df = 1 … 30 (standard tables); beyond, the normal's
+T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+       2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+       2.045, 2.042]
 
 
 def cli(*args: str) -> list[str]:
@@ -139,7 +142,8 @@ def plan(args: argparse.Namespace) -> list[tuple[Path, list[str], list[Path]]]:
     for seed in args.seeds:
         base = w / f"stage1_s{seed}"
         cfg = write_json(w / "cfg" / f"stage1_s{seed}.json",
-                         {**agent_common, "seed": seed, "checkpoint_every": args.base_iters})
+                         {"eval_every": args.base_eval_every, "log_every": 10, "rl_weight": args.rl_weight,
+                          "use_translator": False, "seed": seed, "checkpoint_every": args.base_iters})
         tasks.append((base.with_suffix(".done"), cli("train-agent", *data, "--out", str(base), "--config",
                                                      str(cfg), "--iters", str(args.base_iters)), []))
         for kind in kinds:
@@ -177,7 +181,8 @@ def cmd_run(args: argparse.Namespace) -> None:
     tasks = plan(args)
     plan_file = w / "plan.json"
     previous = json.loads(plan_file.read_text())["args"] if plan_file.exists() else None
-    fixed = ("base_iters", "translator_steps", "iters", "eval_every", "rl_weight", "score_last", "data_dir")
+    fixed = ("base_iters", "base_eval_every", "translator_steps", "iters", "eval_every", "rl_weight",
+             "score_last", "data_dir")
     if previous and any(previous.get(k) != vars(args)[k] for k in fixed):
         raise SystemExit(f"{plan_file}: this work folder was planned with other settings "
                          f"({ {k: previous.get(k) for k in fixed} }); use another --work")
@@ -205,11 +210,7 @@ def read_evals(run: Path) -> list[dict]:
 
 
 def t95(df: int) -> float:
-    if df not in T95:
-        from scipy.stats import t
-
-        T95[df] = float(t.ppf(0.975, df))
-    return T95[df]
+    return T95[df - 1] if df <= len(T95) else 1.96
 
 
 def paired(values: list[float]) -> dict:
@@ -468,6 +469,7 @@ def main() -> None:
     r.add_argument("--features", default=None)
     r.add_argument("--seeds", type=int, nargs="+", default=list(range(8)))
     r.add_argument("--base-iters", type=int, default=300)
+    r.add_argument("--base-eval-every", type=int, default=100)
     r.add_argument("--translator-steps", type=int, default=200)
     r.add_argument("--iters", type=int, default=150, help="further iterations of every row")
     r.add_argument("--eval-every", type=int, default=25)
