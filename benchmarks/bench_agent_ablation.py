@@ -139,13 +139,23 @@ def plan(args: argparse.Namespace) -> list[tuple[Path, list[str], list[Path]]]:
     agent_common = {"eval_every": args.eval_every, "eval_predictions": True, "log_every": 10,
                     "rl_weight": args.rl_weight}
     tasks = []
-    for seed in args.seeds:
+    if args.val_episodes:
+        data += ["--val-episodes", args.val_episodes]
+
+    def stage1(seed: int) -> Path:
         base = w / f"stage1_s{seed}"
         cfg = write_json(w / "cfg" / f"stage1_s{seed}.json",
                          {"eval_every": args.base_eval_every, "log_every": 10, "rl_weight": args.rl_weight,
                           "use_translator": False, "seed": seed, "checkpoint_every": args.base_iters})
         tasks.append((base.with_suffix(".done"), cli("train-agent", *data, "--out", str(base), "--config",
                                                      str(cfg), "--iters", str(args.base_iters)), []))
+        return base
+
+    # --shared-stage1: one stage-1 model (seed 0) is every seed's starting point, as PREVALENT is every
+    # row's in the paper; seeds then vary translator pre-training and fine-tuning
+    shared = stage1(0) if args.shared_stage1 else None
+    for seed in args.seeds:
+        base = shared if shared is not None else stage1(seed)
         for kind in kinds:
             tr = w / f"translator_{kind}_s{seed}"
             tcfg = write_json(w / "cfg" / f"translator_{kind}_s{seed}.json",
@@ -175,14 +185,25 @@ def plan(args: argparse.Namespace) -> list[tuple[Path, list[str], list[Path]]]:
     return tasks
 
 
+def first_instructions(data_dir: str, out: Path) -> Path:
+    """val_unseen with each path's first instruction only: every held-out path, a third of the evaluation
+    cost (the path bootstrap resamples paths, so more paths matter more than more instructions per path)."""
+    from syfis.datadir import DataDir
+
+    records = json.loads(DataDir.open(data_dir).episodes_file("r2r", "val_unseen").read_text())
+    return write_json(out, [{**r, "instructions": r["instructions"][:1]} for r in records])
+
+
 def cmd_run(args: argparse.Namespace) -> None:
     w = Path(args.work)
     w.mkdir(parents=True, exist_ok=True)
+    args.val_episodes = (str(first_instructions(args.data_dir, w / "val_unseen_first.json"))
+                         if args.one_instruction_per_path else None)
     tasks = plan(args)
     plan_file = w / "plan.json"
     previous = json.loads(plan_file.read_text())["args"] if plan_file.exists() else None
-    fixed = ("base_iters", "base_eval_every", "translator_steps", "iters", "eval_every", "rl_weight",
-             "score_last", "data_dir")
+    fixed = ("base_iters", "base_eval_every", "shared_stage1", "one_instruction_per_path", "translator_steps",
+             "iters", "eval_every", "rl_weight", "score_last", "data_dir")
     if previous and any(previous.get(k) != vars(args)[k] for k in fixed):
         raise SystemExit(f"{plan_file}: this work folder was planned with other settings "
                          f"({ {k: previous.get(k) for k in fixed} }); use another --work")
@@ -225,7 +246,7 @@ def paired(values: list[float]) -> dict:
 class PathScores:
     """Per held-out path, each run's summed SR / SPL over its scored evaluations: for the bootstrap."""
 
-    def __init__(self, data_dir: str, split: str) -> None:
+    def __init__(self, data_dir: str, split: str, file: str | None = None) -> None:
         from syfis.agent.evaluate import default_features, load_split
         from syfis.datadir import DataDir
         from syfis.env import SkipReport
@@ -233,7 +254,8 @@ class PathScores:
 
         data = DataDir.open(data_dir)
         self.graphs = data.graphs()
-        eps = load_split(data, split, open_features(default_features(data)), SkipReport(), self.graphs)
+        eps = load_split(data, split, open_features(default_features(data)), SkipReport(), self.graphs,
+                         file=Path(file) if file else None)
         self.episodes = {ep.instr_id: ep for ep in eps}
         self.paths = sorted({self.path_of(i) for i in self.episodes})
         self.index = {p: k for k, p in enumerate(self.paths)}
@@ -268,7 +290,7 @@ def summarize(w: Path, with_bootstrap: bool = True, resamples: int = 2000) -> di
     runs: dict[str, dict[int, dict]] = {}
     for name in ["stage 1", *[r for r in ROWS if r in a["rows"]]]:
         slug = "stage1" if name == "stage 1" else name
-        for seed in a["seeds"]:
+        for seed in ([0] if name == "stage 1" and a.get("shared_stage1") else a["seeds"]):
             run = w / f"{slug}_s{seed}"
             done = run.with_suffix(".done")
             if not done.exists():
@@ -291,7 +313,7 @@ def summarize(w: Path, with_bootstrap: bool = True, resamples: int = 2000) -> di
                 c = json.loads(done.read_text())
                 pre.setdefault(kind, {})[seed] = {"cpu_s": c["cpu_s"], "wall_s": c["wall_s"]}
     comparisons = {}
-    scorer = PathScores(a["data_dir"], "val_unseen") if with_bootstrap else None
+    scorer = PathScores(a["data_dir"], "val_unseen", a.get("val_episodes")) if with_bootstrap else None
     path_sums: dict[tuple[str, int], np.ndarray] = {}
 
     def sums(row: str, seed: int) -> np.ndarray:
@@ -470,6 +492,9 @@ def main() -> None:
     r.add_argument("--seeds", type=int, nargs="+", default=list(range(8)))
     r.add_argument("--base-iters", type=int, default=300)
     r.add_argument("--base-eval-every", type=int, default=100)
+    r.add_argument("--shared-stage1", action="store_true", help="one stage-1 model (seed 0) for every seed")
+    r.add_argument("--one-instruction-per-path", action="store_true",
+                   help="evaluate on each held-out path's first instruction (a file in --work)")
     r.add_argument("--translator-steps", type=int, default=200)
     r.add_argument("--iters", type=int, default=150, help="further iterations of every row")
     r.add_argument("--eval-every", type=int, default=25)
