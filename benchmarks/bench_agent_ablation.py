@@ -416,6 +416,8 @@ def cmd_report(args: argparse.Namespace) -> None:
                            "state: SS could not learn), 3 seeds, one final checkpoint; superseded by v2",
                     "result": retired} if retired else None,
     }
+    # no machine paths in the recorded result: the work folder's parent is $WORK
+    doc = json.loads(json.dumps(doc).replace(str(w.resolve().parent), "$WORK"))
     write_json(out, doc)
     _plot(doc, out.with_suffix(".png"))
     print(f"decision: {decision} — {reason}")
