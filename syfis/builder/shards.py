@@ -11,24 +11,23 @@ from __future__ import annotations
 import os
 import time
 from contextlib import nullcontext
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from syfis.builder import assembly, draws
-from syfis.builder.columns import WRITE_SCHEMA, chunk_table
+from syfis.builder.columns import WRITE_SCHEMA, Dictionaries, Template, chunk_table
 from syfis.builder.executor import Executor
-from syfis.builder.output import is_disk_full
-from syfis.builder.spill import to_trajectories
+from syfis.builder.keytables import Categories, SetTables
+from syfis.builder.output import OutputDir, is_disk_full
+from syfis.builder.scan import Numbering
+from syfis.builder.spill import ShardSource, to_trajectories
 from syfis.builder.steps import expand
 from syfis.builder.trajectories import Trajectories
 from syfis.dataset import SCHEMA_VERSION, ShardCounts, write_json_atomic
 from syfis.errors import SyfisError
 from syfis.hashing import sha256_file
-
-if TYPE_CHECKING:
-    from syfis.builder.pipeline import ShardWork
 
 # Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded;
 # they reach the writer as dictionary arrays (columns.WRITE_SCHEMA), so it stores our codes as they are.
@@ -75,6 +74,34 @@ def shard_bounds(n: int, num_shards: int, i: int) -> tuple[int, int]:
 CHUNK_TRAJECTORIES = 16_384
 
 
+@dataclass(frozen=True)
+class ShardWork:
+    """Everything a shard needs (read-only; forked workers share it): the task of the executor.
+
+    The build's pipeline (:mod:`.pipeline`) makes it; it lives here, with the code that consumes it.
+    """
+
+    split: str
+    seed: int
+    negatives: int
+    hard_negatives: int
+    out: OutputDir
+    num_shards: int
+    fingerprint: str
+    numbering: Numbering
+    categories: Categories
+    sets: SetTables
+    dicts: Dictionaries
+    template: Template
+    source: ShardSource | None = None
+
+    def bounds(self, i: int) -> tuple[int, int]:
+        return int(self.source.bounds[i]), int(self.source.bounds[i + 1])
+
+    def __call__(self, i: int) -> dict:
+        return build_shard(self, i)
+
+
 def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     """The table of the trajectories ``trajs`` (final numbering, id order), updating ``stats``."""
     index = work.numbering.index
@@ -90,11 +117,9 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
         if c and count:
             dropped[sets.reason_names[c]] = dropped.get(sets.reason_names[c], 0) + count
     # Draws only for the rows that are written: "no repeated phrase in a trajectory" is about its rows.
-    traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.traj_id, trajs.numbers())
+    numbers = trajs.numbers()  # the ids' text is only needed when some id is not a plain number
+    traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.ids() if numbers is None else [], numbers)
     streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
-    kept_verbs = assembly.draw_verbs(
-        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives
-    )
     kr = key_rows[keep]
     k = sets.keyed
     negatives = assembly.draw_negative_landmarks(
@@ -108,6 +133,11 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
         work.negatives,
         work.hard_negatives,
     )
+    # Each phrase is drawn among those whose spatial word fits its landmark: the negatives' come after them.
+    kept_verbs = assembly.draw_verbs(
+        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives,
+        work.dicts.fit, k.positive[kr], negatives.labels,
+    )
     kept = steps.take(keep)
     table = chunk_table(
         work.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, work.dicts,
@@ -119,6 +149,7 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     stats.trajectories_with_rows += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
     stats.fallback += int(k.fallback[kr].sum())
     stats.anchor_missing += int((kept_verbs.anchor < 0).sum())
+    stats.phrase_fallback += kept_verbs.fallbacks()
     stats.hard_negatives += int(negatives.hard.sum())
     stats.easy_negatives += int((negatives.labels >= 0).sum() - negatives.hard.sum())
     cats = stats.categories
