@@ -117,7 +117,7 @@ def register(app: typer.Typer) -> None:
         hard_negatives: int = typer.Option(
             None, "--hard-negatives", help="How many negatives are hard (T∩O) when enough exist (default 1)."
         ),
-        template: str = typer.Option(
+        template: str = typer.Option(  # the default spelled out: syfis.dataset.DEFAULT_TEMPLATE (tested)
             None, "--template", help='Sub-instruction template, default "{verb} the {landmark}".'
         ),
         overwrite: bool = typer.Option(

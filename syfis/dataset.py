@@ -52,6 +52,12 @@ READABLE_SCHEMA_VERSIONS = (SCHEMA_VERSION,)
 INFO_FORMAT = "syfis.info/2"
 READABLE_INFO_FORMATS = ("syfis.info/1", INFO_FORMAT)
 
+# The sub-instruction a row's positive, anchor and negatives are made with when the build names none
+# (BuildConfig.template): {verb} is the motion indicator with its spatial indicator ("turn left towards");
+# the landmark labels are bare common nouns, so the article belongs here (syfis.motion.phrasing).
+# ``syfis inspect --validate`` checks the rows against it when info.json records no template.
+DEFAULT_TEMPLATE = "{verb} the {landmark}"
+
 NEGATIVE_TYPE = pa.struct([("text", pa.string()), ("landmark", pa.string()), ("kind", pa.string())])
 
 SCHEMA = pa.schema(

@@ -136,3 +136,29 @@ def test_no_other_module_parses_shard_names_or_info_json():
             ):
                 offenders.append(f"{path.relative_to(REPO)}:{line}: {text}")
     assert offenders == []
+
+
+def test_the_default_template_has_one_home():
+    """The builder fills DEFAULT_TEMPLATE and inspect checks rows against it: both import syfis.dataset's.
+
+    The one copy allowed is `syfis build --help`'s text (the CLI does not import pyarrow to draw its help),
+    and that one is checked against the constant here.
+    """
+    from typer.main import get_command
+
+    from syfis.builder.config import BuildConfig
+    from syfis.cli.app import app
+    from syfis.inspect import rows, validate
+
+    spelled = []
+    for path in [*(REPO / "syfis").rglob("*.py"), *(REPO / "cli").rglob("*.py")]:
+        if path != REPO / "syfis" / "dataset.py":
+            spelled += [f"{path.relative_to(REPO)}:{line}" for line, text in _code_strings(path)
+                        if text.strip("rbfuRBFU\"'") == ds.DEFAULT_TEMPLATE]
+    assert spelled == []
+    assert BuildConfig().template == ds.DEFAULT_TEMPLATE
+    assert rows.check_rows.__defaults__[0] == ds.DEFAULT_TEMPLATE
+    assert validate._config_expectations(None) == (ds.DEFAULT_TEMPLATE, None)
+    build = get_command(app).commands["build"]
+    (template_help,) = [p.help for p in build.params if p.name == "template"]
+    assert f'"{ds.DEFAULT_TEMPLATE}"' in template_help

@@ -27,10 +27,6 @@ from syfis.builder.world import GraphIndex
 from syfis.dataset import NEGATIVE_TYPE, SCHEMA, SCHEMA_VERSION  # noqa: F401
 from syfis.errors import SyfisError
 
-# {verb} is the motion indicator with its spatial indicator ("turn left towards"); the landmark labels are
-# bare common nouns, so the article belongs here (syfis.motion.phrasing).
-DEFAULT_TEMPLATE = "{verb} the {landmark}"
-
 
 @dataclass(frozen=True)
 class Template:

@@ -19,9 +19,9 @@ from pathlib import Path
 from typing import ClassVar
 
 from syfis import configfile
-from syfis.builder.columns import DEFAULT_TEMPLATE
 from syfis.builder.sets import NO_DISTINCTIVE_POLICIES
 from syfis.configfile import DataclassConfig
+from syfis.dataset import DEFAULT_TEMPLATE
 from syfis.errors import DataError, SyfisError
 
 DEFAULT_OUT = "syfis-out"

@@ -13,10 +13,9 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
+from syfis.dataset import DEFAULT_TEMPLATE
 from syfis.geometry import NUM_VIEWS
 from syfis.inspect.stats import CATEGORIES, NEGATIVE_KINDS
-
-DEFAULT_TEMPLATE = "{verb} the {landmark}"  # syfis.builder.columns.DEFAULT_TEMPLATE
 
 # the columns the row pass reads for every row; ``target_labels`` and ``num_negatives`` when present
 ROW_COLUMNS = ("category", "verb", "landmark", "positive", "anchor", "negatives", "distinctive", "hard",
