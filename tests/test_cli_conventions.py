@@ -8,7 +8,7 @@ import re
 import signal
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 import pytest
@@ -19,11 +19,14 @@ COMPUTE_VERBS = ("build", "landmarks", "train-translator", "eval-translator", "t
 LONG_VERBS = ("build", "landmarks", "train-translator", "train-agent")
 
 ENV = {**os.environ, "COLUMNS": "200", "HF_HUB_OFFLINE": "1", "PYTHONPATH": str(REPO)}
+# Hang guards, not speed limits: on the shared 2-core machine at load 15 a job takes minutes to import
+# torch and reach its loop, and the old 120 s limits were what made these tests flaky under load.
+HANG_S = 600
 
 
 def _syfis(*args, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "syfis.cli.app", *map(str, args)], capture_output=True,
-                          text=True, env=ENV, cwd=REPO, timeout=120, **kw)
+                          text=True, env=ENV, cwd=REPO, timeout=HANG_S, **kw)
 
 
 def _all_commands() -> list[tuple[str, ...]]:
@@ -165,24 +168,32 @@ def _start(args: list) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True, env=ENV, cwd=REPO)
 
 
-def _signal_after(proc: subprocess.Popen, label: str, at_least: int, signum: int,
-                  timeout: float = 120) -> tuple[str, str]:
+def _signal_after(proc: subprocess.Popen, label: str, at_least: int, signum: int) -> tuple[str, str]:
     """Read progress lines until one of ``label`` says ``at_least`` are done, then send ``signum``;
-    return stdout and stderr."""
+    return stdout and stderr.
+
+    A progress line is printed inside the loop's ``with StopOnSignal()``, so once one is seen the handler
+    is installed and the signal is always sent — however long the job took to get there. (A wall-clock
+    deadline here used to give up without signalling when the machine was loaded, leaving a 1M-step job
+    to run into ``communicate``'s timeout.) Only a job that hangs is killed, by a watchdog, and fails.
+    """
     pattern = re.compile(rf"^{label}: ([\d,]+)/")
     seen = []
-    deadline = time.monotonic() + timeout
-    for line in proc.stdout:
-        seen.append(line)
-        m = pattern.search(line)
-        if m and int(m.group(1).replace(",", "")) >= at_least:
-            proc.send_signal(signum)
-            break
-        if time.monotonic() > deadline:
-            break
-    else:
-        pytest.fail("the job ended before it was signalled:\n" + "".join(seen) + proc.stderr.read())
-    out, err = proc.communicate(timeout=120)
+    watchdog = threading.Timer(HANG_S, proc.kill)
+    watchdog.start()
+    try:
+        for line in proc.stdout:
+            seen.append(line)
+            m = pattern.search(line)
+            if m and int(m.group(1).replace(",", "")) >= at_least:
+                proc.send_signal(signum)
+                break
+        else:
+            pytest.fail(f"the job ended (rc {proc.wait()}) before it was signalled:\n" + "".join(seen)
+                        + proc.stderr.read())
+        out, err = proc.communicate()
+    finally:
+        watchdog.cancel()
     return "".join(seen) + out, err
 
 
