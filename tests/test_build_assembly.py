@@ -44,6 +44,17 @@ def test_nth_unused_matches_brute_force():
         assert draws.nth_unused(np.array([u]), padded)[0] == free[u]
 
 
+def test_group_visits_numbers_each_groups_rows_in_order():
+    # by hand: group 7 holds rows 0 (order 5), 2 (order 1), 3 (order 3); group 2 holds rows 1 and 4
+    group = np.array([7, 2, 7, 7, 2])
+    order = np.array([5, 9, 1, 3, 0])
+    perm, visit = draws.group_visits(group, order)
+    assert perm.tolist() == [4, 1, 2, 3, 0]
+    assert visit.tolist() == [0, 1, 0, 1, 2]
+    empty = draws.group_visits(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
+    assert [a.tolist() for a in empty] == [[], []]
+
+
 def test_anchor_and_negatives_use_other_verbs_of_the_same_category():
     index = _index()
     traj, step, cat, streams = _steps(300, [0, 0, 3, 1, 0, 3])

@@ -152,11 +152,7 @@ def _draw_positive(fit: PhraseFit, label: np.ndarray, group: np.ndarray, order: 
     picks = np.full(rows, -1, dtype=np.int64)
     if rows == 0:
         return picks
-    perm = np.lexsort((order, group))
-    g = group[perm]
-    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
-    run = np.diff(np.r_[starts, rows])
-    occ = np.arange(rows) - np.repeat(starts, run)
+    perm, occ = draws.group_visits(group, order)
     n_sorted, lab_sorted, start_sorted = n[perm], label[perm], start[perm]
     picked_global = np.full(rows, -1, dtype=np.int64)  # in sorted order
     picked_local = np.full(rows, -1, dtype=np.int64)

@@ -88,6 +88,18 @@ def nth_unused(u: np.ndarray, excluded: np.ndarray) -> np.ndarray:
     return u
 
 
+def group_visits(group: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(perm, visit): the rows sorted by (group, order), and each sorted row's visit number in its group.
+
+    ``visit[k]`` is 0 for the first row of a group, 1 for the next, ...: the row ``perm[k]`` is its group's
+    ``visit[k]``-th, and the row visited before it in its group is ``perm[k - 1]`` (when ``visit[k] > 0``).
+    """
+    perm = np.lexsort((order, group))
+    g = group[perm]
+    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    return perm, np.arange(len(g)) - np.repeat(starts, np.diff(np.r_[starts, len(g)]))
+
+
 def draw_without_repeats(
     group: np.ndarray, order: np.ndarray, n: np.ndarray, streams: np.ndarray, draw: int
 ) -> np.ndarray:
@@ -102,11 +114,7 @@ def draw_without_repeats(
     picks = np.full(rows, -1, dtype=np.int64)
     if rows == 0:
         return picks
-    perm = np.lexsort((order, group))
-    g = group[perm]
-    starts = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
-    run = np.diff(np.r_[starts, rows])
-    occ = np.arange(rows) - np.repeat(starts, run)
+    perm, occ = group_visits(group, order)
     n_sorted = np.asarray(n, dtype=np.int64)[perm]
     picked_sorted = np.full(rows, -1, dtype=np.int64)
     for j in range(int(occ.max()) + 1):
