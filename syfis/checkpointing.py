@@ -2,6 +2,10 @@
 renamed (a partial file is never mistaken for a checkpoint), loading with clear errors, shape-checked
 weights, and the RNG states that make a resumed run continue exactly.
 
+Every weights file is read with ``torch.load(weights_only=True)`` or as ``.safetensors``, so a file from
+someone else can hold tensors and plain values but never run code: checkpoints therefore store only
+tensors, numbers, strings, lists and dicts (RNG states included, see :func:`rng_state`).
+
 Each model's own module (``syfis.translator.checkpoint``, ``syfis.agent.checkpoint``) decides what its
 checkpoint dict holds.
 """
@@ -9,7 +13,9 @@ checkpoint dict holds.
 from __future__ import annotations
 
 import os
+import pickle
 import random
+import re
 from pathlib import Path
 
 import numpy as np
@@ -19,14 +25,21 @@ from syfis.errors import DataError
 
 
 def rng_state() -> dict:
-    """This process's torch, numpy and Python RNG states."""
-    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    """This process's torch, numpy and Python RNG states, as a tensor and plain values (numpy's own state
+    holds an array, which a weights-only load refuses)."""
+    numpy = np.random.get_state(legacy=False)
+    numpy = {**numpy, "state": {"key": numpy["state"]["key"].tolist(), "pos": int(numpy["state"]["pos"])}}
+    version, internal, gauss = random.getstate()
+    return {"torch": torch.get_rng_state(), "numpy": numpy, "python": [version, list(internal), gauss]}
 
 
 def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
-    np.random.set_state(state["numpy"])
-    random.setstate(state["python"])
+    numpy = state["numpy"]
+    key = np.asarray(numpy["state"]["key"], dtype=np.uint32)
+    np.random.set_state({**numpy, "state": {"key": key, "pos": numpy["state"]["pos"]}})
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
 
 
 def training_state(model: torch.nn.Module, optimizer: torch.optim.Optimizer | None,
@@ -51,6 +64,54 @@ def save_checkpoint_file(path: str | Path, ckpt: dict) -> Path:
     return path
 
 
+SAFETENSORS = ".safetensors"
+
+
+def read_weights(path: str | Path, how_to_make: str, what: str = "checkpoint") -> object:
+    """What a weights file holds, read without running any code: a ``.safetensors`` file (a flat dict of
+    tensors) or a ``torch.save`` file loaded with ``weights_only=True``. Every failure is one
+    :class:`DataError` naming the file; ``what`` names it in the message, ``how_to_make`` is the hint."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(path, "", f"{what} not found", how_to_make)
+    if path.suffix == SAFETENSORS:
+        from safetensors import SafetensorError
+        from safetensors.torch import load_file
+
+        try:
+            return load_file(path, device="cpu")
+        except (SafetensorError, OSError, ValueError) as e:
+            raise DataError(path, "", f"cannot read this .safetensors file, it is damaged or truncated ({e})",
+                            f"copy it again, or {how_to_make}") from None
+    with path.open("rb") as f:
+        head = f.read(4)
+    # torch.save writes a zip archive (legacy files: a pickle, first byte 0x80); anything else would
+    # reach the unpickler and fail with a message about its opcodes ("invalid literal for int()")
+    if not (head.startswith(b"PK\x03\x04") or head[:1] == b"\x80"):
+        raise DataError(path, "", f"not a {what} file: it begins with {head!r}, a torch {what} "
+                        f"is a zip archive (PK...) or a {SAFETENSORS} file", how_to_make)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        if "Weights only load failed" not in str(e):  # a damaged pickle, not a refused object
+            raise _damaged(path, e, how_to_make) from None
+        # torch names the refused object ("unsupported GLOBAL posix.system"); say which, in one line
+        found = re.search(r"GLOBAL (\S+)", str(e))
+        obj = f" ({found.group(1)})" if found else ""
+        raise DataError(path, "", f"the file holds a Python object{obj} besides tensors and plain values; "
+                        "syfis loads weights without running code, so it refuses the file",
+                        f"if you trust its source, re-save just its tensors (torch.save(state_dict) or "
+                        f"{SAFETENSORS}), or {how_to_make}") from None
+    except Exception as e:  # torch raises many types for a damaged file
+        raise _damaged(path, e, how_to_make) from None
+
+
+def _damaged(path: Path, e: Exception, how_to_make: str) -> DataError:
+    first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+    return DataError(path, "", f"cannot read checkpoint, the file is damaged or truncated "
+                     f"({type(e).__name__}: {first})", f"copy it again, or {how_to_make}")
+
+
 def load_checkpoint_file(path: str | Path, fmt: str, kind: str, how_to_make: str) -> dict:
     """The checkpoint dict at ``path``, checked to carry ``"format": fmt``.
 
@@ -59,18 +120,7 @@ def load_checkpoint_file(path: str | Path, fmt: str, kind: str, how_to_make: str
     path = Path(path)
     if not path.is_file():
         raise DataError(path, "", "checkpoint not found")
-    with path.open("rb") as f:
-        head = f.read(4)
-    # torch.save writes a zip archive (legacy files: a pickle, first byte 0x80); anything else would
-    # reach the unpickler and fail with a message about its opcodes ("invalid literal for int()")
-    if not (head.startswith(b"PK\x03\x04") or head[:1] == b"\x80"):
-        raise DataError(path, "", f"not a checkpoint file: it begins with {head!r}, a torch checkpoint "
-                        "is a zip archive (PK...)", how_to_make)
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # torch raises many types for a damaged file
-        raise DataError(path, "", f"cannot read checkpoint, the file is damaged or truncated "
-                        f"({type(e).__name__}: {e})", f"copy it again, or {how_to_make}") from None
+    ckpt = read_weights(path, how_to_make)
     if not isinstance(ckpt, dict) or ckpt.get("format") != fmt:
         raise DataError(path, "", f"not a syfis {kind} checkpoint", how_to_make)
     return ckpt

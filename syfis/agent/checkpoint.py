@@ -15,11 +15,19 @@ import torch
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
 from syfis.agent.tokenizer import AgentTokenizer, tokenizer_from_dict
-from syfis.checkpointing import load_checkpoint_file, load_state_checked, save_checkpoint_file, training_state
+from syfis.checkpointing import (
+    load_checkpoint_file,
+    load_state_checked,
+    read_weights,
+    save_checkpoint_file,
+    training_state,
+)
 from syfis.errors import DataError
 
 FORMAT = "syfis-agent"
 VERSION = 1
+PRETRAINED_HINT = ("pass PREVALENT's pytorch_model.bin (or its .safetensors) or a `syfis train-agent` "
+                   "checkpoint")
 
 
 @dataclass
@@ -128,7 +136,7 @@ def unwrap_state_dict(obj: object, path: Path) -> dict:
     if isinstance(obj, dict) and "state_dict" in obj and isinstance(obj["state_dict"], dict):
         obj = obj["state_dict"]
     if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):
-        raise DataError(path, "", "not a state dict of tensors", "pass PREVALENT's pytorch_model.bin")
+        raise DataError(path, "", "not a state dict of tensors", PRETRAINED_HINT)
     return obj
 
 
@@ -166,12 +174,7 @@ def load_pretrained_weights(
     The word embeddings must have one row per token of ``tokenizer``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "", "pretrained weights not found")
-    try:
-        raw = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise DataError(path, "", f"cannot read weights: {e}") from None
+    raw = read_weights(path, PRETRAINED_HINT, "pretrained weights")
     if isinstance(raw, dict) and raw.get("format") == FORMAT:
         if raw["tokenizer"]["digest"] != tokenizer.digest():
             raise DataError(path, "tokenizer", "the agent checkpoint's vocabulary differs from this run's",

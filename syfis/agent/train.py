@@ -25,6 +25,7 @@ import torch
 from torch import nn
 
 from syfis.agent.checkpoint import (
+    PRETRAINED_HINT,
     build_agent,
     load_checkpoint,
     load_pretrained_translator,
@@ -36,7 +37,7 @@ from syfis.agent.evaluate import default_features, evaluate, load_split
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
 from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
-from syfis.checkpointing import rng_state, set_rng_state
+from syfis.checkpointing import read_weights, rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
 from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
@@ -123,7 +124,7 @@ def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer
     """The tokenizer of ``--pretrained`` when it is an agent checkpoint, a BERT vocab.txt WordPiece when
     given, else the project's word vocabulary of the training instructions."""
     if setup.pretrained is not None and Path(setup.pretrained).is_file():
-        raw = torch.load(setup.pretrained, map_location="cpu", weights_only=False)
+        raw = read_weights(setup.pretrained, PRETRAINED_HINT, "pretrained weights")
         if isinstance(raw, dict) and raw.get("format") == "syfis-agent":
             return tokenizer_from_dict(raw["tokenizer"])
     if setup.vocab_txt is not None:

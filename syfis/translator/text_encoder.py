@@ -21,9 +21,11 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from syfis.agent.checkpoint import PRETRAINED_HINT
 from syfis.agent.config import PRESETS, AgentConfig
 from syfis.agent.model import BertEmbeddings, BertLayer, extended_mask
 from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
+from syfis.checkpointing import read_weights
 from syfis.env import instruction_words
 from syfis.errors import DataError
 
@@ -156,13 +158,7 @@ def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
 
     Returns (encoder, its tokenizer, a description saved in the translator checkpoint)."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "", "text encoder weights not found",
-                        "pass an agent checkpoint (`syfis train-agent`) or PREVALENT's pytorch_model.bin")
-    try:
-        raw = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise DataError(path, "", f"cannot read weights: {e}") from None
+    raw = read_weights(path, PRETRAINED_HINT, "text encoder weights")
     if isinstance(raw, dict) and raw.get("format") == "syfis-agent":
         config, tokenizer, state = _from_agent_checkpoint(raw, path)
     else:
