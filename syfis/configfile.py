@@ -48,6 +48,14 @@ class DataclassConfig:
             raise DataError("config", "", f"invalid {self.KIND} config: {e}") from None
 
 
+def check_budget(name: str, value: int, flag: str) -> None:
+    """A training budget must be at least one step: zero or less would save an untrained checkpoint as
+    if it were a result (``flag`` is the option that sets it)."""
+    if value <= 0:
+        raise ValueError(f"{name} must be at least 1, got {value} ({flag} / the config's {name}: with no "
+                         "training the checkpoint would be the untrained model)")
+
+
 def read_config_file(path: str | Path) -> dict:
     """The mapping of config keys to values that a JSON (``.json``) or YAML (anything else) file holds."""
     path = Path(path)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import DataclassConfig, load_preset_config
+from syfis.configfile import DataclassConfig, check_budget, load_preset_config
 from syfis.datadir import DATASETS
 from syfis.errors import DataError
 
@@ -73,6 +73,7 @@ class AgentConfig(DataclassConfig):
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
+        check_budget("iters", self.iters, "--iters")
 
 
 PRESETS: dict[str, AgentConfig] = {

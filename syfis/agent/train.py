@@ -132,6 +132,21 @@ def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer
     return WordTokenizer.build([ep.instruction for ep in train])
 
 
+def no_episodes_error(file: Path, skips: SkipReport) -> DataError:
+    """The error for a training file none of whose episodes can be trained on, naming the main reason."""
+    if not skips.counts:
+        return DataError(file, "", "the file holds no episodes", "pass an R2R-format episode file")
+    reason, n = max(skips.counts.items(), key=lambda item: item[1])
+    hint = "fix the file or leave it out"
+    if "empty instruction list" in reason:
+        hint = ("training needs instructions: a `syfis paths` file lists paths only; pass an R2R-format "
+                "file with instructions")
+    elif "no features" in reason:
+        hint = "pass --features covering these scans"
+    return DataError(file, "", f"no episode of this file can be trained on: {n} of {skips.total} skipped "
+                     f"because {reason} (e.g. {'; '.join(skips.examples.get(reason, []))})", hint)
+
+
 def _log(out_dir: Path, record: dict) -> None:
     with open(out_dir / LOG, "a", encoding="utf-8") as fh:
         fh.write(dumps_finite(record) + "\n")
@@ -172,9 +187,12 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
     train_files = setup.train_files or [data.episodes_file(config.dataset, "train")]
     train_eps: list[NavEpisode] = []
     for f in train_files:
-        train_eps.extend(load_split(data, "train", features, skips, graphs, config.dataset, Path(f)))
-    if not train_eps:
-        raise SyfisError(f"no trainable episodes in {', '.join(map(str, train_files))}: {skips.lines()}")
+        file_skips = SkipReport()
+        added = load_split(data, "train", features, file_skips, graphs, config.dataset, Path(f))
+        if not added:  # a file that adds nothing is a mistake (wrong file, paths without instructions)
+            raise no_episodes_error(Path(f), file_skips)
+        train_eps.extend(added)
+        skips.update(file_skips)
     val_eps = load_split(data, setup.val_split, features, skips, graphs, config.dataset, setup.val_file)
     if config.eval_max_episodes:
         val_eps = val_eps[: config.eval_max_episodes]

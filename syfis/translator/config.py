@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import DataclassConfig, load_preset_config
+from syfis.configfile import DataclassConfig, check_budget, load_preset_config
 
 GENERATOR_INPUTS = ("attended", "attended+text")
 
@@ -60,6 +60,7 @@ class TranslatorConfig(DataclassConfig):
         for name in ("hidden", "embed", "batch_size", "max_len"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
+        check_budget("steps", self.steps, "--steps")
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> TranslatorConfig:
