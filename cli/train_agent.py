@@ -58,6 +58,11 @@ def register(app: typer.Typer) -> None:
         strict_pretrained: bool = typer.Option(
             False, "--strict-pretrained", help="Fail when a backbone tensor is not in --pretrained."
         ),
+        allow_encoder_mismatch: bool = typer.Option(
+            False, "--allow-encoder-mismatch",
+            help="Warn instead of refusing when --translator was pre-trained on another language branch "
+            "than the one the agent starts from (--pretrained).",
+        ),
         freeze_translator: bool = typer.Option(
             False, "--freeze-translator", help="Keep the pre-trained translator fixed (no gradient)."
         ),
@@ -92,6 +97,7 @@ def register(app: typer.Typer) -> None:
         setup = TrainSetup(
             data.root, out, features, train_files, val_split, translator, pretrained, vocab, resume,
             val_file=val_episodes, strict_pretrained=strict_pretrained,
+            allow_encoder_mismatch=allow_encoder_mismatch,
         )
         summary = train(config, setup)
         for line in summary["skipped"]:

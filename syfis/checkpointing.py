@@ -12,6 +12,7 @@ checkpoint dict holds.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
 import random
@@ -124,6 +125,17 @@ def load_checkpoint_file(path: str | Path, fmt: str, kind: str, how_to_make: str
     if not isinstance(ckpt, dict) or ckpt.get("format") != fmt:
         raise DataError(path, "", f"not a syfis {kind} checkpoint", how_to_make)
     return ckpt
+
+
+def state_digest(state: dict[str, torch.Tensor]) -> str:
+    """A digest of tensors by name, dtype, shape and bytes: the identity of a set of weights (the text
+    encoder a translator was pre-trained on, compared with the language branch an agent starts from)."""
+    h = hashlib.sha256()
+    for key in sorted(state):
+        t = state[key].detach().cpu().contiguous()
+        h.update(f"{key}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes())
+    return "sha256:" + h.hexdigest()[:32]
 
 
 def load_state_checked(model: torch.nn.Module, state: dict, source: str, strict: bool) -> tuple[list, list]:

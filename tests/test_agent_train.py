@@ -56,6 +56,8 @@ def states_translator(tokenizer: WordTokenizer, hidden: int = 32) -> tuple[Trans
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory):
+    """A tiny data dir and a translator whose text encoder is random: the tests that train with it are
+    not about the recipe, so they pass allow_encoder_mismatch (test_loud_endings covers the check)."""
     root = tmp_path_factory.mktemp("agent")
     data = tiny_world(root / "data")
     tokenizer = WordTokenizer.build(
@@ -96,7 +98,7 @@ def test_pretrained_translator_is_the_one_loaded(world):
     out = root / "lr0"
     train(
         AgentConfig(**{**TINY, "iters": 1, "lr": 0.0, "eval_every": 0}),
-        TrainSetup(data.root, out, translator=ckpt_path),
+        TrainSetup(data.root, out, translator=ckpt_path, allow_encoder_mismatch=True),
         progress=False,
     )
     saved = load_checkpoint(out / "latest.pt")["model"]
@@ -116,7 +118,8 @@ def test_training_logs_losses_and_resumes_exactly(world):
     root, data, ckpt_path = world
     config = AgentConfig(**TINY)
     straight = root / "straight"
-    summary = train(config, TrainSetup(data.root, straight, translator=ckpt_path), progress=False)
+    summary = train(config, TrainSetup(data.root, straight, translator=ckpt_path,
+                                       allow_encoder_mismatch=True), progress=False)
     assert summary["skipped"] and "no features" in summary["skipped"][0]
     logs = [json.loads(line) for line in (straight / "log.jsonl").read_text().splitlines()]
     first = logs[0]["train"]
@@ -126,11 +129,12 @@ def test_training_logs_losses_and_resumes_exactly(world):
     split = root / "split"
     train(
         AgentConfig(**{**TINY, "iters": 2}),
-        TrainSetup(data.root, split, translator=ckpt_path),
+        TrainSetup(data.root, split, translator=ckpt_path, allow_encoder_mismatch=True),
         progress=False,
     )
     with pytest.raises(Exception, match="already holds a run"):
-        train(config, TrainSetup(data.root, split, translator=ckpt_path), progress=False)
+        train(config, TrainSetup(data.root, split, translator=ckpt_path, allow_encoder_mismatch=True),
+              progress=False)
     train(config, TrainSetup(data.root, split, translator=ckpt_path, resume=True), progress=False)
     a = load_checkpoint(straight / "latest.pt")
     b = load_checkpoint(split / "latest.pt")
@@ -207,7 +211,8 @@ def test_ddp_two_gloo_processes(world, tmp_path):
         from syfis.agent.train import TrainSetup, train
         cfg = AgentConfig(**{ {**TINY, "iters": 2, "eval_every": 0}!r})
         summary = train(cfg, TrainSetup({str(data.root)!r}, {str(tmp_path / "run")!r},
-                                         translator={str(ckpt_path)!r}), progress=False)
+                                         translator={str(ckpt_path)!r}, allow_encoder_mismatch=True),
+                        progress=False)
         total = sum(float(p.double().sum()) for p in summary["model"].parameters())
         open({str(tmp_path)!r} + f"/rank{{os.environ['RANK']}}.txt", "w").write(repr(total))
     """)
@@ -300,7 +305,7 @@ def test_frozen_translator_gets_no_gradient_and_no_optimizer_slot(world):
     out = root / "frozen"
     summary = train(
         AgentConfig(**{**TINY, "iters": 2, "eval_every": 0, "freeze_translator": True, "lr": 1e-2}),
-        TrainSetup(data.root, out, translator=ckpt_path),
+        TrainSetup(data.root, out, translator=ckpt_path, allow_encoder_mismatch=True),
         progress=False,
     )
     agent = summary["model"]
@@ -315,7 +320,7 @@ def test_frozen_translator_gets_no_gradient_and_no_optimizer_slot(world):
     fresh = root / "fresh"
     moving = train(
         AgentConfig(**{**TINY, "iters": 2, "eval_every": 0, "lr": 1e-2}),
-        TrainSetup(data.root, fresh, translator=ckpt_path),
+        TrainSetup(data.root, fresh, translator=ckpt_path, allow_encoder_mismatch=True),
         progress=False,
     )["model"]
     assert any(
@@ -330,7 +335,7 @@ def test_cli_freeze_translator_flag(world, tmp_path):
     cfg.write_text("".join(f"{k}: {v}\n" for k, v in {**TINY, "iters": 1, "eval_every": 0}.items()))
     out = tmp_path / "run"
     result = run_cli("train-agent", "--data-dir", data.root, "--config", cfg, "--out", out,
-                     "--translator", ckpt_path, "--freeze-translator")
+                     "--translator", ckpt_path, "--freeze-translator", "--allow-encoder-mismatch")
     assert result.exit_code == 0, result.output
     assert load_checkpoint(out / "latest.pt")["config"]["freeze_translator"] is True
 

@@ -68,3 +68,86 @@ def test_train_translator_refuses_zero_steps(tmp_path):
     line = _one_error(res)
     assert "steps must be at least 1, got 0 (--steps" in line, line
     assert not (out / "checkpoint.pt").exists()
+
+
+# --- item 4: a translator pre-trained on another language branch ------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def recipe(data, tmp_path_factory):
+    """A baseline agent checkpoint, and a translator pre-trained (here: assembled) on its language branch,
+    as docs/agent.md's steps 1 and 2 make them."""
+    import torch
+    from test_agent_train import TINY
+
+    from syfis.agent.checkpoint import save_checkpoint as save_agent
+    from syfis.agent.config import AgentConfig
+    from syfis.agent.model import NavigationAgent
+    from syfis.agent.tokenizer import WordTokenizer
+    from syfis.episodes import read_episodes
+    from syfis.translator.checkpoint import save_checkpoint as save_translator
+    from syfis.translator.config import TranslatorConfig
+    from syfis.translator.model import Translator, TranslatorShape
+    from syfis.translator.text_encoder import TextCodec, load_text_encoder
+
+    root = tmp_path_factory.mktemp("recipe")
+    texts = [t for ep in read_episodes(data.r2r_file("train")) for t in ep.instructions]
+    tokenizer = WordTokenizer.build(texts)
+    torch.manual_seed(5)
+    base = NavigationAgent(AgentConfig(**TINY), len(tokenizer), 136)
+    base_ckpt = save_agent(root / "base.pt", model=base, optimizer=None, tokenizer=tokenizer, iteration=1,
+                           features={"dim": 8, "file_dim": 8, "path": "tiny.h5"}, translator=None)
+    encoder, tok, info = load_text_encoder(base_ckpt)
+    translator = Translator(TranslatorConfig(hidden=32, embed=16),
+                            TranslatorShape(len(tok), feature_dim=8, text_dim=32))
+    translator.attach_text_encoder(encoder, tok.pad_id, tok.cls_id, tok.sep_id)
+    tr_ckpt = save_translator(root / "translator.pt", model=translator, optimizer=None,
+                              vocab=TextCodec(tok), step=1, text_encoder=info,
+                              features={"dim": 8, "file_dim": 8, "path": "tiny.h5"})
+    cfg = root / "tiny.yaml"
+    cfg.write_text("".join(f"{k}: {v}\n" for k, v in {**TINY, "iters": 1, "eval_every": 0}.items()))
+    return base, base_ckpt, tr_ckpt, cfg
+
+
+def test_translator_checkpoint_records_the_digest_of_its_encoder(recipe):
+    import torch
+
+    from syfis.agent.checkpoint import language_branch_digest, load_pretrained_translator
+    from syfis.checkpointing import state_digest
+
+    base, base_ckpt, tr_ckpt, _ = recipe
+    recorded = torch.load(tr_ckpt, weights_only=True)["text_encoder"]["digest"]
+    # by hand: the baseline's embeddings and language layers, named as the encoder names them
+    branch = {k[len("vln_bert."):]: v for k, v in base.state_dict().items()
+              if k.startswith(("vln_bert.embeddings.", "vln_bert.lalayer."))}
+    assert recorded == state_digest(branch) == language_branch_digest(base)
+    _, info, _ = load_pretrained_translator(tr_ckpt)
+    assert info.encoder_digest == recorded and info.encoder_source == str(base_ckpt)
+
+
+def test_train_agent_refuses_a_translator_of_another_language_branch(data, recipe, tmp_path):
+    _, base_ckpt, tr_ckpt, cfg = recipe
+    common = ("train-agent", "--data-dir", data.root, "--config", cfg, "--translator", tr_ckpt)
+    # without --pretrained the agent's branch is fresh: not the one the translator read
+    res = _syfis(*common, "--out", tmp_path / "fresh")
+    line = _one_error(res)
+    assert line.startswith(f"error: {tr_ckpt} [text_encoder]: the translator was pre-trained on the language "
+                           f"branch of {base_ckpt} (sha256:"), line
+    assert "but this agent starts from fresh weights (no --pretrained)" in line
+    assert f"pass --pretrained {base_ckpt}" in line and "--allow-encoder-mismatch" in line
+    assert not (tmp_path / "fresh" / "latest.pt").exists()
+    # the recipe: --pretrained the branch it was pre-trained on; no warning
+    res = _syfis(*common, "--pretrained", base_ckpt, "--out", tmp_path / "recipe")
+    assert res.returncode == 0, res.stderr
+    assert "warning" not in res.stderr and "pre-trained on the language branch" not in res.stderr
+    # --allow-encoder-mismatch: trains, with one loud warning line
+    res = _syfis(*common, "--allow-encoder-mismatch", "--out", tmp_path / "allowed")
+    assert res.returncode == 0, res.stderr
+    warnings = [ln for ln in res.stderr.splitlines() if ln.startswith("warning: ")]
+    assert len(warnings) == 1 and "the translator was pre-trained on the language branch" in warnings[0]
+    # --resume: fine-tuning has moved the branch on purpose; no check, no flag needed
+    from syfis.agent.config import load_config
+    from syfis.agent.train import TrainSetup, train
+
+    train(load_config("small", cfg, iters=2), TrainSetup(data.root, tmp_path / "allowed", translator=tr_ckpt,
+                                                         resume=True), progress=False)

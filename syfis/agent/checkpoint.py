@@ -20,12 +20,16 @@ from syfis.checkpointing import (
     load_state_checked,
     read_weights,
     save_checkpoint_file,
+    state_digest,
     training_state,
 )
 from syfis.errors import DataError
 
 FORMAT = "syfis-agent"
 VERSION = 1
+ENCODER_PREFIX = "text_encoder."  # a states-mode translator's frozen encoder, in its state dict
+BRANCH_PREFIX = "vln_bert."  # the same tensors in the agent
+BRANCH_PREFIXES = (BRANCH_PREFIX + "embeddings.", BRANCH_PREFIX + "lalayer.")
 PRETRAINED_HINT = ("pass PREVALENT's pytorch_model.bin (or its .safetensors) or a `syfis train-agent` "
                    "checkpoint")
 
@@ -40,6 +44,8 @@ class TranslatorInfo:
     source: str
     text_dim: int | None = None  # the size of the token states its text LSTM reads (the agent's hidden)
     tokenizer_digest: str = ""  # the tokenizer of its pre-training text encoder = its generation vocabulary
+    encoder_digest: str = ""  # the weights of that text encoder (syfis.checkpointing.state_digest)
+    encoder_source: str = ""  # where they came from (its --text-encoder)
 
     def build(self):
         from syfis.translator.config import TranslatorConfig
@@ -57,6 +63,8 @@ class TranslatorInfo:
             "source": self.source,
             "text_dim": self.text_dim,
             "tokenizer_digest": self.tokenizer_digest,
+            "encoder_digest": self.encoder_digest,
+            "encoder_source": self.encoder_source,
         }
 
 
@@ -79,10 +87,49 @@ def load_pretrained_translator(path: str | Path) -> tuple[torch.nn.Module, Trans
         )
     model, _, ckpt = load_translator(path, with_text_encoder=False)
     model.train()
-    tokenizer = tokenizer_from_dict(ckpt["text_encoder"]["tokenizer"])
+    enc = ckpt["text_encoder"]
+    tokenizer = tokenizer_from_dict(enc["tokenizer"])
+    # the frozen encoder's own tensors are in the checkpoint: its identity is computed from them (the
+    # recorded digest must agree; checkpoints from before it was recorded get it all the same)
+    digest = state_digest({k[len(ENCODER_PREFIX):]: v for k, v in ckpt["model"].items()
+                           if k.startswith(ENCODER_PREFIX)})
+    if enc.get("digest", digest) != digest:
+        raise DataError(path, "text_encoder", "the text encoder tensors do not match the digest recorded "
+                        "when it was pre-trained", "the file was altered; pre-train the translator again")
     info = TranslatorInfo(dict(ckpt["config"]), list(ckpt["vocab"]), int(ckpt["features"]["dim"]), str(path),
-                          int(ckpt["text_encoder"]["config"]["hidden"]), tokenizer.digest())
+                          int(enc["config"]["hidden"]), tokenizer.digest(), digest,
+                          str(enc.get("source", "")))
     return model, info, tokenizer
+
+
+def language_branch_digest(agent: NavigationAgent) -> str:
+    """The digest of the agent's language branch (embeddings + language layers): what a translator's
+    text encoder is a frozen copy of, named as the encoder names its tensors."""
+    return state_digest({k[len(BRANCH_PREFIX):]: v for k, v in agent.state_dict().items()
+                         if k.startswith(BRANCH_PREFIXES)})
+
+
+def check_language_branch(agent: NavigationAgent, info: TranslatorInfo, pretrained: Path | None,
+                          allow: bool, warn) -> None:
+    """A translator pre-trained on one language branch, given to an agent that starts from another, reads
+    token states it never saw (docs/agent.md's recipe: --pretrained the --text-encoder it was trained on).
+    Refused, or with ``allow`` reported through ``warn``."""
+    if not info.encoder_digest:  # a checkpoint made before train-agent could know
+        return
+    own = language_branch_digest(agent)
+    if own == info.encoder_digest:
+        return
+    start = f"--pretrained {pretrained}" if pretrained is not None else "fresh weights (no --pretrained)"
+    source = info.encoder_source
+    branch = f"the language branch of {source}" if source else "a language branch"
+    reason = (f"the translator was pre-trained on {branch} ({info.encoder_digest}), but this agent starts "
+              f"from {start} ({own}): the translator would read token states it never saw")
+    if allow:
+        warn(f"{info.source}: {reason} (--allow-encoder-mismatch)")
+        return
+    raise DataError(info.source, "text_encoder", reason,
+                    f"pass --pretrained {source or 'WEIGHTS'} (the --text-encoder it was pre-trained with), "
+                    "or --allow-encoder-mismatch to train anyway")
 
 
 def save_checkpoint(

@@ -16,6 +16,7 @@ Each rank takes a disjoint slice of every global batch; rank 0 evaluates, logs a
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +28,7 @@ from torch import nn
 from syfis.agent.checkpoint import (
     PRETRAINED_HINT,
     build_agent,
+    check_language_branch,
     load_checkpoint,
     load_pretrained_translator,
     load_pretrained_weights,
@@ -68,6 +70,7 @@ class TrainSetup:
     resume: bool = False
     val_file: Path | None = None  # default: the dataset's file of val_split
     strict_pretrained: bool = False  # a backbone tensor missing from --pretrained is an error
+    allow_encoder_mismatch: bool = False  # warn, not refuse, when --translator read another language branch
 
 
 # --- data order -------------------------------------------------------------------------------------
@@ -145,6 +148,10 @@ def no_episodes_error(file: Path, skips: SkipReport) -> DataError:
         hint = "pass --features covering these scans"
     return DataError(file, "", f"no episode of this file can be trained on: {n} of {skips.total} skipped "
                      f"because {reason} (e.g. {'; '.join(skips.examples.get(reason, []))})", hint)
+
+
+def _warn(line: str) -> None:
+    print(f"warning: {line}", file=sys.stderr, flush=True)
 
 
 def _log(out_dir: Path, record: dict) -> None:
@@ -240,6 +247,9 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                 strict=setup.strict_pretrained,
                 report=(lambda line: print(line, flush=True)) if dist.main else (lambda line: None),
             )
+        if translator_info is not None:  # not on --resume: fine-tuning moves the branch on purpose
+            check_language_branch(agent, translator_info, setup.pretrained, setup.allow_encoder_mismatch,
+                                  warn=_warn if dist.main else (lambda line: None))
     if config.freeze_translator:
         agent.freeze_translator()
     agent.to(device)

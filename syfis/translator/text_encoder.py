@@ -25,7 +25,7 @@ from syfis.agent.checkpoint import PRETRAINED_HINT
 from syfis.agent.config import PRESETS, AgentConfig
 from syfis.agent.model import BertEmbeddings, BertLayer, extended_mask
 from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
-from syfis.checkpointing import read_weights
+from syfis.checkpointing import read_weights, state_digest
 from syfis.env import instruction_words
 from syfis.errors import DataError
 
@@ -176,7 +176,9 @@ def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
                             f"{tuple(own[key].shape)}", "pass the vocab.txt that belongs to these weights")
         picked[key] = state[src]
     encoder.load_state_dict(picked, strict=True)
-    info = {"config": config.to_dict(), "tokenizer": tokenizer.to_dict(), "source": str(path)}
+    # the digest names these weights: train-agent checks that the agent starts from the same branch
+    info = {"config": config.to_dict(), "tokenizer": tokenizer.to_dict(), "source": str(path),
+            "digest": state_digest(encoder.state_dict())}
     return encoder, tokenizer, info
 
 
