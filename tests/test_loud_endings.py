@@ -151,3 +151,19 @@ def test_train_agent_refuses_a_translator_of_another_language_branch(data, recip
 
     train(load_config("small", cfg, iters=2), TrainSetup(data.root, tmp_path / "allowed", translator=tr_ckpt,
                                                          resume=True), progress=False)
+
+
+# --- item 5: a malformed meta/info.json -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text, reason", [('{"format": "syfis", "splits": {', "malformed JSON"),
+                                          ('["not", "an", "object"]', "")])
+def test_inspect_stops_on_a_malformed_info_json(tmp_path, text, reason):
+    from test_inspect_fixtures import write_fake_dataset
+
+    dataset = write_fake_dataset(tmp_path / "ds", layout={"train": (10, 2)})
+    assert _syfis("inspect", dataset).returncode == 0  # the healthy dataset summarises
+    info = dataset / "meta" / "info.json"
+    info.write_text(text)
+    line = _one_error(_syfis("inspect", dataset))
+    assert line.startswith(f"error: {info}: {reason}"), line

@@ -66,10 +66,11 @@ class BuiltDataset:
         return info
 
     def info_or_none(self) -> DatasetInfo | None:
-        try:
-            return self.read_info()
-        except DataError:
+        """The parsed ``meta/info.json``, None when there is none (a build that never finished); a
+        malformed one is a :class:`DataError`, never a summary that looks like a healthy dataset's."""
+        if not self.info_path.is_file():
             return None
+        return self.read_info()
 
     def shard_files(self) -> list[ShardFile]:
         """Complete-named shards on disk, sorted by (split, index)."""

@@ -79,7 +79,8 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
 
     started = time.perf_counter()
     dataset = BuiltDataset(request.out)
-    info = dataset.info_or_none()
+    # --validate lists a malformed info.json among its problems; every other part stops on it
+    info = None if request.validate else dataset.info_or_none()
     result: dict[str, Any] = {"dataset": str(request.out), "split": request.split}
     ok = True
 
@@ -107,6 +108,8 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
             _write_json(request.json_file, result)
             return ok
 
+    if request.validate:
+        info = dataset.info_or_none()
     if info is not None:  # validate reports this itself; every other part needs a format it reads
         info.check_readable(dataset.info_path)
     table = dataset.read(
