@@ -26,7 +26,6 @@ import torch
 from torch import nn
 
 from syfis.agent.checkpoint import (
-    PRETRAINED_HINT,
     build_agent,
     check_language_branch,
     load_checkpoint,
@@ -38,7 +37,6 @@ from syfis.agent.config import AgentConfig
 from syfis.agent.evaluate import default_features, evaluate, load_split
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
-from syfis.agent.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 from syfis.checkpointing import read_weights, rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
@@ -49,6 +47,8 @@ from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.jsonio import dumps_finite
 from syfis.progress import JobProgress
+from syfis.text.pretrained import PRETRAINED_HINT
+from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -88,6 +88,15 @@ def batch_indices(n: int, iteration: int, batch: int, dist: Dist, seed: int) -> 
             perms[epoch] = np.random.default_rng(stable_seed(seed, "agent-epoch", epoch)).permutation(n)
         out.append(int(perms[epoch][pos]))
     return out
+
+
+def clipped_parameters(agent: NavigationAgent) -> list[nn.Parameter]:
+    """The parameters whose gradient norm ``grad_clip`` bounds: the navigator's, as Recurrent VLN-BERT
+    and VLN-Trans clip ``vln_bert.parameters()`` only — not the critic (its own optimizer there) nor the
+    translator (their speaker encoder / decoder, which holds the split projection)."""
+    others = (agent.critic, agent.translator, getattr(agent, "split_head", None))
+    own = {id(p) for m in others if m is not None for p in m.parameters()}
+    return [p for p in agent.parameters() if p.requires_grad and id(p) not in own]
 
 
 # --- loss -------------------------------------------------------------------------------------------
@@ -317,7 +326,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if config.grad_clip > 0:
-                nn.utils.clip_grad_norm_([p for p in agent.parameters() if p.requires_grad], config.grad_clip)
+                nn.utils.clip_grad_norm_(clipped_parameters(agent), config.grad_clip)
             optimizer.step()
             done = it + 1
             if dist.main and (done % config.log_every == 0 or done == config.iters):
