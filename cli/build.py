@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, progress_option, setup_compute, threads_option
+from syfis.cli.common import console, err_console, progress_option, setup_compute, threads_option
 from syfis.interrupts import Interrupted
 
 
@@ -125,6 +125,12 @@ def register(app: typer.Typer) -> None:
         allow_empty: bool = typer.Option(
             False, "--allow-empty", help="Accept a build that yields 0 rows (otherwise an error, exit 1)."
         ),
+        min_row_share: float = typer.Option(
+            None, "--min-row-share", min=0.0, max=1.0,
+            help="Warn when rows fall below this share of steps (default 0.5; annotations 0.1).",
+        ),
+        min_rows: int = typer.Option(0, "--min-rows", min=0, help="Fail (exit 1) with fewer rows than this."),
+        strict: bool = typer.Option(False, "--strict", help="Fail (exit 1) where --min-row-share warns."),
         threads: int = threads_option(),
         progress_every: float = progress_option(),
     ) -> None:
@@ -155,3 +161,23 @@ def register(app: typer.Typer) -> None:
                 f"interrupted by SIGINT: the complete shards of {resolved.split} in {resolved.out} are kept; "
                 "rerun the same command to build the rest", signal.SIGINT) from None
         _print_summary(entry, resolved.split, Path(resolved.out))
+        _check_yield(entry, resolved.split, min_row_share, min_rows, strict)
+
+
+def _check_yield(entry: dict, split: str, min_row_share: float | None, min_rows: int, strict: bool) -> None:
+    """One warning line per reason trajectories were left out, and one for a split with few rows
+    (an error with --strict or below --min-rows): a build that ends with almost nothing says so."""
+    from rich.markup import escape
+
+    from syfis.builder.advice import low_yield, trajectory_warnings
+    from syfis.errors import SyfisError
+
+    for line in trajectory_warnings(entry, split):
+        err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
+    low = low_yield(entry, split, min_row_share, min_rows)
+    if low is None:
+        return
+    line, missed = low
+    if missed or strict:
+        raise SyfisError(line + (" (--strict)" if not missed else ""))
+    err_console.print(f"[yellow]warning:[/] {escape(line)} (--strict makes this an error)", highlight=False)

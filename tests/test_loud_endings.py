@@ -167,3 +167,58 @@ def test_inspect_stops_on_a_malformed_info_json(tmp_path, text, reason):
     info.write_text(text)
     line = _one_error(_syfis("inspect", dataset))
     assert line.startswith(f"error: {info}: {reason}"), line
+
+
+# --- items 1 and 6: a build that yields few rows, trajectories left out -----------------------------------
+
+
+@pytest.fixture(scope="module")
+def world_root():
+    from syfis.sample import default_sample_world
+
+    return default_sample_world().root
+
+
+def _warnings(res: subprocess.CompletedProcess) -> list[str]:
+    return [line for line in res.stderr.splitlines() if line.startswith("warning: ")]
+
+
+def test_a_build_with_few_rows_warns_and_strict_or_min_rows_fail(world_root, tmp_path):
+    # boxes for one view file in 16: most target views are unknown to the landmark table
+    boxes = tmp_path / "few_boxes"
+    boxes.mkdir()
+    for f in sorted((world_root / "reverie_bbox").iterdir())[15::16]:
+        (boxes / f.name).write_bytes(f.read_bytes())
+    args = ["build", "--split", "val_seen", "--detector", "annotations", "--annotations", boxes]
+    res = _syfis(*args, "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    [line] = _warnings(res)
+    # 28 of 412 steps become rows (6.8 %, below the annotations detector's 10 %)
+    assert line.startswith("warning: split val_seen has 28 rows from 412 steps (6.8%, below 10%); most left "
+                           "out: target_view_not_detected: 383 — the landmark table has no labels"), line
+    assert line.endswith("(--strict makes this an error)")
+    strict = _one_error(_syfis(*args, "--out", tmp_path / "strict", "--strict"))
+    assert strict.startswith("error: split val_seen has 28 rows from 412 steps (6.8%, below 10%)"), strict
+    few = _one_error(_syfis(*args, "--out", tmp_path / "few", "--min-rows", 100))
+    assert few.startswith("error: split val_seen has 28 rows from 412 steps (6.8%; --min-rows 100)"), few
+    # a build with its full boxes (331 of 412 steps) says nothing
+    res = _syfis("build", "--split", "val_seen", "--out", tmp_path / "full")
+    assert res.returncode == 0 and not _warnings(res), res.stderr
+
+
+def test_a_scan_without_its_graph_is_one_warning_line(world_root, tmp_path):
+    data = tmp_path / "data"
+    (data / "connectivity").mkdir(parents=True)
+    for entry in world_root.iterdir():
+        if entry.name != "connectivity":
+            (data / entry.name).symlink_to(entry)
+    for graph in (world_root / "connectivity").iterdir():
+        if not graph.name.startswith("QTlJiSD3Crv"):
+            (data / "connectivity" / graph.name).write_bytes(graph.read_bytes())
+    res = _syfis("build", "--split", "val_seen", "--data-dir", data, "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    [line] = _warnings(res)
+    assert line == ("warning: 8 trajectories of split val_seen left out: unknown_scan (e.g. path_id 41: scan "
+                    "'QTlJiSD3Crv' has no connectivity file) — the data dir has no connectivity graph for "
+                    "these scans: add connectivity/<scan>_connectivity.json, or pass the --data-dir the "
+                    "trajectories were made on"), line
