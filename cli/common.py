@@ -3,6 +3,7 @@ verb shares (``--threads``, ``--progress-every``; docs/cli.md), the data dir or 
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import sys
@@ -46,6 +47,19 @@ def tidy_help(command: click.Command, ctx: click.Context) -> None:
                 param.metavar = f"<{shown.group(1).lower()}>..."
 
 
+# errors of writing where the user pointed: said in one line naming the file, never a traceback
+FILE_ERRORS = {errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+               errno.EPERM: "not permitted", errno.ENOSPC: "no space left on the device",
+               errno.EDQUOT: "disk quota exceeded", errno.ENOTDIR: "a part of the path is a file"}
+
+
+def file_error_message(e: OSError) -> str:
+    what = FILE_ERRORS.get(e.errno or 0, e.strerror)
+    fix = ("free space and rerun the same command" if e.errno in (errno.ENOSPC, errno.EDQUOT)
+           else "choose a writable location (e.g. another --out) or fix its permissions")
+    return f"cannot write {e.filename}: {what} [Errno {e.errno}] ({fix})"
+
+
 class SyfisGroup(TyperGroup):
     """Reports :class:`SyfisError` as one clear line and exit status 1 (or the error's ``exit_code``),
     without a traceback; tidies every subcommand's help (see :func:`tidy_help`)."""
@@ -59,6 +73,13 @@ class SyfisGroup(TyperGroup):
             err_console.print(f"[bold red]{label}:[/] {escape(str(e))}", highlight=False, soft_wrap=True)
             # typer vendors its own click: its Exit, not click's
             raise typer.Exit(getattr(e, "exit_code", 1)) from None
+        except OSError as e:
+            if e.filename is None or e.errno not in FILE_ERRORS:
+                raise
+            # a folder the user chose (--out) or the cache cannot be written: the file and the fix
+            err_console.print(f"[bold red]error:[/] {escape(file_error_message(e))}", highlight=False,
+                              soft_wrap=True)
+            raise typer.Exit(1) from None
 
     def get_command(self, ctx: click.Context, cmd_name: str):
         command = super().get_command(ctx, cmd_name)

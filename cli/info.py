@@ -7,7 +7,6 @@ import platform
 import sys
 
 import typer
-from rich.table import Table
 
 from syfis import __version__
 from syfis.cli.common import console
@@ -30,8 +29,13 @@ def collect() -> dict[str, str]:
         report["cuda"] = f"available ({torch.cuda.get_device_name(0)})" if cuda else "not available"
     except Exception as e:  # a broken torch install is exactly what this report must show
         report["torch"] = f"import failed: {e}"
-    report["torchvision"] = _version("torchvision")
-    report["open_clip_torch"] = _version("open_clip_torch")
+    if "torch" in sys.modules:  # torchvision and open_clip import only beside a working torch
+        from syfis.vision_stack import stack_report
+
+        report.update(stack_report())
+    else:
+        report["torchvision"] = _version("torchvision")
+        report["open_clip_torch"] = _version("open_clip_torch")
     from syfis.nlp import spacy_report
 
     report.update(spacy_report())
@@ -44,7 +48,10 @@ def register(app: typer.Typer) -> None:
     @app.command("info")
     def info() -> None:
         """Print versions of syfis, Python, torch (and CUDA), open_clip, spaCy and its model, pyarrow."""
-        table = Table(title="syfis environment", show_header=False)
-        for key, value in collect().items():
-            table.add_row(key, value)
-        console.print(table)
+        # plain "key  value" lines, not a table: a value is never cut to fit the terminal ("…"), and the
+        # report pastes into a bug report as it is
+        report = collect()
+        width = max(map(len, report))
+        console.print("syfis environment")
+        for key, value in report.items():
+            console.print(f"  {key:<{width}}  {value}", highlight=False, markup=False)

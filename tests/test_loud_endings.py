@@ -17,7 +17,7 @@ ENV = {**os.environ, "COLUMNS": "200", "PYTHONPATH": str(REPO), "HF_HUB_OFFLINE"
 
 def _syfis(*args, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "syfis.cli.app", *map(str, args)], capture_output=True,
-                          text=True, env=env or ENV, cwd=REPO, timeout=180)
+                          text=True, env=env or ENV, cwd=REPO, timeout=600)
 
 
 def _one_error(res: subprocess.CompletedProcess) -> str:

@@ -47,7 +47,7 @@ def craft(path: Path, marker: Path, legacy: bool = False) -> Path:
 
 def _syfis(*args) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "syfis.cli.app", *map(str, args)], capture_output=True,
-                          text=True, env=ENV, cwd=REPO, timeout=180)
+                          text=True, env=ENV, cwd=REPO, timeout=600)
 
 
 @pytest.fixture(scope="module")

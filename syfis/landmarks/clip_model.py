@@ -20,6 +20,7 @@ from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
 from syfis.hashing import sha256_file
+from syfis.vision_stack import import_open_clip
 
 RANDOM_WEIGHTS = "none"
 
@@ -49,7 +50,7 @@ def _looks_like_path(value: str) -> bool:
 
 def resolve_model_name(model: str) -> str:
     """The open_clip architecture name for ``model``, registering a config JSON path if given."""
-    import open_clip
+    open_clip = import_open_clip()
 
     if model.startswith(("hf-hub:", "local-dir:")):
         return model
@@ -78,7 +79,7 @@ def resolve_model_name(model: str) -> str:
 
 def resolve(model: str, pretrained: str | None) -> ClipSpec:
     """Check the model name and weights without loading anything heavy."""
-    import open_clip
+    open_clip = import_open_clip()
 
     name = resolve_model_name(model)
     cfg = open_clip.get_model_config(name) if not name.startswith("hf-hub:") else {"hf": name}
@@ -140,7 +141,7 @@ def _hub_reachable(timeout: float = NETWORK_PROBE_S) -> bool:
 
 def _cached_weights(spec: ClipSpec) -> bool:
     """Whether open_clip would find the weights of ``spec`` without downloading anything."""
-    import open_clip
+    open_clip = import_open_clip()
     from open_clip import pretrained as op
 
     if spec.name.startswith("hf-hub:"):
@@ -180,7 +181,7 @@ def check_weights_available(spec: ClipSpec) -> None:
 
 def load(spec: ClipSpec, device: str):
     """(model in eval mode, image preprocess, tokenizer)."""
-    import open_clip
+    open_clip = import_open_clip()
     import torch
 
     check_weights_available(spec)

@@ -225,8 +225,12 @@ def default_sample_world(images: bool = False, features: bool = False) -> DataDi
     final = cache_root() / name
     if _read_marker(final) == asdict(cfg):
         return DataDir.open(final)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=final.parent))
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=final.parent))
+    except OSError as e:
+        raise SyfisError(f"cannot write the sample-world cache {final.parent} ({e.strerror}): set "
+                         "$SYFIS_CACHE to a writable folder, or pass --data-dir") from None
     try:
         fields = {k: v for k, v in asdict(cfg).items() if k != "version"}
         build_sample_world(tmp, **fields, progress=images)
