@@ -24,11 +24,11 @@ def _print_summary(entry: dict, split: str, out: Path) -> None:
     from rich.table import Table
 
     table = Table(title=f"syfis build {split}", show_header=True)
-    table.add_column("stage")
-    table.add_column("in", justify="right")
-    table.add_column("out", justify="right")
-    table.add_column("dropped (reason: count)")
-    table.add_column("s", justify="right")
+    table.add_column("stage", overflow="fold")
+    table.add_column("in", justify="right", overflow="fold")
+    table.add_column("out", justify="right", overflow="fold")
+    table.add_column("dropped (reason: count)", overflow="fold")
+    table.add_column("s", justify="right", overflow="fold")
     for stage in entry["pipeline"]:
         dropped = ", ".join(f"{k}: {v:,}" for k, v in stage["dropped"].items()) or "-"
         table.add_row(

@@ -17,7 +17,7 @@ def print_metrics(title: str, metrics: dict[str, float]) -> None:
 
     table = Table(title=title)
     for name in ("NE", "SR", "SPL", "OSR", "nDTW", "sDTW", "CLS"):
-        table.add_column(name, justify="right")
+        table.add_column(name, justify="right", overflow="fold")
     table.add_row(
         f"{metrics['NE']:.2f}",
         *(f"{100 * metrics[k]:.1f}" for k in ("SR", "SPL", "OSR", "nDTW", "sDTW", "CLS")),

@@ -86,9 +86,9 @@ def _print_report(report: dict, rule) -> None:
                   f"{report['sub_instructions']} sub-instructions name a direction; "
                   f"{report['skipped_instructions']} instructions skipped")
     summary = Table(title="agreement with human sub-instructions")
-    summary.add_column("measure")
+    summary.add_column("measure", overflow="fold")
     for key in ("first move", "any move"):
-        summary.add_column(key, justify="right")
+        summary.add_column(key, justify="right", overflow="fold")
     first, anym = report["first_move"], report["any_move"]
     summary.add_row("accuracy", f"{first['accuracy']:.3f}", f"{anym['accuracy']:.3f}")
     summary.add_row("macro recall", f"{first['macro_recall']:.3f}", f"{anym['macro_recall']:.3f}")
@@ -97,9 +97,9 @@ def _print_report(report: dict, rule) -> None:
                         _fmt(anym["recall"][c]))
     console.print(summary)
     conf = Table(title="first-move confusion (rows: human, columns: rule)")
-    conf.add_column("human \\ rule")
+    conf.add_column("human \\ rule", overflow="fold")
     for c in CATEGORIES:
-        conf.add_column(c, justify="right")
+        conf.add_column(c, justify="right", overflow="fold")
     for c, row in zip(CATEGORIES, first["confusion"], strict=True):
         conf.add_row(c, *(str(v) for v in row))
     console.print(conf)

@@ -37,8 +37,8 @@ def register(app: typer.Typer) -> None:
         for line in report.lines():
             console.print(f"[yellow]{line}[/]", highlight=False)
         table = Table(title=f"{checkpoint} on {split}")
-        table.add_column("metric")
-        table.add_column("value", justify="right")
+        table.add_column("metric", overflow="fold")
+        table.add_column("value", justify="right", overflow="fold")
         for key, value in metrics.items():
             table.add_row(key, f"{value:.4f}" if isinstance(value, float) else str(value))
         console.print(table)

@@ -23,12 +23,12 @@ def register(app: typer.Typer) -> None:
         max_moves: int = typer.Option(7, "--max-moves", help="Most moves of a path."),
     ) -> None:
         """Shortest paths between random viewpoint pairs (4–7 moves) on the train scans, R2R format."""
-        from rich.progress import Progress
-
-        from syfis.builder.augment import sample_paths, train_scans, write_r2r
+        from syfis.builder.augment import check_counts, sample_paths, train_scans, write_r2r
         from syfis.datadir import DataDir
         from syfis.errors import SyfisError
+        from syfis.progress import JobProgress
 
+        check_counts(num, min_moves, max_moves)  # before any output
         if data_dir is None:
             from syfis.sample import default_sample_world
 
@@ -48,10 +48,8 @@ def register(app: typer.Typer) -> None:
         missing = [s for s in scans if s not in store]
         if missing:
             raise SyfisError(f"{len(missing)} train scans have no connectivity file, e.g. {missing[0]}")
-        with Progress(console=console) as bar:
-            task = bar.add_task("shortest paths per scan", total=len(scans))
-            records = sample_paths(
-                store, scans, num, seed, min_moves, max_moves, on_scan=lambda: bar.advance(task)
-            )
+        # a bar on a terminal, plain lines in a pipe or a log (syfis.progress)
+        with JobProgress("shortest paths", len(scans), unit="scans", console=console) as bar:
+            records = sample_paths(store, scans, num, seed, min_moves, max_moves, on_scan=bar.advance)
         count, steps = write_r2r(records, out)
         console.print(f"wrote {count:,} trajectories ({steps:,} steps) on {len(scans)} scans to {out}")

@@ -59,7 +59,7 @@ def register(app: typer.Typer) -> None:
         table = Table(title=f"syfis validate {root}")
         for col in ("file group", "files", "records", "errors", "warnings", "note"):
             table.add_column(col, justify="left" if col in ("file group", "note") else "right",
-                             no_wrap=col == "file group")
+                             no_wrap=col == "file group", overflow="fold")
         for g in report.groups:
             style = "red" if g.errors else ""
             table.add_row(g.name, str(g.files), str(g.records), str(g.errors), str(g.warnings), g.note,

@@ -54,7 +54,7 @@ def register(app: typer.Typer) -> None:
         table = Table(title=f"motion phrases from {src['instructions']} instructions "
                             f"({src['spacy_model']} {src['spacy_model_version']}, min count {min_count})")
         for col in ("category", "extracted", "+ supplement", "distinct verbs", "paper"):
-            table.add_column(col, justify="left" if col == "category" else "right")
+            table.add_column(col, justify="left" if col == "category" else "right", overflow="fold")
         for category, n, extra, verbs, paper in size_comparison(doc, supplement):
             table.add_row(category, str(n), str(extra) if supplement else "-", str(verbs), str(paper))
         console.print(table)

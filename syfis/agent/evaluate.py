@@ -121,7 +121,7 @@ def evaluate_checkpoint(
     file = Path(episodes_file) if episodes_file is not None else data.episodes_file(dataset, split)
     episodes = load_split(data, split, store, skips, graphs, dataset, file)
     if not episodes:
-        raise DataError(file, "", f"no episode of {split} can be navigated: {skips.lines()}")
+        raise DataError(file, "", f"no episode of {split} can be navigated: {'; '.join(skips.lines())}")
     blank = agent.config.blank_instructions if blank_instructions is None else blank_instructions
     encoder = EpisodeEncoder(tokenizer, agent.config.max_instr_len, blank)
     # the action budget is the benchmark's (R4R: 30), not necessarily the one the agent was trained with

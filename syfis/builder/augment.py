@@ -69,6 +69,14 @@ def valid_pairs(graph: NavGraph, min_moves: int, max_moves: int) -> np.ndarray:
     return np.argwhere(ok)
 
 
+def check_counts(num: int, min_moves: int = MIN_MOVES, max_moves: int = MAX_MOVES) -> None:
+    """The numbers ``sample_paths`` takes, checked before any work (the CLI calls it first)."""
+    if num < 1:
+        raise SyfisError(f"--num must be at least 1, got {num}")
+    if not 1 <= min_moves <= max_moves:
+        raise SyfisError(f"need 1 ≤ min moves ≤ max moves, got {min_moves}…{max_moves}")
+
+
 def sample_paths(
     store: GraphStore,
     scans: list[str],
@@ -83,10 +91,7 @@ def sample_paths(
     The graphs and the draws are prepared here (errors are raised now); the records are made one at
     a time as the iterator is consumed, so ``write_r2r`` streams millions of them in flat memory.
     """
-    if num < 1:
-        raise SyfisError(f"--num must be at least 1, got {num}")
-    if not 1 <= min_moves <= max_moves:
-        raise SyfisError(f"need 1 ≤ min moves ≤ max moves, got {min_moves}…{max_moves}")
+    check_counts(num, min_moves, max_moves)
     graphs, pairs = [], []
     for scan in sorted(scans):
         graph = store[scan]

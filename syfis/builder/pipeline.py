@@ -400,6 +400,9 @@ def run_build(config: BuildConfig, say=print, progress_factory=None, allow_empty
                     f"no space left on the device of {out.root}{where}: free space and rerun the same "
                     "command, complete shards and detected landmarks are kept"
                 ) from None
+            except KeyboardInterrupt:  # Ctrl-C mid-shard: under the lock, the temporaries are ours
+                _remove_interrupted(out, config.split, config.shard_index)
+                raise
             finally:
                 if out.meta in created:
                     out.drop_locks_if_unused()
@@ -407,6 +410,16 @@ def run_build(config: BuildConfig, say=print, progress_factory=None, allow_empty
         for d in reversed(created):  # a build that failed before writing anything leaves no folder
             if d.is_dir() and not any(d.iterdir()):
                 d.rmdir()
+
+
+def _remove_interrupted(out: OutputDir, split: str, shard_index: int | None) -> None:
+    """The temporary shards of ``split`` (or of its shard ``shard_index``) that an interrupted build
+    leaves: only complete shards stay, as the interruption message says."""
+    if not out.data.is_dir():
+        return
+    index = "[0-9]" * 5 if shard_index is None else f"{shard_index:05d}"
+    for tmp in out.data.glob(f".{split}-{index}-of-*.tmp"):
+        tmp.unlink(missing_ok=True)
 
 
 def _build_locked(config: BuildConfig, out: OutputDir, started: float, say, progress_factory,

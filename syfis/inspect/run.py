@@ -73,6 +73,30 @@ def views_dirs(request: InspectRequest, index: InstructionIndex) -> list[Path]:
     return dirs
 
 
+def _rebuild_lines(dataset: BuiltDataset, problems: list, out: Path) -> list[str]:
+    """The exact `syfis build` command of each split the problems touch (every split when they name
+    none), from the config meta/info.json saved; nothing when info.json cannot be read."""
+    from syfis.builder.rebuild import rebuild_command
+    from syfis.dataset import parse_shard_name
+
+    try:
+        info = dataset.info_or_none()
+    except SyfisError:
+        return []
+    if info is None:
+        return []
+    touched = set()
+    for p in problems:
+        name = parse_shard_name(Path(p.file).name)
+        if name is not None:
+            touched.add(name.split)
+        if p.record.startswith("split "):
+            touched.add(p.record.split()[1])
+    splits = [s for s in info.splits if s in touched] or list(info.splits)
+    return [f"rebuild {s}: {rebuild_command(info.splits[s].config, out)}" for s in splits
+            if info.splits[s].config]
+
+
 def run_inspect(request: InspectRequest, console, err_console) -> bool:
     """Run the requested parts; False when validation found problems."""
     from syfis.inspect import tables
@@ -102,7 +126,10 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
                 "meta/info.json (checksums, counts, types, values)"
             )
         else:
-            err_console.print(tables.problems_renderable(report.problems, str(request.out)))
+            # soft_wrap: one problem is one line also in a pipe (rich would fold it at 80 columns)
+            err_console.print(tables.problems_renderable(report.problems, str(request.out)), soft_wrap=True)
+            for line in _rebuild_lines(dataset, report.problems, request.out):
+                err_console.print(line, highlight=False, markup=False)
             err_console.print(f"[bold red]invalid:[/] {len(report.problems)} problem(s) in {request.out}")
             ok = False
             _write_json(request.json_file, result)

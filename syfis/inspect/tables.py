@@ -21,7 +21,7 @@ def summary_renderable(summary: dict[str, Any], title: str) -> Group:
     parts = []
     splits = Table(title=title, title_justify="left", show_edge=False)
     for name in ("split", "rows", "trajectories", "rows/traj"):  # rows: the steps the build kept
-        splits.add_column(name, justify="left" if name == "split" else "right")
+        splits.add_column(name, justify="left" if name == "split" else "right", overflow="fold")
     for split, entry in (summary.get("splits") or {}).items():
         trajs = entry.get("trajectories", 0)
         splits.add_row(
@@ -37,8 +37,8 @@ def summary_renderable(summary: dict[str, Any], title: str) -> Group:
     parts.append(splits)
 
     facts = Table(show_header=False, show_edge=False, box=None, padding=(0, 2))
-    facts.add_column(style="dim")
-    facts.add_column()
+    facts.add_column(style="dim", overflow="fold")
+    facts.add_column(overflow="fold")
     if "scans" in summary:
         facts.add_row("scans", f"{summary['scans']:,}")
     if "fallback" in summary:
@@ -69,9 +69,9 @@ def summary_renderable(summary: dict[str, Any], title: str) -> Group:
     cells = []
     if summary.get("categories"):
         cats = Table(title="categories", show_edge=False)
-        cats.add_column("category")
-        cats.add_column("steps", justify="right")
-        cats.add_column("share", justify="right")
+        cats.add_column("category", overflow="fold")
+        cats.add_column("steps", justify="right", overflow="fold")
+        cats.add_column("share", justify="right", overflow="fold")
         for c, k in summary["categories"].items():
             cats.add_row(c, f"{k:,}", _pct(summary["category_share"][c]))
         cells.append(cats)
@@ -82,8 +82,8 @@ def summary_renderable(summary: dict[str, Any], title: str) -> Group:
     ):
         if summary.get(key):
             t = Table(title=title, show_edge=False)
-            t.add_column(column)
-            t.add_column("steps", justify="right")
+            t.add_column(column, overflow="fold")
+            t.add_column("steps", justify="right", overflow="fold")
             for value, count in summary[key]:
                 t.add_row(str(value), f"{count:,}")
             cells.append(t)
@@ -93,9 +93,9 @@ def summary_renderable(summary: dict[str, Any], title: str) -> Group:
     drops = summary.get("drop_reasons")
     if drops:
         t = Table(title="dropped during the build (meta/info.json)", title_justify="left", show_edge=False)
-        t.add_column("split")
-        t.add_column("reason")
-        t.add_column("steps", justify="right")
+        t.add_column("split", overflow="fold")
+        t.add_column("reason", overflow="fold")
+        t.add_column("steps", justify="right", overflow="fold")
         for split, reasons in drops.items():
             for reason, count in reasons.items():
                 t.add_row(split, reason, f"{count:,}")
@@ -184,10 +184,10 @@ def mentions_renderable(mentions: dict[str, Any]) -> Table:
         title_justify="left",
         show_edge=False,
     )
-    t.add_column("positive landmark")
-    t.add_column("steps", justify="right")
-    t.add_column("share", justify="right")
-    t.add_column("lift", justify="right")
+    t.add_column("positive landmark", overflow="fold")
+    t.add_column("steps", justify="right", overflow="fold")
+    t.add_column("share", justify="right", overflow="fold")
+    t.add_column("lift", justify="right", overflow="fold")
     for e in mentions["landmarks"]:
         t.add_row(
             str(e["landmark"]),

@@ -31,6 +31,10 @@ TABLE_VERSION = "1"
 COLUMNS = ("scan", "viewpoint", "ix", "labels", "scores")
 
 
+# the flag that names a table differs by verb: say both, the user may be running either
+OTHER_TABLE = "point `syfis build --landmark-table` (or `syfis landmarks --table`) at another file"
+OTHER_TABLE_HINT = f"{OTHER_TABLE} for this detector, or delete the old table to recompute"
+
 def parts_dir(path: str | Path) -> Path:
     path = Path(path)
     return path.with_name(path.name + ".parts")
@@ -142,7 +146,7 @@ def _read_file(file: Path):
     meta = data.schema.metadata or {}
     if DETECTOR_ID_KEY not in meta:
         raise DataError(file, "", "Parquet file has no syfis detector id in its metadata",
-                        "it was not written by `syfis landmarks`; point --table elsewhere")
+                        "it was not written by `syfis landmarks`; " + OTHER_TABLE)
     missing = [c for c in COLUMNS if c not in data.column_names]
     if missing:
         raise DataError(file, "", f"landmark table lacks columns {missing}")
@@ -205,7 +209,7 @@ def read_table_if_present(path: str | Path, expected_id: dict | None = None) -> 
         elif file_id != detector_id:
             raise DataError(file, "", "landmark table made by a different detector: "
                             + describe_id_difference(file_id, detector_id),
-                            "use another --table for this detector, or delete the old table to recompute")
+                            OTHER_TABLE_HINT)
         _rows_of(data, rows, interned)
     return LandmarkTable(detector_id, rows)
 
@@ -256,7 +260,7 @@ def compact(path: str | Path, detector_id: dict) -> int:
         if file_id != detector_id:
             raise DataError(file, "", "landmark table made by a different detector: "
                             + describe_id_difference(file_id, detector_id),
-                            "use another --table for this detector, or delete the old table to recompute")
+                            OTHER_TABLE_HINT)
         pieces.append(data.select(list(COLUMNS)).cast(table_schema(detector_id)))
     merged = pa.concat_tables(pieces)
     order = pa.array(np.arange(merged.num_rows))
