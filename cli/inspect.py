@@ -59,6 +59,7 @@ def register(app: typer.Typer) -> None:
 
         The summary covers the chosen split(s); --where and --viewpoint only choose the sampled steps.
         """
+        from syfis.builder.rebuild import rebuild_command
         from syfis.inspect.run import InspectRequest, run_inspect
 
         request = InspectRequest(
@@ -75,6 +76,7 @@ def register(app: typer.Typer) -> None:
             mentions=mentions,
             data_dir=data_dir,
             top=top,
+            rebuild_command=rebuild_command,
         )
         ok = run_inspect(request, console, err_console)
         if not ok:

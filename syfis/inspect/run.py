@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,9 @@ class InspectRequest:
     mentions: str | None = None
     data_dir: Path | None = None
     top: int = 15
+    # (a split's saved build config, the dataset folder) -> the `syfis build` command that rebuilds it;
+    # given by the CLI (syfis.builder.rebuild), which inspect, a sibling of the builder, does not import
+    rebuild_command: Callable[[dict, Path], str] | None = None
 
 
 def _recorded_paths(info: DatasetInfo | None, key: str, root: Path) -> dict[str, Path]:
@@ -73,12 +77,13 @@ def views_dirs(request: InspectRequest, index: InstructionIndex) -> list[Path]:
     return dirs
 
 
-def _rebuild_lines(dataset: BuiltDataset, problems: list, out: Path) -> list[str]:
+def _rebuild_lines(dataset: BuiltDataset, problems: list, request: InspectRequest) -> list[str]:
     """The exact `syfis build` command of each split the problems touch (every split when they name
     none), from the config meta/info.json saved; nothing when info.json cannot be read."""
-    from syfis.builder.rebuild import rebuild_command
     from syfis.dataset import parse_shard_name
 
+    if request.rebuild_command is None:
+        return []
     try:
         info = dataset.info_or_none()
     except SyfisError:
@@ -93,7 +98,7 @@ def _rebuild_lines(dataset: BuiltDataset, problems: list, out: Path) -> list[str
         if p.record.startswith("split "):
             touched.add(p.record.split()[1])
     splits = [s for s in info.splits if s in touched] or list(info.splits)
-    return [f"rebuild {s}: {rebuild_command(info.splits[s].config, out)}" for s in splits
+    return [f"rebuild {s}: {request.rebuild_command(info.splits[s].config, request.out)}" for s in splits
             if info.splits[s].config]
 
 
@@ -128,7 +133,7 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
         else:
             # soft_wrap: one problem is one line also in a pipe (rich would fold it at 80 columns)
             err_console.print(tables.problems_renderable(report.problems, str(request.out)), soft_wrap=True)
-            for line in _rebuild_lines(dataset, report.problems, request.out):
+            for line in _rebuild_lines(dataset, report.problems, request):
                 err_console.print(line, highlight=False, markup=False)
             err_console.print(f"[bold red]invalid:[/] {len(report.problems)} problem(s) in {request.out}")
             ok = False
