@@ -145,3 +145,85 @@ def test_eval_agent_lists_skip_reasons_as_text_not_a_python_list(tmp_path):
     [line] = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
     assert "can be navigated: " in line and "['" not in line and "skipped: a viewpoint reachable" in line
     json.dumps(line)  # a plain string
+
+
+# --- item 8: disk full — every byte counted, what is said kept is kept ------------------------------------
+
+
+# The N-th Parquet write fails as on a full filesystem (shard 0 completes, shard 1's first write fails).
+DISK_FULL = """
+import errno, pyarrow.parquet as pq
+_write, _calls = pq.ParquetWriter.write_table, [0]
+def _full(self, *a, **k):
+    _calls[0] += 1
+    if _calls[0] == 2:
+        raise OSError(errno.ENOSPC, "No space left on device")
+    return _write(self, *a, **k)
+pq.ParquetWriter.write_table = _full
+"""
+# Prints the spill's size when the shard stage begins (an independent measure of what the spill takes).
+MEASURE_SPILL = """
+import sys
+from pathlib import Path
+import syfis.builder.pipeline as pl
+_finish = pl._finish
+def _measured(p, spill_dir, *a, **k):
+    size = sum(f.stat().st_size for f in Path(spill_dir).rglob("*") if f.is_file())
+    print(f"SPILL {size}", file=sys.stderr)
+    return _finish(p, spill_dir, *a, **k)
+pl._finish = _measured
+"""
+# The spill's first chunk reaches the disk, then the disk is full.
+SPILL_FULL = """
+import errno
+import syfis.builder.spill as sp
+_write = sp.SpillWriter.write
+def _full(self, trajs):
+    _write(self, trajs)
+    raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+sp.SpillWriter.write = _full
+"""
+
+
+def _mib(text: str) -> float:
+    value, unit = text.split()
+    return float(value.replace(",", "")) * {"KiB": 1 / 1024, "MiB": 1.0, "GiB": 1024.0}[unit]
+
+
+def test_disk_full_counts_the_spill_and_keeps_what_it_says(built, tmp_path):
+    import re
+
+    from syfis.builder.record import _size
+
+    table = built / "landmarks" / "annotations.parquet"
+    args = ["build", "--split", "train", "--num-shards", 3, "--landmark-table", table]
+    measured = _syfis(*args, "--out", tmp_path / "clean", prelude=MEASURE_SPILL)
+    assert measured.returncode == 0, measured.stderr
+    spill = int(re.search(r"SPILL (\d+)", measured.stderr).group(1))
+    res = _syfis(*args, "--out", tmp_path / "out", prelude=DISK_FULL)
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    [line] = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+    found = re.search(r"needs about (.+?) \((.+?) for the shards of the ([\d,]+) trajectories still to "
+                      r"write, (.+?) for its temporary spill in meta/\)", line)
+    assert found, line
+    total, shards, spilled = (_mib(found.group(i)) for i in (1, 2, 4))
+    assert found.group(4) == _size(spill) and spill > 0  # the spill the rerun writes again is counted
+    assert total == pytest.approx(shards + spilled, abs=0.11)
+    # what it says is kept is what is there
+    assert line.endswith("; kept: 1 complete shard(s) of train"), line  # its table lives outside OUT
+    assert len(list((tmp_path / "out" / "data").glob("train-*.parquet"))) == 1
+    assert not list((tmp_path / "out").rglob("*.tmp"))
+    assert not list((tmp_path / "out" / "meta").glob(".spill-*"))
+
+
+def test_disk_full_during_the_spill_gives_an_estimate_and_keeps_nothing_it_claims(tmp_path):
+    out = tmp_path / "out"
+    res = _syfis("build", "--split", "train", "--out", out, prelude=SPILL_FULL)
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    [line] = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+    assert f"error: no space left on the device of {out} writing {out}/meta/.spill-" in line, line
+    assert "its temporary spill (meta/.spill-*, removed) alone needs more than " in line
+    assert "KiB" in line.split("needs more than ")[1].split(",")[0]  # a size, not "unknown"
+    # nothing was complete: it says so, and the folder made for the build is gone
+    assert line.endswith(f"nothing is kept ({out} was removed: no shard or landmark table was complete)")
+    assert not out.exists()

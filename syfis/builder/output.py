@@ -41,6 +41,15 @@ def is_disk_full(error: BaseException) -> bool:
     return isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT)
 
 
+def tree_bytes(folder: Path) -> int:
+    """The bytes of every file under ``folder`` (0 when it is gone)."""
+    total = 0
+    for f in Path(folder).rglob("*"):
+        with contextlib.suppress(OSError):  # removed meanwhile
+            total += f.stat().st_size if f.is_file() else 0
+    return total
+
+
 class OutputDir:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
@@ -195,11 +204,30 @@ class OutputDir:
         ds.write_info(self.root, info)
 
     def free_bytes(self) -> int:
+        """Free bytes on OUT's device (measured at its nearest existing folder: OUT may be gone)."""
+        where = self.data
+        while not where.is_dir() and where != where.parent:
+            where = where.parent
         try:
-            st = os.statvfs(self.data if self.data.is_dir() else self.root)
+            st = os.statvfs(where)
         except OSError:
             return 0
         return st.f_bavail * st.f_frsize
+
+    def kept_now(self, split: str) -> str:
+        """What an interrupted build of ``split`` leaves, as its message says it: complete shards and
+        landmark tables on disk now, or that nothing is (OUT removed when it was made for nothing)."""
+        if not self.root.is_dir():
+            return f"nothing is kept ({self.root} was removed: no shard or landmark table was complete)"
+        shards = [p for p in self.data.glob(f"{split}-*-of-*.parquet")] if self.data.is_dir() else []
+        tables = sorted((self.root / "landmarks").glob("*.parquet"))
+        parts = []
+        if shards:
+            parts.append(f"{len(shards)} complete shard(s) of {split}")
+        if tables:
+            parts.append(f"the landmark table {tables[0].relative_to(self.root)}" if len(tables) == 1
+                         else f"{len(tables)} landmark tables in {self.root / 'landmarks'}")
+        return "kept: " + " and ".join(parts) if parts else "no shard or landmark table is kept yet"
 
 
 def dataset_card(info: DatasetInfo) -> str:

@@ -40,10 +40,11 @@ from syfis.builder.keytables import (
     landmark_sets_stage,
     landmarks_stage,
 )
-from syfis.builder.output import OutputDir, is_disk_full
+from syfis.builder.output import OutputDir, is_disk_full, tree_bytes
 from syfis.builder.record import (
     disk_full_message,
     empty_build_message,
+    full_before_shards_message,
     portable_config,
     portable_inputs,
     write_split,
@@ -175,21 +176,29 @@ def run_build(config: BuildConfig, say=print, progress_factory=None, allow_empty
     ``allow_empty``. A build that fails before writing anything leaves no folder behind, and the
     spill is removed whatever happens.
     """
-    started = time.perf_counter()
     out = OutputDir(config.out)
+    try:
+        return _run_build(config, out, say, progress_factory, allow_empty)
+    except _FullBeforeShards as e:  # said after the cleanup, so that what it calls kept is what is left
+        raise SyfisError(full_before_shards_message(out, config.split, e.error, e.spill_bytes)) from None
+
+
+class _FullBeforeShards(Exception):
+    """The disk filled outside the shard stage (the spill, the landmark table); ``spill_bytes``: what
+    the temporary spill held then."""
+
+    def __init__(self, error: OSError, spill_bytes: int) -> None:
+        super().__init__(error, spill_bytes)
+        self.error, self.spill_bytes = error, spill_bytes
+
+
+def _run_build(config: BuildConfig, out: OutputDir, say, progress_factory, allow_empty: bool) -> dict:
+    started = time.perf_counter()
     created = [d for d in (out.root, out.meta) if not d.exists()]
     try:
         with out.build_lock(config.split, config.shard_index):
             try:
                 return _build_locked(config, out, started, say, progress_factory, allow_empty)
-            except OSError as e:  # outside the shard stage (e.g. the landmark table, the spill): no estimate
-                if not is_disk_full(e):
-                    raise
-                where = f" writing {e.filename}" if e.filename else ""
-                raise SyfisError(
-                    f"no space left on the device of {out.root}{where}: free space and rerun the same "
-                    "command, complete shards and detected landmarks are kept"
-                ) from None
             except KeyboardInterrupt:  # Ctrl-C mid-shard: under the lock, the temporaries are ours
                 _remove_interrupted(out, config.split, config.shard_index)
                 raise
@@ -219,6 +228,10 @@ def _build_locked(config: BuildConfig, out: OutputDir, started: float, say, prog
     try:
         p = prepare(config, spill_dir, say, progress=progress_factory is not None)
         return _finish(p, spill_dir, started, say, progress_factory, allow_empty)
+    except OSError as e:  # outside the shard stage; the spill's size is the one figure known now
+        if not is_disk_full(e):
+            raise
+        raise _FullBeforeShards(e, tree_bytes(spill_dir)) from None
     finally:
         shutil.rmtree(spill_dir, ignore_errors=True)
 
@@ -268,8 +281,10 @@ def _assemble_and_write(p: Prepared, todo: list[int], spill_dir: Path, progress_
         except DiskFull as e:
             n = p.work.num_shards
             _remove_temporaries(out, config.split, n, todo)  # of the workers stopped mid-shard, too
+            # the rerun writes the spill (and its buckets) again: measured now, before it is removed
+            spill = tree_bytes(spill_dir)
             raise SyfisError(disk_full_message(out, config.split, n, p.work.fingerprint,
-                                               p.scanned.trajectories, e, todo)) from None
+                                               p.scanned.trajectories, e, todo, spill)) from None
     if config.workers > 1 and len(todo) > 1:  # the work ran in the workers, not in this process
         r.cpu_seconds = round(sum(rec["cpu_seconds"] for rec in records), 3)
     return records

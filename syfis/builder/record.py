@@ -85,8 +85,9 @@ def empty_build_message(entry: SplitEntry, counts: ShardCounts, root: Path) -> s
 
 
 def disk_full_message(out: OutputDir, split: str, n: int, fingerprint: str, total: int, error: DiskFull,
-                      todo: list[int]) -> str:
-    """One line: the folder, and roughly how much more space the unfinished shards need."""
+                      todo: list[int], spill_bytes: int = 0) -> str:
+    """One line: the folder, and roughly how much more space the rerun needs: the unfinished shards and
+    the temporary spill (``spill_bytes``, in meta/.spill-*), which the rerun writes again."""
     left = sum(
         hi - lo
         for i in todo
@@ -99,13 +100,30 @@ def disk_full_message(out: OutputDir, split: str, n: int, fingerprint: str, tota
         size = sum(rec["bytes"] for rec in done)
         trajs = sum(rec["trajectories"][1] - rec["trajectories"][0] for rec in done)
         per_traj = size / trajs if trajs else per_traj
-    amount = f"about {_size(per_traj * left)}" if per_traj else "more space (size unknown)"
+    shards = per_traj * left
+    spill = f", {_size(spill_bytes)} for its temporary spill in meta/" if spill_bytes else ""
+    amount = (f"about {_size(shards + spill_bytes)} ({_size(shards)} for the shards of the {left:,} "
+              f"trajectories still to write{spill})" if per_traj else
+              f"more space (the shards' size is unknown{spill})")
+    # the spill is removed right after this message: its bytes are free for the rerun
+    free = out.free_bytes() + spill_bytes
     return (
-        f"no space left on the device of {out.root}: the build needs {amount} for the {left:,} "
-        f"trajectories still to write ({_size(out.free_bytes())} free now); temporaries were removed — "
-        "free space and rerun the same command, complete shards are kept"
+        f"no space left on the device of {out.root}: the build needs {amount}, {_size(free)} are free "
+        f"once its temporaries are removed — free space and rerun the same command; {out.kept_now(split)}"
     )
 
 
+def full_before_shards_message(out: OutputDir, split: str, error: OSError, spill_bytes: int) -> str:
+    """One line for a disk that filled before the shard stage (the spill, the landmark table): what the
+    spill had reached (a lower bound of what the build needs) and what is kept now."""
+    where = f" writing {error.filename}" if error.filename else ""
+    need = (f"its temporary spill (meta/.spill-*, removed) alone needs more than {_size(spill_bytes)}, and "
+            "the shards come after it" if spill_bytes else "the size it needs is unknown")
+    return (f"no space left on the device of {out.root}{where}: {need} ({_size(out.free_bytes())} free now) "
+            f"— free space and rerun the same command; {out.kept_now(split)}")
+
+
 def _size(n: float) -> str:
-    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.1f} MiB"
+    if n >= 2**30:
+        return f"{n / 2**30:,.1f} GiB"
+    return f"{n / 2**20:,.1f} MiB" if n >= 2**20 else f"{n / 2**10:,.0f} KiB"
