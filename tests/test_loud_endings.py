@@ -83,12 +83,12 @@ def recipe(data, tmp_path_factory):
     from syfis.agent.checkpoint import save_checkpoint as save_agent
     from syfis.agent.config import AgentConfig
     from syfis.agent.model import NavigationAgent
-    from syfis.agent.tokenizer import WordTokenizer
     from syfis.episodes import read_episodes
+    from syfis.text.encoder import TextCodec, load_text_encoder
+    from syfis.text.tokenizer import WordTokenizer
     from syfis.translator.checkpoint import save_checkpoint as save_translator
     from syfis.translator.config import TranslatorConfig
     from syfis.translator.model import Translator, TranslatorShape
-    from syfis.translator.text_encoder import TextCodec, load_text_encoder
 
     root = tmp_path_factory.mktemp("recipe")
     texts = [t for ep in read_episodes(data.r2r_file("train")) for t in ep.instructions]
