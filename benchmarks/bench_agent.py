@@ -9,7 +9,7 @@ without the pre-trained translator; writes ``benchmarks/results/agent_learning.j
 
     nice -n 10 python benchmarks/bench_agent.py speed --iters 3
     nice -n 10 python benchmarks/bench_agent.py learning --iters 150 \
-        --translator runs/translator/checkpoint.pt
+        --pretrained runs/base/latest.pt --translator runs/translator/checkpoint.pt
 """
 
 from __future__ import annotations
@@ -154,7 +154,8 @@ def learning(args: argparse.Namespace) -> dict:
         t0 = time.time()
         resume = (out / "latest.pt").is_file()
         summary = train(config, TrainSetup(data.root, out, translator=Path(args.translator)
-                                           if overrides.get("use_translator") else None, resume=resume),
+                                           if overrides.get("use_translator") else None, resume=resume,
+                                           pretrained=Path(args.pretrained) if args.pretrained else None),
                         progress=False)
         seconds = time.time() - t0
         final, _, _ = evaluate_checkpoint(out / "latest.pt", data.root, "val_unseen")
@@ -203,6 +204,8 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--translator", default=None)
+    parser.add_argument("--pretrained", default=None,
+                        help="every variant starts from it: the baseline the translator was pre-trained on")
     parser.add_argument("--runs", default="runs/agent_learning")
     parser.add_argument("--eval-every", type=int, default=50)
     parser.add_argument("--eval-episodes", type=int, default=120)
