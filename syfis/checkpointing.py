@@ -12,6 +12,7 @@ checkpoint dict holds.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import pickle
@@ -37,8 +38,11 @@ def rng_state() -> dict:
 def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
     numpy = state["numpy"]
-    key = np.asarray(numpy["state"]["key"], dtype=np.uint32)
-    np.random.set_state({**numpy, "state": {"key": key, "pos": numpy["state"]["pos"]}})
+    if isinstance(numpy, tuple):  # a checkpoint from before the plain-list states
+        np.random.set_state(numpy)
+    else:
+        key = np.asarray(numpy["state"]["key"], dtype=np.uint32)
+        np.random.set_state({**numpy, "state": {"key": key, "pos": numpy["state"]["pos"]}})
     version, internal, gauss = state["python"]
     random.setstate((version, tuple(internal), gauss))
 
@@ -92,7 +96,8 @@ def read_weights(path: str | Path, how_to_make: str, what: str = "checkpoint") -
         raise DataError(path, "", f"not a {what} file: it begins with {head!r}, a torch {what} "
                         f"is a zip archive (PK...) or a {SAFETENSORS} file", how_to_make)
     try:
-        return torch.load(path, map_location="cpu", weights_only=True)
+        with _legacy_rng_arrays():
+            return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
         if "Weights only load failed" not in str(e):  # a damaged pickle, not a refused object
             raise _damaged(path, e, how_to_make) from None
@@ -105,6 +110,22 @@ def read_weights(path: str | Path, how_to_make: str, what: str = "checkpoint") -
                         f"{SAFETENSORS}), or {how_to_make}") from None
     except Exception as e:  # torch raises many types for a damaged file
         raise _damaged(path, e, how_to_make) from None
+
+
+def _legacy_rng_arrays():
+    """Checkpoints written before RNG states were plain lists hold numpy's state as an array: allow the
+    numpy array type and its reconstructor (data only, no callable of the file's choosing, as torch's
+    own documentation allows), under both the numpy 2 and the numpy 1 module names."""
+    safe_globals = getattr(torch.serialization, "safe_globals", None)  # torch >= 2.5
+    if safe_globals is None:
+        return contextlib.nullcontext()
+    try:
+        from numpy._core.multiarray import _reconstruct
+    except ImportError:  # numpy 1
+        from numpy.core.multiarray import _reconstruct
+    allowed = [_reconstruct, (_reconstruct, "numpy.core.multiarray._reconstruct"), np.ndarray, np.dtype,
+               type(np.dtype(np.uint32))]
+    return safe_globals(allowed)
 
 
 def _damaged(path: Path, e: Exception, how_to_make: str) -> DataError:

@@ -130,3 +130,23 @@ def test_a_plain_pickle_is_refused_too(tmp_path):
     with pytest.raises(DataError, match="holds a Python object"):
         read_weights(path, "hint")
     assert not marker.exists()
+
+
+def test_checkpoints_from_before_plain_rng_states_still_load_and_resume(tmp_path):
+    """Older checkpoints hold numpy's RNG state as an array (and Python's as tuples): they load with
+    weights_only and restore the same draws."""
+    import random
+
+    import numpy as np
+
+    from syfis.checkpointing import load_checkpoint_file, set_rng_state
+
+    np.random.seed(5)
+    random.seed(5)
+    legacy = {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+    path = tmp_path / "old.pt"
+    torch.save({"format": "x", "rng": [legacy]}, path)
+    ahead = (np.random.rand(), random.random())
+    ckpt = load_checkpoint_file(path, "x", "test", "hint")
+    set_rng_state(ckpt["rng"][0])
+    assert (np.random.rand(), random.random()) == ahead
