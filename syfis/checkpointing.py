@@ -99,7 +99,8 @@ def read_weights(path: str | Path, how_to_make: str, what: str = "checkpoint") -
         with _legacy_rng_arrays():
             return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
-        if "Weights only load failed" not in str(e):  # a damaged pickle, not a refused object
+        # torch says "Weights only load failed" also for a damaged file; a refused object is "unsupported"
+        if "Weights only load failed" not in str(e) or "nsupported" not in str(e):
             raise _damaged(path, e, how_to_make) from None
         # torch names the refused object ("unsupported GLOBAL posix.system"); say which, in one line
         found = re.search(r"GLOBAL (\S+)", str(e))
