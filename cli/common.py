@@ -1,5 +1,6 @@
 """Shared pieces of the command line: consoles, error reporting, help metavars, the options every compute
-verb shares (``--threads``, ``--progress-every``; docs/cli.md), the data dir or the sample world."""
+verb shares (``--threads``, ``--progress-every``, ``--device``, ``--preset``; docs/cli.md), the data dir
+or the sample world."""
 
 from __future__ import annotations
 
@@ -106,6 +107,23 @@ def progress_option():
                         "(default $SYFIS_PROGRESS_SECONDS or 30).")
 
 
+def device_option():
+    from syfis.devices import DEVICE_HELP
+
+    return typer.Option("auto", "--device", help=DEVICE_HELP)
+
+
+def preset_option():
+    from syfis.devices import PRESET_HELP
+
+    return typer.Option(None, "--preset", help=PRESET_HELP, show_default=False)
+
+
+def wandb_option():
+    return typer.Option(False, "--wandb", help="Also log to Weights & Biases (pip install wandb; project "
+                        "$WANDB_PROJECT or syfis). TensorBoard event files are always written to --out.")
+
+
 def free_cores() -> int:
     """Cores this process may use (its CPU affinity) minus the ones other processes keep busy (the
     1-minute load average), at least 1."""
@@ -151,14 +169,19 @@ def setup_compute(threads: int, progress_every: float | None = None, *, torch_ve
     return n
 
 
+SAMPLE_PREFIX = "sample:"  # --data-dir sample:<preset>: a cached sample world of that preset
+
+
 def open_data_dir(data_dir: Path | None, *, features: bool = False):
     """The ``DataDir`` at ``--data-dir``; without one, the built-in sample world (built once, cached),
-    with per-view features when ``features``."""
+    with per-view features when ``features``; ``sample:<preset>`` (e.g. ``sample:ablation``) names a
+    preset's cached world (docs/sample_world.md)."""
     from syfis.datadir import DataDir
 
-    if data_dir is not None:
+    if data_dir is not None and not str(data_dir).startswith(SAMPLE_PREFIX):
         return DataDir.open(data_dir)
-    from syfis.sample import default_sample_world
+    from syfis.sample import cached_sample_world
 
-    return default_sample_world(features=features)
+    preset = "default" if data_dir is None else str(data_dir)[len(SAMPLE_PREFIX) :]
+    return cached_sample_world(preset, features=features)
 

@@ -23,10 +23,16 @@ from syfis.checkpointing import (
     training_state,
 )
 from syfis.errors import DataError
-from syfis.text.pretrained import PRETRAINED_HINT, map_pretrained_keys, unwrap_state_dict
+from syfis.text.pretrained import (
+    AGENT_FORMAT,
+    PRETRAINED_HINT,
+    is_agent_checkpoint,
+    map_pretrained_keys,
+    unwrap_state_dict,
+)
 from syfis.text.tokenizer import AgentTokenizer, tokenizer_from_dict
 
-FORMAT = "syfis-agent"
+FORMAT = AGENT_FORMAT
 VERSION = 1
 ENCODER_PREFIX = "text_encoder."  # a states-mode translator's frozen encoder, in its state dict
 BRANCH_PREFIX = "vln_bert."  # the same tensors in the agent
@@ -191,7 +197,7 @@ def load_pretrained_weights(
     """
     path = Path(path)
     raw = read_weights(path, PRETRAINED_HINT, "pretrained weights")
-    if isinstance(raw, dict) and raw.get("format") == FORMAT:
+    if is_agent_checkpoint(raw):
         if raw["tokenizer"]["digest"] != tokenizer.digest():
             raise DataError(path, "tokenizer", "the agent checkpoint's vocabulary differs from this run's",
                             "use the checkpoint's tokenizer (train-agent does so for --pretrained CKPT)")

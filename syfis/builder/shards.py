@@ -120,9 +120,6 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     numbers = trajs.numbers()  # the ids' text is only needed when some id is not a plain number
     traj_keys = draws.trajectory_keys(work.seed, work.split, trajs.ids() if numbers is None else [], numbers)
     streams = draws.step_streams(traj_keys[steps.traj[keep]], steps.step[keep])
-    kept_verbs = assembly.draw_verbs(
-        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives
-    )
     kr = key_rows[keep]
     k = sets.keyed
     negatives = assembly.draw_negative_landmarks(
@@ -136,6 +133,11 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
         work.negatives,
         work.hard_negatives,
     )
+    # Each phrase is drawn among those whose spatial word fits its landmark: the negatives' come after them.
+    kept_verbs = assembly.draw_verbs(
+        phrases, category[keep], steps.traj[keep], steps.step[keep], streams, work.negatives,
+        work.dicts.fit, k.positive[kr], negatives.labels,
+    )
     kept = steps.take(keep)
     table = chunk_table(
         work.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, work.dicts,
@@ -147,6 +149,7 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     stats.trajectories_with_rows += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
     stats.fallback += int(k.fallback[kr].sum())
     stats.anchor_missing += int((kept_verbs.anchor < 0).sum())
+    stats.phrase_fallback += int(kept_verbs.positive_fallback.sum() + kept_verbs.negative_fallback.sum())
     stats.hard_negatives += int(negatives.hard.sum())
     stats.easy_negatives += int((negatives.labels >= 0).sum() - negatives.hard.sum())
     cats = stats.categories

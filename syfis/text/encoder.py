@@ -22,12 +22,12 @@ import torch
 from torch import nn
 
 from syfis.checkpointing import read_weights, state_digest
-from syfis.env import instruction_words
 from syfis.errors import DataError
 from syfis.text.bert import BertEmbeddings, BertLayer, extended_mask
 from syfis.text.config import TextConfig
-from syfis.text.pretrained import PRETRAINED_HINT, map_pretrained_keys, unwrap_state_dict
+from syfis.text.pretrained import PRETRAINED_HINT, is_agent_checkpoint, map_pretrained_keys, unwrap_state_dict
 from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
+from syfis.text.vocab import instruction_words
 
 PREFIXES = ("vln_bert.embeddings.", "vln_bert.lalayer.")
 
@@ -134,7 +134,7 @@ def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
     Returns (encoder, its tokenizer, a description saved in the translator checkpoint)."""
     path = Path(path)
     raw = read_weights(path, PRETRAINED_HINT, "text encoder weights")
-    if isinstance(raw, dict) and raw.get("format") == "syfis-agent":
+    if is_agent_checkpoint(raw):
         config, tokenizer, state = _from_agent_checkpoint(raw, path)
     else:
         config, tokenizer, state = _from_prevalent(raw, path, Path(vocab_txt) if vocab_txt else None)
