@@ -76,7 +76,10 @@ def clip_encoder(model: str, pretrained: str, stage: str, device: str) -> Encode
 def resnet152_encoder(weights: str, device: str, image_size: tuple[int, int] = R2R_VIEW_SIZE) -> Encoder:
     """torchvision's ResNet-152 up to its global average pool (2048-d), ImageNet-normalised input."""
     import torch
-    import torchvision
+
+    from syfis.vision_stack import import_checked
+
+    torchvision = import_checked("torchvision")  # a pair that cannot load: one line and the fix
     from torchvision import transforms
 
     if weights not in RESNET_WEIGHTS:
