@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import load_preset_config
+from syfis.configfile import check_budget, load_preset_config
 from syfis.datadir import DATASETS
 from syfis.errors import DataError
 from syfis.text.config import TextConfig
@@ -66,6 +66,7 @@ class AgentConfig(TextConfig):
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
+        check_budget("iters", self.iters, "--iters")
 
 
 PRESETS: dict[str, AgentConfig] = {

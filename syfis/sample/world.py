@@ -294,8 +294,12 @@ def cached_sample_world(preset: str = "default", images: bool = False, features:
     final = cache_root() / name
     if _read_marker(final) == cfg.marker():
         return DataDir.open(final)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=final.parent))
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=final.parent))
+    except OSError as e:
+        raise SyfisError(f"cannot write the sample-world cache {final.parent} ({e.strerror}): set "
+                         "$SYFIS_CACHE to a writable folder, or pass --data-dir") from None
     try:
         fields = {k: v for k, v in asdict(cfg).items() if k != "version"}
         build_sample_world(tmp, **fields, progress=images)

@@ -14,20 +14,13 @@ import torch
 
 from syfis.errors import DataError
 
+# what to pass where weights are expected (--pretrained, --text-encoder)
+PRETRAINED_HINT = ("pass PREVALENT's pytorch_model.bin (or its .safetensors) or a `syfis train-agent` "
+                   "checkpoint")
+
 # The format tag of `syfis train-agent` checkpoints (syfis.agent.checkpoint writes it). Its home is here,
 # below the agent, because the frozen text encoder reads an agent checkpoint's language branch too.
 AGENT_FORMAT = "syfis-agent"
-
-
-def read_weights(path: Path, missing: str, hint: str = "") -> object:
-    """What ``torch.load`` finds in a weight file (on the CPU); one-line errors when it is not there
-    (``missing``, ``hint``) or cannot be read."""
-    if not path.is_file():
-        raise DataError(path, "", missing, hint)
-    try:
-        return torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:
-        raise DataError(path, "", f"cannot read weights: {e}") from None
 
 
 def is_agent_checkpoint(raw: object) -> bool:
@@ -41,7 +34,7 @@ def unwrap_state_dict(obj: object, path: Path) -> dict:
     if isinstance(obj, dict) and "state_dict" in obj and isinstance(obj["state_dict"], dict):
         obj = obj["state_dict"]
     if not isinstance(obj, dict) or not all(isinstance(v, torch.Tensor) for v in obj.values()):
-        raise DataError(path, "", "not a state dict of tensors", "pass PREVALENT's pytorch_model.bin")
+        raise DataError(path, "", "not a state dict of tensors", PRETRAINED_HINT)
     return obj
 
 
