@@ -45,6 +45,9 @@ class AgentConfig(TextConfig):
     # Recurrent VLN-BERT's critic loss is 0.5·(R − V)²: the rollout's ½ squared error × 1
     critic_weight: float = 1.0
     lr: float = 1e-5
+    # "constant" (Recurrent VLN-BERT) or "linear": lr · (1 − i / iters) at iteration i (a run's last
+    # steps barely move, so its final checkpoint is not one noisy step away from a better one)
+    lr_schedule: str = "constant"
     # Recurrent VLN-BERT builds torch.optim.AdamW(params, lr=args.lr): torch's default decay 0.01
     weight_decay: float = 0.01
     batch_size: int = 16
@@ -61,6 +64,8 @@ class AgentConfig(TextConfig):
         if self.dataset not in DATASETS:
             raise ValueError(f"dataset must be one of {', '.join(DATASETS)}, got {self.dataset!r}")
         super().__post_init__()
+        if self.lr_schedule not in ("constant", "linear"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'linear', not {self.lr_schedule!r}")
         if self.il_norm not in ("batch", "steps"):
             raise ValueError(f"il_norm must be 'batch' or 'steps', not {self.il_norm!r}")
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):
@@ -85,7 +90,10 @@ PRESETS: dict[str, AgentConfig] = {
         dropout=0.1,
         critic_dropout=0.1,
         feat_dropout=0.2,
-        lr=5e-4,
+        # 1e-3 decayed linearly to 0: the quick run's final checkpoint reads the instructions (issue 18;
+        # benchmarks/results/agent_quick_run.json); constant 5e-4 left it 5-9 SR points lower
+        lr=1e-3,
+        lr_schedule="linear",
         weight_decay=0.0,
         batch_size=16,
         iters=300,
