@@ -117,3 +117,14 @@ def test_split_head_reads_the_state_and_trains_at_its_own_rate(world):  # noqa: 
     saved = AgentConfig(**TINY).to_dict()
     del saved["split_reads_state"]
     assert AgentConfig.from_dict(saved).split_reads_state is False
+
+
+def test_the_learning_rate_schedule_keeps_the_split_heads_scale(world):  # noqa: F811
+    from syfis.agent.checkpoint import load_checkpoint
+
+    root, data, ckpt_path = world
+    out = root / "lr_scale"
+    train(AgentConfig(**{**TINY, "iters": 2, "split_lr_scale": 10.0}),
+          TrainSetup(data.root, out, translator=ckpt_path), progress=False)
+    groups = load_checkpoint(out / "latest.pt")["optimizer"]["param_groups"]
+    assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(10 * groups[0]["lr"])

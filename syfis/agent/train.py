@@ -16,6 +16,7 @@ Each rank takes a disjoint slice of every global batch; rank 0 evaluates, logs a
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ from torch import nn
 
 from syfis.agent.checkpoint import (
     build_agent,
+    check_language_branch,
     load_checkpoint,
     load_pretrained_translator,
     load_pretrained_weights,
@@ -36,7 +38,7 @@ from syfis.agent.evaluate import default_features, evaluate, load_split, write_p
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
 from syfis.agent.split_stats import SplitWindow
-from syfis.checkpointing import rng_state, set_rng_state
+from syfis.checkpointing import read_weights, rng_state, set_rng_state
 from syfis.datadir import DataDir
 from syfis.determinism import stable_seed
 from syfis.devices import resolve_device
@@ -47,7 +49,7 @@ from syfis.features import open_features
 from syfis.interrupts import StopOnSignal, resume_command
 from syfis.jsonio import dumps_finite
 from syfis.progress import JobProgress
-from syfis.text.pretrained import is_agent_checkpoint
+from syfis.text.pretrained import PRETRAINED_HINT, is_agent_checkpoint
 from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
 from syfis.tracking import Tracker
 
@@ -71,6 +73,7 @@ class TrainSetup:
     resume: bool = False
     val_file: Path | None = None  # default: the dataset's file of val_split
     strict_pretrained: bool = False  # a backbone tensor missing from --pretrained is an error
+    allow_encoder_mismatch: bool = False  # warn, not refuse, when --translator read another language branch
     device: str = "auto"  # --device (syfis.devices)
     wandb: bool = False  # also log to Weights & Biases (syfis.tracking)
 
@@ -90,6 +93,14 @@ def batch_indices(n: int, iteration: int, batch: int, dist: Dist, seed: int) -> 
             perms[epoch] = np.random.default_rng(stable_seed(seed, "agent-epoch", epoch)).permutation(n)
         out.append(int(perms[epoch][pos]))
     return out
+
+
+def learning_rate(config: AgentConfig, iteration: int) -> float:
+    """The learning rate of the optimizer step at ``iteration`` (0-based): a pure function of the config,
+    so a resumed run continues the schedule exactly."""
+    if config.lr_schedule == "linear":
+        return config.lr * (1.0 - iteration / config.iters)
+    return config.lr
 
 
 def clipped_parameters(agent: NavigationAgent) -> list[nn.Parameter]:
@@ -138,7 +149,7 @@ def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer
     """The tokenizer of ``--pretrained`` when it is an agent checkpoint, a BERT vocab.txt WordPiece when
     given, else the project's word vocabulary of the training instructions."""
     if setup.pretrained is not None and Path(setup.pretrained).is_file():
-        raw = torch.load(setup.pretrained, map_location="cpu", weights_only=False)
+        raw = read_weights(setup.pretrained, PRETRAINED_HINT, "pretrained weights")
         if is_agent_checkpoint(raw):
             return tokenizer_from_dict(raw["tokenizer"])
     if setup.vocab_txt is not None:
@@ -152,8 +163,29 @@ def parameter_groups(agent: NavigationAgent) -> list[dict]:
     head = {id(p) for p in agent.split_head.parameters()} if agent.translator is not None else set()
     rest = [p for p in agent.parameters() if p.requires_grad and id(p) not in head]
     if c.split_lr_scale == 1.0 or not head:
-        return [{"params": [p for p in agent.parameters() if p.requires_grad]}]
-    return [{"params": rest}, {"params": list(agent.split_head.parameters()), "lr": c.lr * c.split_lr_scale}]
+        return [{"params": [p for p in agent.parameters() if p.requires_grad], "lr_scale": 1.0}]
+    return [{"params": rest, "lr_scale": 1.0},
+            {"params": list(agent.split_head.parameters()), "lr": c.lr * c.split_lr_scale,
+             "lr_scale": c.split_lr_scale}]
+
+
+def no_episodes_error(file: Path, skips: SkipReport) -> DataError:
+    """The error for a training file none of whose episodes can be trained on, naming the main reason."""
+    if not skips.counts:
+        return DataError(file, "", "the file holds no episodes", "pass an R2R-format episode file")
+    reason, n = max(skips.counts.items(), key=lambda item: item[1])
+    hint = "fix the file or leave it out"
+    if "empty instruction list" in reason:
+        hint = ("training needs instructions: a `syfis paths` file lists paths only; pass an R2R-format "
+                "file with instructions")
+    elif "no features" in reason:
+        hint = "pass --features covering these scans"
+    return DataError(file, "", f"no episode of this file can be trained on: {n} of {skips.total} skipped "
+                     f"because {reason} (e.g. {'; '.join(skips.examples.get(reason, []))})", hint)
+
+
+def _warn(line: str) -> None:
+    print(f"warning: {line}", file=sys.stderr, flush=True)
 
 
 def _log(out_dir: Path, record: dict) -> None:
@@ -192,9 +224,12 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
     train_files = setup.train_files or [data.episodes_file(config.dataset, "train")]
     train_eps: list[NavEpisode] = []
     for f in train_files:
-        train_eps.extend(load_split(data, "train", features, skips, graphs, config.dataset, Path(f)))
-    if not train_eps:
-        raise SyfisError(f"no trainable episodes in {', '.join(map(str, train_files))}: {skips.lines()}")
+        file_skips = SkipReport()
+        added = load_split(data, "train", features, file_skips, graphs, config.dataset, Path(f))
+        if not added:  # a file that adds nothing is a mistake (wrong file, paths without instructions)
+            raise no_episodes_error(Path(f), file_skips)
+        train_eps.extend(added)
+        skips.update(file_skips)
     val_eps = load_split(data, setup.val_split, features, skips, graphs, config.dataset, setup.val_file)
     if config.eval_max_episodes:
         val_eps = val_eps[: config.eval_max_episodes]
@@ -242,6 +277,9 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                 strict=setup.strict_pretrained,
                 report=(lambda line: print(line, flush=True)) if dist.main else (lambda line: None),
             )
+        if translator_info is not None:  # not on --resume: fine-tuning moves the branch on purpose
+            check_language_branch(agent, translator_info, setup.pretrained, setup.allow_encoder_mismatch,
+                                  warn=_warn if dist.main else (lambda line: None))
     if config.freeze_translator:
         agent.freeze_translator()
     agent.to(device)
@@ -317,6 +355,9 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
             loss.backward()
             if config.grad_clip > 0:
                 nn.utils.clip_grad_norm_(clipped_parameters(agent), config.grad_clip)
+            for group in optimizer.param_groups:
+                # the schedule, times the group's own scale (the split head's split_lr_scale)
+                group["lr"] = learning_rate(config, it) * group.get("lr_scale", 1.0)
             optimizer.step()
             done = it + 1
             split_window.add(logs)

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
 from syfis.hashing import sha256_file
+from syfis.vision_stack import import_open_clip
 
 RANDOM_WEIGHTS = "none"
 
@@ -50,7 +51,7 @@ def _looks_like_path(value: str) -> bool:
 
 def resolve_model_name(model: str) -> str:
     """The open_clip architecture name for ``model``, registering a config JSON path if given."""
-    import open_clip
+    open_clip = import_open_clip()
 
     if model.startswith(("hf-hub:", "local-dir:")):
         return model
@@ -79,7 +80,7 @@ def resolve_model_name(model: str) -> str:
 
 def resolve(model: str, pretrained: str | None) -> ClipSpec:
     """Check the model name and weights without loading anything heavy."""
-    import open_clip
+    open_clip = import_open_clip()
 
     name = resolve_model_name(model)
     cfg = open_clip.get_model_config(name) if not name.startswith("hf-hub:") else {"hf": name}
@@ -141,7 +142,7 @@ def _hub_reachable(timeout: float = NETWORK_PROBE_S) -> bool:
 
 def _cached_weights(spec: ClipSpec) -> bool:
     """Whether open_clip would find the weights of ``spec`` without downloading anything."""
-    import open_clip
+    open_clip = import_open_clip()
     from open_clip import pretrained as op
 
     if spec.name.startswith("hf-hub:"):
@@ -211,7 +212,7 @@ def load(spec: ClipSpec, device: str):
     A checkpoint file is loaded strictly (open_clip's ``load_checkpoint``) into a model built without
     its random initialisation (:func:`skipped_random_init`).
     """
-    import open_clip
+    open_clip = import_open_clip()
     import torch
 
     check_weights_available(spec)
