@@ -81,8 +81,8 @@ def test_token_pass_gives_the_same_bce_as_the_ss_loss(world):  # noqa: F811
 def test_train_agent_logs_ss_and_its_prior_per_window(world):  # noqa: F811
     root, data, ckpt_path = world
     out = root / "ss_window"
-    train(AgentConfig(**{**TINY, "log_every": 2}), TrainSetup(data.root, out, translator=ckpt_path),
-          progress=False)
+    train(AgentConfig(**{**TINY, "log_every": 2}),
+          TrainSetup(data.root, out, translator=ckpt_path, allow_encoder_mismatch=True), progress=False)
     records = [json.loads(line)["train"] for line in (out / "log.jsonl").read_text().splitlines()
                if "train" in line]
     assert [r["iter"] for r in records] == [2, 4]
@@ -125,6 +125,6 @@ def test_the_learning_rate_schedule_keeps_the_split_heads_scale(world):  # noqa:
     root, data, ckpt_path = world
     out = root / "lr_scale"
     train(AgentConfig(**{**TINY, "iters": 2, "split_lr_scale": 10.0}),
-          TrainSetup(data.root, out, translator=ckpt_path), progress=False)
+          TrainSetup(data.root, out, translator=ckpt_path, allow_encoder_mismatch=True), progress=False)
     groups = load_checkpoint(out / "latest.pt")["optimizer"]["param_groups"]
     assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(10 * groups[0]["lr"])
