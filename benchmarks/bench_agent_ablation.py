@@ -136,8 +136,12 @@ def plan(args: argparse.Namespace) -> list[tuple[Path, list[str], list[Path]]]:
     data = ["--data-dir", args.data_dir, "--threads", "1"]
     rows = [r for r in ROWS if r in args.rows]
     kinds = sorted({ROWS[r]["translator"] for r in rows if ROWS[r]})
+    # The runs of benchmarks/results/agent_ablation.json used the small preset's optimizer as it was then
+    # (constant lr 5e-4); the preset has since moved to lr 1e-3 decayed linearly (the quick run's tuning),
+    # so the driver pins the old one: the same command reproduces the recorded runs.
+    optimizer = {"lr": 5e-4, "lr_schedule": "constant"}
     agent_common = {"eval_every": args.eval_every, "eval_predictions": True, "log_every": 10,
-                    "rl_weight": args.rl_weight}
+                    "rl_weight": args.rl_weight, **optimizer}
     tasks = []
     if args.val_episodes:
         data += ["--val-episodes", args.val_episodes]
@@ -146,7 +150,8 @@ def plan(args: argparse.Namespace) -> list[tuple[Path, list[str], list[Path]]]:
         base = w / f"stage1_s{seed}"
         cfg = write_json(w / "cfg" / f"stage1_s{seed}.json",
                          {"eval_every": args.base_eval_every, "log_every": 10, "rl_weight": args.rl_weight,
-                          "use_translator": False, "seed": seed, "checkpoint_every": args.base_iters})
+                          "use_translator": False, "seed": seed, "checkpoint_every": args.base_iters,
+                          **optimizer})
         tasks.append((base.with_suffix(".done"), cli("train-agent", *data, "--out", str(base), "--config",
                                                      str(cfg), "--iters", str(args.base_iters)), []))
         return base
