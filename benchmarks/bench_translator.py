@@ -66,7 +66,7 @@ def main() -> None:
             records = [r for r in read_log(run / "log.jsonl")[0] if r["step"] > args.warmup]
             step_s = sum(r["step_s"] for r in records) / len(records)
             data_s = sum(r["data_s"] for r in records) / len(records)
-            ckpt = torch.load(run / "checkpoint.pt", weights_only=False)
+            ckpt = torch.load(run / "checkpoint.pt", weights_only=True)
             params = sum(t.numel() for t in ckpt["model"].values())
             results.append({
                 "num_workers": workers,

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import load_preset_config
+from syfis.configfile import check_budget, load_preset_config
 from syfis.datadir import DATASETS
 from syfis.errors import DataError
 from syfis.text.config import TextConfig
@@ -28,6 +28,12 @@ class AgentConfig(TextConfig):
     # translator in the loop (paper §3.4): text input [X; X~'; X'']
     use_translator: bool = True
     freeze_translator: bool = False  # keep the pre-trained translator fixed (VLN-Trans-R2R: also β2 = β3 = 0)
+    # a departure from the paper (docs/agent.md, "SS"): the split head reads [X~'_i; the agent's state]
+    # instead of X~'_i alone — X~' says nothing of how far along its path the agent is, the state does
+    split_reads_state: bool = True
+    # the split head's learning rate is lr x this: it starts fresh in fine-tuning and gets one update per
+    # iteration, far fewer than it needs to leave the prior within a short run (docs/agent.md, "SS")
+    split_lr_scale: float = 1.0
     # navigation; ``dataset`` picks the episode files (DataDir.episodes_file) and the defaults below
     dataset: str = "r2r"
     max_actions: int = 15
@@ -45,6 +51,9 @@ class AgentConfig(TextConfig):
     # Recurrent VLN-BERT's critic loss is 0.5·(R − V)²: the rollout's ½ squared error × 1
     critic_weight: float = 1.0
     lr: float = 1e-5
+    # "constant" (Recurrent VLN-BERT) or "linear": lr · (1 − i / iters) at iteration i (a run's last
+    # steps barely move, so its final checkpoint is not one noisy step away from a better one)
+    lr_schedule: str = "constant"
     # Recurrent VLN-BERT builds torch.optim.AdamW(params, lr=args.lr): torch's default decay 0.01
     weight_decay: float = 0.01
     batch_size: int = 16
@@ -56,16 +65,29 @@ class AgentConfig(TextConfig):
     eval_every: int = 2000
     checkpoint_every: int = 2000
     eval_max_episodes: int = 0  # 0 = the whole validation split
+    # also write each evaluation's trajectories (predictions/{split}_{iter}.json, the submission format):
+    # per-episode scores of every evaluation, e.g. for a bootstrap over paths (the ablation)
+    eval_predictions: bool = False
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> AgentConfig:
+        if "split_reads_state" not in data and data.get("use_translator", True):
+            # configs saved before the option describe split heads that read X~' alone
+            data = {**data, "split_reads_state": False}
+        return super().from_dict(data, source)
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
             raise ValueError(f"dataset must be one of {', '.join(DATASETS)}, got {self.dataset!r}")
         super().__post_init__()
+        if self.lr_schedule not in ("constant", "linear"):
+            raise ValueError(f"lr_schedule must be 'constant' or 'linear', not {self.lr_schedule!r}")
         if self.il_norm not in ("batch", "steps"):
             raise ValueError(f"il_norm must be 'batch' or 'steps', not {self.il_norm!r}")
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
+        check_budget("iters", self.iters, "--iters")
 
 
 PRESETS: dict[str, AgentConfig] = {
@@ -84,7 +106,10 @@ PRESETS: dict[str, AgentConfig] = {
         dropout=0.1,
         critic_dropout=0.1,
         feat_dropout=0.2,
-        lr=5e-4,
+        # 1e-3 decayed linearly to 0: the quick run's final checkpoint reads the instructions (issue 18;
+        # benchmarks/results/agent_quick_run.json); constant 5e-4 left it 5-9 SR points lower
+        lr=1e-3,
+        lr_schedule="linear",
         weight_decay=0.0,
         batch_size=16,
         iters=300,
