@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import load_preset_config
+from syfis.configfile import check_budget, load_preset_config
 from syfis.datadir import DATASETS
 from syfis.errors import DataError
 from syfis.text.config import TextConfig
@@ -28,6 +28,12 @@ class AgentConfig(TextConfig):
     # translator in the loop (paper §3.4): text input [X; X~'; X'']
     use_translator: bool = True
     freeze_translator: bool = False  # keep the pre-trained translator fixed (VLN-Trans-R2R: also β2 = β3 = 0)
+    # a departure from the paper (docs/agent.md, "SS"): the split head reads [X~'_i; the agent's state]
+    # instead of X~'_i alone — X~' says nothing of how far along its path the agent is, the state does
+    split_reads_state: bool = True
+    # the split head's learning rate is lr x this: it starts fresh in fine-tuning and gets one update per
+    # iteration, far fewer than it needs to leave the prior within a short run (docs/agent.md, "SS")
+    split_lr_scale: float = 1.0
     # navigation; ``dataset`` picks the episode files (DataDir.episodes_file) and the defaults below
     dataset: str = "r2r"
     max_actions: int = 15
@@ -59,6 +65,16 @@ class AgentConfig(TextConfig):
     eval_every: int = 2000
     checkpoint_every: int = 2000
     eval_max_episodes: int = 0  # 0 = the whole validation split
+    # also write each evaluation's trajectories (predictions/{split}_{iter}.json, the submission format):
+    # per-episode scores of every evaluation, e.g. for a bootstrap over paths (the ablation)
+    eval_predictions: bool = False
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "config") -> AgentConfig:
+        if "split_reads_state" not in data and data.get("use_translator", True):
+            # configs saved before the option describe split heads that read X~' alone
+            data = {**data, "split_reads_state": False}
+        return super().from_dict(data, source)
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -71,6 +87,7 @@ class AgentConfig(TextConfig):
         for name in ("hidden", "heads", "batch_size", "max_actions", "max_instr_len"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
+        check_budget("iters", self.iters, "--iters")
 
 
 PRESETS: dict[str, AgentConfig] = {

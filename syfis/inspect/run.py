@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,9 @@ class InspectRequest:
     mentions: str | None = None
     data_dir: Path | None = None
     top: int = 15
+    # (a split's saved build config, the dataset folder) -> the `syfis build` command that rebuilds it;
+    # given by the CLI (syfis.builder.rebuild), which inspect, a sibling of the builder, does not import
+    rebuild_command: Callable[[dict, Path], str] | None = None
 
 
 def _recorded_paths(info: DatasetInfo | None, key: str, root: Path) -> dict[str, Path]:
@@ -73,13 +77,39 @@ def views_dirs(request: InspectRequest, index: InstructionIndex) -> list[Path]:
     return dirs
 
 
+def _rebuild_lines(dataset: BuiltDataset, problems: list, request: InspectRequest) -> list[str]:
+    """The exact `syfis build` command of each split the problems touch (every split when they name
+    none), from the config meta/info.json saved; nothing when info.json cannot be read."""
+    from syfis.dataset import parse_shard_name
+
+    if request.rebuild_command is None:
+        return []
+    try:
+        info = dataset.info_or_none()
+    except SyfisError:
+        return []
+    if info is None:
+        return []
+    touched = set()
+    for p in problems:
+        name = parse_shard_name(Path(p.file).name)
+        if name is not None:
+            touched.add(name.split)
+        if p.record.startswith("split "):
+            touched.add(p.record.split()[1])
+    splits = [s for s in info.splits if s in touched] or list(info.splits)
+    return [f"rebuild {s}: {request.rebuild_command(info.splits[s].config, request.out)}" for s in splits
+            if info.splits[s].config]
+
+
 def run_inspect(request: InspectRequest, console, err_console) -> bool:
     """Run the requested parts; False when validation found problems."""
     from syfis.inspect import tables
 
     started = time.perf_counter()
     dataset = BuiltDataset(request.out)
-    info = dataset.info_or_none()
+    # --validate lists a malformed info.json among its problems; every other part stops on it
+    info = None if request.validate else dataset.info_or_none()
     result: dict[str, Any] = {"dataset": str(request.out), "split": request.split}
     ok = True
 
@@ -101,12 +131,17 @@ def run_inspect(request: InspectRequest, console, err_console) -> bool:
                 "meta/info.json (checksums, counts, types, values)"
             )
         else:
-            err_console.print(tables.problems_renderable(report.problems, str(request.out)))
+            # soft_wrap: one problem is one line also in a pipe (rich would fold it at 80 columns)
+            err_console.print(tables.problems_renderable(report.problems, str(request.out)), soft_wrap=True)
+            for line in _rebuild_lines(dataset, report.problems, request):
+                err_console.print(line, highlight=False, markup=False)
             err_console.print(f"[bold red]invalid:[/] {len(report.problems)} problem(s) in {request.out}")
             ok = False
             _write_json(request.json_file, result)
             return ok
 
+    if request.validate:
+        info = dataset.info_or_none()
     if info is not None:  # validate reports this itself; every other part needs a format it reads
         info.check_readable(dataset.info_path)
     table = dataset.read(

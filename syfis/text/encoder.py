@@ -21,10 +21,11 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from syfis.checkpointing import read_weights, state_digest
 from syfis.errors import DataError
 from syfis.text.bert import BertEmbeddings, BertLayer, extended_mask
 from syfis.text.config import TextConfig
-from syfis.text.pretrained import is_agent_checkpoint, map_pretrained_keys, read_weights, unwrap_state_dict
+from syfis.text.pretrained import PRETRAINED_HINT, is_agent_checkpoint, map_pretrained_keys, unwrap_state_dict
 from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, tokenizer_from_dict
 from syfis.text.vocab import instruction_words
 
@@ -132,8 +133,7 @@ def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
 
     Returns (encoder, its tokenizer, a description saved in the translator checkpoint)."""
     path = Path(path)
-    raw = read_weights(path, "text encoder weights not found",
-                       "pass an agent checkpoint (`syfis train-agent`) or PREVALENT's pytorch_model.bin")
+    raw = read_weights(path, PRETRAINED_HINT, "text encoder weights")
     if is_agent_checkpoint(raw):
         config, tokenizer, state = _from_agent_checkpoint(raw, path)
     else:
@@ -151,7 +151,9 @@ def load_text_encoder(path: str | Path, vocab_txt: str | Path | None = None
                             f"{tuple(own[key].shape)}", "pass the vocab.txt that belongs to these weights")
         picked[key] = state[src]
     encoder.load_state_dict(picked, strict=True)
-    info = {"config": config.to_dict(), "tokenizer": tokenizer.to_dict(), "source": str(path)}
+    # the digest names these weights: train-agent checks that the agent starts from the same branch
+    info = {"config": config.to_dict(), "tokenizer": tokenizer.to_dict(), "source": str(path),
+            "digest": state_digest(encoder.state_dict())}
     return encoder, tokenizer, info
 
 

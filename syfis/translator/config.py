@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import DataclassConfig, load_preset_config
+from syfis.configfile import DataclassConfig, check_budget, load_preset_config
 
 GENERATOR_INPUTS = ("attended", "attended+text")
 
@@ -30,6 +30,9 @@ class TranslatorConfig(DataclassConfig):
     visual_norm: bool = True
     # "attended" is the paper's X' = softmax(MLP(X~')); "attended+text" also feeds X~ to the MLP
     generator_input: str = "attended"
+    # X~'_i = tanh(W_o [ctx_i; x~_i]) (the authors' Speaker attention); false: X~'_i = ctx_i (the paper's
+    # equation read literally: no text state in X~', so SS cannot learn; docs/agent.md)
+    speaker_attention: bool = True
     blind_vision: bool = False  # zero the visual features (angle features kept): the language-only baseline
     # losses (paper §3.3)
     alpha_sig: float = 1.0
@@ -60,12 +63,16 @@ class TranslatorConfig(DataclassConfig):
         for name in ("hidden", "embed", "batch_size", "max_len"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"{name} must be positive")
+        check_budget("steps", self.steps, "--steps")
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "config") -> TranslatorConfig:
         if "visual_norm" not in data:
             # configs saved before visual_norm existed describe models without that LayerNorm
             data = {**data, "visual_norm": False}
+        if "speaker_attention" not in data:
+            # and those saved before speaker_attention existed, models whose X~' is the bare context
+            data = {**data, "speaker_attention": False}
         return super().from_dict(data, source)
 
 
