@@ -4,6 +4,7 @@ or the sample world."""
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -16,7 +17,7 @@ from rich.console import Console
 from rich.markup import escape
 from typer.core import TyperGroup
 
-from syfis.errors import SyfisError
+from syfis.errors import DataError, SyfisError
 
 
 class MessageConsole(Console):
@@ -185,3 +186,25 @@ def open_data_dir(data_dir: Path | None, *, features: bool = False):
     preset = "default" if data_dir is None else str(data_dir)[len(SAMPLE_PREFIX) :]
     return cached_sample_world(preset, features=features)
 
+
+def r2r_split_file(data_dir: Path | None, split: str) -> Path:
+    """The R2R-schema file of ``split`` in the data dir (the sample world without one), or a named error."""
+    data = open_data_dir(data_dir)
+    path = data.r2r_file(split)
+    if not path.is_file():
+        raise DataError(path, "", f"no R2R file for split {split!r}",
+                        f"splits in {data.root}: {', '.join(data.splits()) or 'none'}")
+    return path
+
+
+@contextlib.contextmanager
+def parse_progress(source: Path):
+    """A transient bar for a spaCy pass over ``source``; yields the ``on_start`` / ``progress`` callbacks
+    the vocabulary builders take (redrawn every 64 texts: the parse, not the bar, should use the CPU)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
+                  TimeRemainingColumn(), console=console, transient=True) as bar:
+        task = bar.add_task(f"parsing {source.name}", total=None)
+        yield {"on_start": lambda n: bar.update(task, total=n),
+               "progress": lambda done: bar.update(task, completed=done) if done % 64 == 0 else None}

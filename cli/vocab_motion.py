@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, err_console, open_data_dir
+from syfis.cli.common import console, err_console, parse_progress, r2r_split_file
 
 # A step's positive, anchor and three negatives each take a different verb (docs/design.md §6).
 MIN_DISTINCT_VERBS = 5
@@ -30,23 +30,16 @@ def register(app: typer.Typer) -> None:
                                       "applied after the rule (default: vocab/motion_curation.json)."),
     ) -> None:
         """Extract motion phrases (verb + particle / preposition) per category from instructions."""
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
         from rich.table import Table
 
         from syfis.jsonio import read_json
         from syfis.motion.phrasebook import SUPPLEMENT_FILE
         from syfis.motion.vocab import build_motion_vocab, size_comparison, write_json_atomic
 
-        source = instructions if instructions is not None else _split_file(data_dir, split)
-        with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                      TimeRemainingColumn(), console=console, transient=True) as progress:
-            task = progress.add_task(f"parsing {source.name}", total=None)
-            doc = build_motion_vocab(
-                source, spacy_model, min_count, batch_size,
-                on_start=lambda n: progress.update(task, total=n),
-                progress=lambda done: progress.update(task, completed=done) if done % 64 == 0 else None,
-                curation=curation,
-            )
+        source = instructions if instructions is not None else r2r_split_file(data_dir, split)
+        with parse_progress(source) as callbacks:
+            doc = build_motion_vocab(source, spacy_model, min_count, batch_size, curation=curation,
+                                     **callbacks)
         write_json_atomic(doc, out)
         supplement_path = out.parent / SUPPLEMENT_FILE
         supplement = read_json(supplement_path) if supplement_path.is_file() else None
@@ -67,14 +60,3 @@ def register(app: typer.Typer) -> None:
                     f"warning: {category} has {verbs} distinct verbs; a step needs {MIN_DISTINCT_VERBS} "
                     f"(positive, anchor, 3 negatives): lower --min-count or add phrases to "
                     f"{supplement_path}", markup=False, highlight=False, soft_wrap=True)
-
-
-def _split_file(data_dir: Path | None, split: str) -> Path:
-    from syfis.errors import DataError
-
-    data = open_data_dir(data_dir)
-    path = data.r2r_file(split)
-    if not path.is_file():
-        raise DataError(path, "", f"no R2R file for split {split!r}",
-                        f"splits in {data.root}: {', '.join(data.splits()) or 'none'}")
-    return path

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, parse_progress, r2r_split_file
 from syfis.resources import vocab_dir
 
 VOCAB_DIR = vocab_dir()
@@ -37,21 +37,12 @@ def register(vocab_app: typer.Typer) -> None:
         batch_size: int = typer.Option(256, "--batch-size", help="Texts per nlp.pipe batch."),
     ) -> None:
         """Learn the spatial words ("into", "through", "past", "next to") people use before each landmark."""
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-        from syfis.cli.vocab_motion import _split_file
         from syfis.motion.spatial_vocab import build_spatial_vocab, write_spatial_vocab
 
-        source = instructions if instructions is not None else _split_file(data_dir, split)
-        with Progress("[progress.description]{task.description}", BarColumn(), MofNCompleteColumn(),
-                      TimeRemainingColumn(), console=console, transient=True) as progress:
-            task = progress.add_task(f"parsing {source.name}", total=None)
-            doc = build_spatial_vocab(
-                source, spacy_model, curation, min_count=min_count, min_share=min_share,
-                learn_min=learn_min, batch_size=batch_size,
-                on_start=lambda n: progress.update(task, total=n),
-                progress=lambda done: progress.update(task, completed=done) if done % 64 == 0 else None,
-            )
+        source = instructions if instructions is not None else r2r_split_file(data_dir, split)
+        with parse_progress(source) as callbacks:
+            doc = build_spatial_vocab(source, spacy_model, curation, min_count=min_count, min_share=min_share,
+                                      learn_min=learn_min, batch_size=batch_size, **callbacks)
         write_spatial_vocab(doc, out)
         nouns = doc["nouns"]
         learned = sum(1 for e in nouns.values() if e["learned"])
