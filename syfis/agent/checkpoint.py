@@ -187,16 +187,19 @@ def load_pretrained_weights(
     tokenizer: AgentTokenizer,
     strict: bool = False,
     report=print,
+    raw: dict | None = None,
 ) -> tuple[list[str], list[str]]:
     """Initialise from PREVALENT / Recurrent-VLN-BERT weights, or from a ``syfis train-agent``
     checkpoint (the sample world's baseline agent, whose language branch the translator was pre-trained
     on). Returns (fresh keys, ignored keys); every tensor left fresh is reported (one line each through
     ``report``). With ``strict``, a backbone (``vln_bert.*``) tensor left fresh is an error.
 
-    The word embeddings must have one row per token of ``tokenizer``.
+    The word embeddings must have one row per token of ``tokenizer``. ``raw``: the file as
+    ``read_weights`` returned it, when the caller has already read it (a PREVALENT file is ~0.5 GB).
     """
     path = Path(path)
-    raw = read_weights(path, PRETRAINED_HINT, "pretrained weights")
+    if raw is None:
+        raw = read_weights(path, PRETRAINED_HINT, "pretrained weights")
     if is_agent_checkpoint(raw):
         if raw["tokenizer"]["digest"] != tokenizer.digest():
             raise DataError(path, "tokenizer", "the agent checkpoint's vocabulary differs from this run's",

@@ -145,13 +145,11 @@ class NavigationLoss(nn.Module):
 # --- setup ------------------------------------------------------------------------------------------
 
 
-def make_tokenizer(setup: TrainSetup, train: list[NavEpisode]) -> AgentTokenizer:
-    """The tokenizer of ``--pretrained`` when it is an agent checkpoint, a BERT vocab.txt WordPiece when
-    given, else the project's word vocabulary of the training instructions."""
-    if setup.pretrained is not None and Path(setup.pretrained).is_file():
-        raw = read_weights(setup.pretrained, PRETRAINED_HINT, "pretrained weights")
-        if is_agent_checkpoint(raw):
-            return tokenizer_from_dict(raw["tokenizer"])
+def make_tokenizer(setup: TrainSetup, train: list[NavEpisode], pretrained: dict | None) -> AgentTokenizer:
+    """The tokenizer of ``--pretrained`` (read as ``pretrained``) when it is an agent checkpoint, a BERT
+    vocab.txt WordPiece when given, else the project's word vocabulary of the training instructions."""
+    if pretrained is not None and is_agent_checkpoint(pretrained):
+        return tokenizer_from_dict(pretrained["tokenizer"])
     if setup.vocab_txt is not None:
         return WordPieceTokenizer.from_file(setup.vocab_txt)
     return WordTokenizer.build([ep.instruction for ep in train])
@@ -259,7 +257,10 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                     f"{features.dim}",
                     "use the feature file the translator was trained with",
                 )
-        tokenizer = make_tokenizer(setup, train_eps)
+        # read once: the tokenizer and the weights both come from it
+        pretrained = (read_weights(setup.pretrained, PRETRAINED_HINT, "pretrained weights")
+                      if setup.pretrained is not None else None)
+        tokenizer = make_tokenizer(setup, train_eps, pretrained)
         if translator_tokenizer is not None and translator_tokenizer.digest() != tokenizer.digest():
             if setup.pretrained is not None or setup.vocab_txt is not None:
                 raise SyfisError(
@@ -276,6 +277,7 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
                 tokenizer,
                 strict=setup.strict_pretrained,
                 report=(lambda line: print(line, flush=True)) if dist.main else (lambda line: None),
+                raw=pretrained,
             )
         if translator_info is not None:  # not on --resume: fine-tuning moves the branch on purpose
             check_language_branch(agent, translator_info, setup.pretrained, setup.allow_encoder_mismatch,
