@@ -96,3 +96,78 @@ def test_keyed_sets_for_a_move_and_for_stop():
         ("scanX", "A", 15),
         ("scanX", "A", 18),
     ]
+
+
+def _random_world(rng: np.random.Generator, viewpoints: int = 12) -> NavGraph:
+    """Viewpoints at random places, each joined to a few random others (both ways)."""
+    ids = [f"v{i}" for i in range(viewpoints)]
+    pos = np.c_[rng.uniform(-4, 4, (viewpoints, 2)), np.full(viewpoints, 1.5)]
+    nbs: dict[str, set[str]] = {i: set() for i in ids}
+    for a in range(viewpoints):
+        for b in rng.choice(viewpoints, size=3, replace=False).tolist():
+            if a != b:
+                nbs[ids[a]].add(ids[b])
+                nbs[ids[b]].add(ids[a])
+    return NavGraph("scanR", ids, pos, {k: sorted(v) for k, v in nbs.items()})
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("policy", sets.NO_DISTINCTIVE_POLICIES)
+def test_keyed_sets_equal_step_positive_key_by_key(seed, policy):
+    """The vectorised sets against the per-step definition, on random labels from a small vocabulary
+    (overlaps, repeated labels in a view, empty views, views never detected)."""
+    import hashlib
+
+    rng = np.random.default_rng(seed)
+    graph = _random_world(rng)
+    index = GraphIndex({"scanR": graph})
+    vocab = ["bed", "chair", "door", "lamp", "rug", "sofa", "tv"]
+    table: dict[tuple, tuple | None] = {}
+    for vp in graph.ids:
+        for ix in range(NUM_VIEWS):
+            if rng.random() < 0.04:
+                continue  # never detected
+            labels = tuple(rng.choice(vocab, size=int(rng.integers(0, 5))).tolist())
+            table[("scanR", vp, ix)] = (labels, tuple(rng.random(len(labels)).round(3).tolist()))
+    keys = rng.integers(0, len(graph.ids) * NUM_VIEWS, size=60)
+    keyed = keyed_sets(keys, index, lambda *v: table.get(v), policy)
+
+    lookups = hashlib.sha256()
+    labels: dict[str, None] = {}
+    expected: dict[str, list] = {c: [] for c in ("reason", "positive", "fallback", "hard", "easy", "cols")}
+    for key in np.unique(keys).tolist():
+        g, t = divmod(key, NUM_VIEWS)
+        vp = index.vp_names[g]
+
+        def view_labels(ix: int, vp: str = vp) -> tuple | None:
+            lookups.update(repr(("scanR", vp, ix, table.get(("scanR", vp, ix)))).encode())
+            return table.get(("scanR", vp, ix))
+
+        found, pos = sets.step_positive(view_labels, index.candidate_views(g), t, policy)
+        expected["reason"].append(pos.reason or "")
+        expected["positive"].append(pos.landmark)
+        expected["fallback"].append(pos.fallback)
+        expected["hard"].append(list(pos.hard_pool))
+        expected["easy"].append(list(pos.easy_pool))
+        expected["cols"].append(None if found is None else (
+            list(found.target), list(found.target_scores), list(found.distinctive), list(found.hard),
+            list(found.easy)))
+        if pos.landmark is not None:
+            labels.update(dict.fromkeys([pos.landmark, *pos.hard_pool, *pos.easy_pool]))
+
+    assert keyed.reason == expected["reason"]
+    assert keyed.labels == list(labels)  # ids in first-use order
+    assert [keyed.labels[i] if i >= 0 else None for i in keyed.positive] == expected["positive"]
+    assert keyed.fallback.tolist() == expected["fallback"]
+    pool = {name: [[keyed.labels[i] for i in flat[s:s + n]] for s, n in zip(start, size, strict=True)]
+            for name, flat, start, size in (("hard", keyed.hard_flat, keyed.hard_start, keyed.hard_size),
+                                            ("easy", keyed.easy_flat, keyed.easy_start, keyed.easy_size))}
+    assert pool["hard"] == expected["hard"] and pool["easy"] == expected["easy"]
+    columns = [keyed.columns[c].to_pylist() for c in ("target_labels", "target_scores", "distinctive", "hard",
+                                                      "easy")]
+    got = [None if row[0] is None else list(row) for row in zip(*columns, strict=True)]
+    want = [None if row is None else [row[0], [np.float32(s).item() for s in row[1]], *row[2:]]
+            for row in expected["cols"]]
+    assert got == want
+    assert keyed.digest == lookups.hexdigest()
+    assert set(keyed.reason) > {""}  # the random world does reach named reasons

@@ -8,18 +8,18 @@
 
 from __future__ import annotations
 
-import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from syfis.builder import sets
+from syfis.builder import setarrays, sets
+from syfis.builder.setarrays import OK
 from syfis.builder.world import GraphIndex
 from syfis.geometry import NUM_VIEWS
 
 STOP = "STOP"
-OK = ""
+__all__ = ["OK", "KeyedSets", "keyed_sets", "move_categories", "views_of_keys"]
 
 
 def move_categories(
@@ -97,70 +97,31 @@ class KeyedSets:
 def keyed_sets(
     set_keys: np.ndarray, index: GraphIndex, lookup: Callable[[str, str, int], tuple | None], policy: str
 ) -> KeyedSets:
-    """Compute the sets and the positive of each distinct (viewpoint, target view)."""
-    import pyarrow as pa
+    """The sets and the positive of each distinct (viewpoint, target view), as :mod:`.sets` defines them.
 
+    Vectorised over the keys (:mod:`.setarrays`): ``lookup`` is called once per distinct view, and
+    the sets are computed on label ids (numbered in sorted label order, so "sorted" easy negatives are
+    ascending ids). ``tests/test_build_sets.py`` checks every field against :func:`.sets.step_positive`
+    key by key.
+    """
+    sets.check_policy(policy)
     keys = np.unique(set_keys)
-    label_id: dict[str, int] = {}
-
-    def ids(labels) -> list[int]:
-        return [label_id.setdefault(x, len(label_id)) for x in labels]
-
-    reason: list[str] = []
-    positive = np.full(len(keys), -1, dtype=np.int64)
-    fallback = np.zeros(len(keys), dtype=bool)
-    hard_flat: list[int] = []
-    easy_flat: list[int] = []
-    hard_size = np.zeros(len(keys), dtype=np.int64)
-    easy_size = np.zeros(len(keys), dtype=np.int64)
-    digest = hashlib.sha256()
-    cols: dict[str, list] = {c: [] for c in ("target_labels", "target_scores", "distinctive", "hard", "easy")}
-    for k, key in enumerate(keys.tolist()):
-        g, t = divmod(key, NUM_VIEWS)
-        scan = index.scans[index.vp_scan[g]]
-        vp = index.vp_names[g]
-
-        def view_labels(ix: int, scan: str = scan, vp: str = vp) -> tuple | None:
-            found = lookup(scan, vp, ix)
-            digest.update(repr((scan, vp, ix, found)).encode())
-            return found
-
-        found, pos = sets.step_positive(view_labels, index.candidate_views(g), t, policy)
-        reason.append(pos.reason or OK)
-        if found is None:
-            for c in cols.values():
-                c.append(None)
-        else:
-            cols["target_labels"].append(found.target)
-            cols["target_scores"].append(found.target_scores)
-            cols["distinctive"].append(found.distinctive)
-            cols["hard"].append(found.hard)
-            cols["easy"].append(found.easy)
-        if pos.landmark is not None:
-            positive[k] = ids([pos.landmark])[0]
-            fallback[k] = pos.fallback
-            hard_flat.extend(ids(pos.hard_pool))
-            easy_flat.extend(ids(pos.easy_pool))
-            hard_size[k] = len(pos.hard_pool)
-            easy_size[k] = len(pos.easy_pool)
-    hard_start = np.r_[0, np.cumsum(hard_size)[:-1]].astype(np.int64) if len(keys) else hard_size
-    easy_start = np.r_[0, np.cumsum(easy_size)[:-1]].astype(np.int64) if len(keys) else easy_size
-    columns = {
-        name: pa.array(values, pa.list_(pa.float32() if name == "target_scores" else pa.string()))
-        for name, values in cols.items()
-    }
+    g, t = np.divmod(keys, NUM_VIEWS)
+    others = setarrays.other_views(g, t, index.cand_start, index.cand_count, index.edge_view)
+    views = setarrays.ViewLabels.looked_up(keys, others, index, lookup)
+    found = setarrays.key_sets(keys, others, views, policy)
     return KeyedSets(
         keys,
-        reason,
-        positive,
-        fallback,
-        np.array(hard_flat, dtype=np.int64),
-        hard_start,
-        hard_size,
-        np.array(easy_flat, dtype=np.int64),
-        easy_start,
-        easy_size,
-        list(label_id),
-        columns,
-        digest.hexdigest(),
+        found.reason,
+        found.positive,
+        found.fallback,
+        found.hard_flat,
+        found.hard_start,
+        found.hard_size,
+        found.easy_flat,
+        found.easy_start,
+        found.easy_size,
+        found.labels,
+        found.columns,
+        views.digest(keys, others),
     )

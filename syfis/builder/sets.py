@@ -80,10 +80,14 @@ def landmark_sets(
     )
 
 
-def choose_positive(sets: LandmarkSets, policy: str) -> Positive:
-    """The positive's landmark under the no-distinctive ``policy`` (``top1`` or ``skip``)."""
+def check_policy(policy: str) -> None:
     if policy not in NO_DISTINCTIVE_POLICIES:
         raise ValueError(f"no-distinctive policy must be one of {NO_DISTINCTIVE_POLICIES}, got {policy!r}")
+
+
+def choose_positive(sets: LandmarkSets, policy: str) -> Positive:
+    """The positive's landmark under the no-distinctive ``policy`` (``top1`` or ``skip``)."""
+    check_policy(policy)
     if not sets.target:
         return Positive(None, False, REASON_NO_LANDMARKS, (), ())
     if sets.distinctive:
