@@ -16,6 +16,7 @@ import os
 import threading
 import urllib.error
 import urllib.request
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,8 +79,23 @@ def resolve_model_name(model: str) -> str:
     return cleaned
 
 
+def _hash_in_background(pretrained: str | None) -> Future | None:
+    """The checkpoint's sha256 (its weights id), started in a thread when ``pretrained`` is a file.
+
+    Hashing a 600 MB ViT-B-32 checkpoint takes ~0.5 s; hashlib and file reads release the GIL, so it
+    runs on a free core while torch, torchvision and open_clip are imported (~6 s of one core).
+    """
+    if pretrained is None or not Path(pretrained).is_file():
+        return None
+    pool = ThreadPoolExecutor(1)
+    future = pool.submit(_sha256, Path(pretrained))
+    pool.shutdown(wait=False)  # the hash goes on; ``resolve`` waits for its result
+    return future
+
+
 def resolve(model: str, pretrained: str | None) -> ClipSpec:
-    """Check the model name and weights without loading anything heavy."""
+    """Check the model name and weights without loading anything heavy (the checkpoint is hashed)."""
+    hashing = _hash_in_background(pretrained)
     open_clip = import_open_clip()
 
     name = resolve_model_name(model)
@@ -96,7 +112,7 @@ def resolve(model: str, pretrained: str | None) -> ClipSpec:
             raise DataError(path, "", "checkpoint file not found",
                             "--clip-pretrained takes a tag of the model (e.g. openai) or a checkpoint file")
         try:
-            weights_id = _sha256(path)
+            weights_id = hashing.result() if hashing is not None else _sha256(path)
         except OSError as e:
             raise DataError(path, "", f"cannot read the checkpoint: {e}") from None
         return ClipSpec(name, str(path), config_digest, weights_id)
