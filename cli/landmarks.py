@@ -103,6 +103,7 @@ def register(app: typer.Typer) -> None:
 
         data = open_data_dir(data_dir)
         wanted, what = _views(data, split, trajectories, all_views)
+        table_path = table or Path("landmarks") / f"{detector}.parquet"
         if detector == "annotations":
             options = {"annotations": annotations or data.annotations_dir, "mapping": mapping, "top_k": top_k}
         elif detector == "clip":
@@ -112,11 +113,11 @@ def register(app: typer.Typer) -> None:
                        "vocab": vocab or default_vocabulary_path(),
                        "prompt": prompt, "tau": tau, "top_k": top_k, "views": views,
                        "image_embeddings": image_embeddings, "write_embeddings": write_embeddings,
-                       "device": device, "fast_decode": fast_decode, "feature_stage": feature_stage}
+                       "device": device, "fast_decode": fast_decode, "feature_stage": feature_stage,
+                       "table": table_path}
         else:
             options = {}
         det = make_detector(detector, **options)
-        table_path = table or Path("landmarks") / f"{detector}.parquet"
         ctx = dist_context(device if detector == "clip" else "cpu")
         try:
             result, counts = detect(wanted, det, table_path, batch_size=batch_size, workers=workers,

@@ -303,3 +303,55 @@ def test_cli_on_sample_world_images(tiny_model, sample_world_full, tmp_path):
 
     bad = run_cli(*args, "--clip-model", "ViT-B-33")  # the last value of an option wins
     assert bad.exit_code == 1 and "unknown open_clip model 'ViT-B-33'" in bad.output
+
+
+def test_with_every_view_in_the_table_neither_open_clip_nor_torch_is_imported(tiny_model, generated_views,
+                                                                              tmp_path):
+    # A build from a filled CLIP table used to import torch, torchvision and open_clip only to compute the
+    # detector id (~6 s, 1.3 GB in the process its shard workers fork from): the id comes from the cache
+    # beside the table (syfis.landmarks.spec_cache) after the first run, the checkpoint hashed each time.
+    import json
+    import subprocess
+    import sys
+
+    config, checkpoint = tiny_model
+    table = tmp_path / "t.parquet"
+    keys = gen_keys()
+    first, _ = detect(keys, clip(tiny_model, views=generated_views, table=table), table, workers=1,
+                      progress=False)
+    code = (
+        "import json, sys\n"
+        "from syfis.landmarks import detect, make_detector\n"
+        f"det = make_detector('clip', model={str(config)!r}, pretrained={str(checkpoint)!r},\n"
+        f"                    vocab={VOCAB!r}, views={str(generated_views)!r}, device='cpu',\n"
+        f"                    table={str(table)!r})\n"
+        f"found, counts = detect({keys!r}, det, {str(table)!r}, workers=1, progress=False)\n"
+        "assert 'torch' not in sys.modules and 'open_clip' not in sys.modules, 'imported'\n"
+        "print(json.dumps([found.detector_id, dict(counts)]))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    detector_id, counts = json.loads(done.stdout.strip().splitlines()[-1])
+    assert detector_id == first.detector_id  # the same id as resolved by open_clip
+    assert counts == {"needed": len(keys), "cached": len(keys), "computed": 0}
+
+
+def test_the_spec_cache_misses_on_another_config_file_or_tag_and_ignores_damage(tiny_model, tmp_path):
+    from syfis.landmarks import clip_model, spec_cache
+
+    config, checkpoint = tiny_model
+    table = tmp_path / "t.parquet"
+    assert clip_model.cached_spec(str(config), str(checkpoint), table) is None
+    spec = clip_model.resolve(str(config), str(checkpoint))
+    clip_model.remember_spec(str(config), str(checkpoint), table, spec)
+    key = spec_cache.key_of(str(config), "file")
+    assert spec_cache.read(table, key) == {"name": spec.name, "config_digest": spec.config_digest,
+                                            "weights_id": ""}  # a checkpoint's id is never cached
+    assert clip_model.cached_spec(str(config), str(checkpoint), table) == spec
+    edited = tmp_path / "syfis-test-tiny.json"
+    edited.write_text(config.read_text().replace("}", ', "custom_text": false}', 1))
+    assert spec_cache.key_of(str(edited), "file") != key  # another file content, another entry
+    assert spec_cache.key_of(str(config), "tag:openai") != key
+    spec_cache.path_of(table, key).write_text("{not json")
+    assert spec_cache.read(table, key) is None
+    assert clip_model.cached_spec(str(config), str(checkpoint), table) is None

@@ -89,12 +89,12 @@ def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray
         if config.detector is None:
             table = LandmarkTable.read(table_path, only=views)
         else:
-            kwargs = config.detector_options.detector_kwargs()
+            kwargs = {**config.detector_options.detector_kwargs(), "table": table_path}
             if config.top_k is not None:
                 kwargs["top_k"] = config.top_k
             detector = make_detector(config.detector, **kwargs)
             say(f"landmarks: {len(views):,} views needed, detector {detector.name}, table {table_path}")
-            table, counts = detect(views, detector, table_path, progress=progress)
+            table, counts = detect(views, detector, table_path, progress=progress, only_views=True)
             detection = {**dict(counts), "examples": counts.examples}
         r.inputs, r.outputs = len(views), sum(1 for v in views if table.lookup(*v) is not None)
         if r.inputs != r.outputs:

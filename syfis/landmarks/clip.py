@@ -72,8 +72,9 @@ class ClipDetector(Detector):
                  tau: float = DEFAULT_TAU, top_k: int | None = DEFAULT_TOP_K, views: str | Path | None = None,
                  image_embeddings: str | Path | None = None, write_embeddings: str | Path | None = None,
                  device: str = "auto", fast_decode: bool = False, feature_stage: str = "auto", rank: int = 0,
-                 **unused) -> None:
-        """``model``/``pretrained`` None mean the defaults (ViT-B-32 / openai), as not named by the user."""
+                 table: str | Path | None = None, **unused) -> None:
+        """``model``/``pretrained`` None mean the defaults (ViT-B-32 / openai), as not named by the user;
+        ``table``: the landmark table the detector fills, if known (see :func:`clip_model.resolve_cached`)."""
         if isinstance(vocab, Vocabulary):
             self.vocab = vocab
         elif isinstance(vocab, list):
@@ -101,11 +102,17 @@ class ClipDetector(Detector):
                              "--image-embeddings there is nothing new to write")
         from syfis.landmarks.clip_features import check_stage
 
+        self.feature_stage = check_stage(feature_stage)
         # A feature file that does not record its model is only read with a model the user named.
         self.model_named = model is not None and pretrained is not None
-        self.spec = clip_model.resolve(DEFAULT_MODEL if model is None else model,
-                                       DEFAULT_PRETRAINED if pretrained is None else pretrained)
-        self.feature_stage = check_stage(feature_stage)
+        self.model_arg = DEFAULT_MODEL if model is None else model
+        self.pretrained_arg = DEFAULT_PRETRAINED if pretrained is None else pretrained
+        # With the table known, the model's identity comes from the cache beside it when it can: a build
+        # whose views are all in the table then never imports open_clip and torch. A resolved identity
+        # is cached by finalize(), once the table is written (a failed run leaves nothing behind).
+        cached = clip_model.cached_spec(self.model_arg, self.pretrained_arg, table) if table else None
+        self.spec = cached or clip_model.resolve(self.model_arg, self.pretrained_arg)
+        self._remember_spec_in = Path(table) if table is not None and cached is None else None
         self.prompt, self.tau, self.top_k = prompt, float(tau), int(top_k)
         self.views_dir = Path(views) if views is not None else None
         self.embeddings_path = Path(image_embeddings) if image_embeddings is not None else None
@@ -141,6 +148,8 @@ class ClipDetector(Detector):
             return
 
         self.device = pick_device(self.device_option)
+        # Registers a config file's model with open_clip (a spec from the cache did not).
+        clip_model.resolve_model_name(self.model_arg)
         self.model, self.preprocess, self.tokenizer = clip_model.load(self.spec, self.device)
         self.text = self.label_embeddings()
         self.embed_dim = int(self.text.shape[1])
@@ -228,6 +237,8 @@ class ClipDetector(Detector):
         return {v for v in views if v not in present}
 
     def finalize(self, is_main: bool) -> None:
+        if is_main and self._remember_spec_in is not None:
+            clip_model.remember_spec(self.model_arg, self.pretrained_arg, self._remember_spec_in, self.spec)
         if is_main and self.writer() is not None:
             self.writer().merge()
 

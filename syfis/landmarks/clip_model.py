@@ -22,6 +22,7 @@ from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
 from syfis.hashing import sha256_file
+from syfis.landmarks import spec_cache
 from syfis.vision_stack import import_open_clip
 
 RANDOM_WEIGHTS = "none"
@@ -79,6 +80,16 @@ def resolve_model_name(model: str) -> str:
     return cleaned
 
 
+RANDOM_WEIGHTS_ID = "random(seed=0)"
+
+
+def _pretrained_kind(pretrained: str | None) -> str:
+    """``random`` (no weights), ``file`` (a checkpoint path) or ``tag`` (a name open_clip knows)."""
+    if pretrained is None or pretrained.strip().lower() in ("", RANDOM_WEIGHTS, "random"):
+        return "random"
+    return "file" if Path(pretrained).exists() or _looks_like_path(pretrained) else "tag"
+
+
 def _hash_in_background(pretrained: str | None) -> Future | None:
     """The checkpoint's sha256 (its weights id), started in a thread when ``pretrained`` is a file.
 
@@ -93,6 +104,16 @@ def _hash_in_background(pretrained: str | None) -> Future | None:
     return future
 
 
+def _checkpoint_id(path: Path, hashing: Future | None = None) -> str:
+    if not path.is_file():
+        raise DataError(path, "", "checkpoint file not found",
+                        "--clip-pretrained takes a tag of the model (e.g. openai) or a checkpoint file")
+    try:
+        return hashing.result() if hashing is not None else _sha256(path)
+    except OSError as e:
+        raise DataError(path, "", f"cannot read the checkpoint: {e}") from None
+
+
 def resolve(model: str, pretrained: str | None) -> ClipSpec:
     """Check the model name and weights without loading anything heavy (the checkpoint is hashed)."""
     hashing = _hash_in_background(pretrained)
@@ -104,24 +125,46 @@ def resolve(model: str, pretrained: str | None) -> ClipSpec:
         json.dumps(cfg, sort_keys=True).encode(), digest_size=16).hexdigest()
     if name.startswith(("hf-hub:", "local-dir:")):
         return ClipSpec(name, None, config_digest, name)
-    if pretrained is None or pretrained.strip().lower() in ("", RANDOM_WEIGHTS, "random"):
-        return ClipSpec(name, None, config_digest, "random(seed=0)")
-    path = Path(pretrained)
-    if path.exists() or _looks_like_path(pretrained):
-        if not path.is_file():
-            raise DataError(path, "", "checkpoint file not found",
-                            "--clip-pretrained takes a tag of the model (e.g. openai) or a checkpoint file")
-        try:
-            weights_id = hashing.result() if hashing is not None else _sha256(path)
-        except OSError as e:
-            raise DataError(path, "", f"cannot read the checkpoint: {e}") from None
-        return ClipSpec(name, str(path), config_digest, weights_id)
+    kind = _pretrained_kind(pretrained)
+    if kind == "random":
+        return ClipSpec(name, None, config_digest, RANDOM_WEIGHTS_ID)
+    if kind == "file":
+        return ClipSpec(name, str(pretrained), config_digest, _checkpoint_id(Path(pretrained), hashing))
     tags = open_clip.list_pretrained_tags_by_model(name)
     if pretrained not in tags:
         close = difflib.get_close_matches(pretrained, tags, n=5, cutoff=0.4) or tags
         raise SyfisError(f"{pretrained!r} is neither a pretrained tag of {name} nor a checkpoint file "
                          f"(tags of {name}: {', '.join(close) or 'none'})")
     return ClipSpec(name, pretrained, config_digest, pretrained)
+
+
+def _spec_key(model: str, pretrained: str | None) -> dict | None:
+    kind = _pretrained_kind(pretrained)
+    return spec_cache.key_of(model, kind if kind != "tag" else f"tag:{pretrained}")
+
+
+def cached_spec(model: str, pretrained: str | None, table_path: str | Path) -> ClipSpec | None:
+    """:func:`resolve`'s answer from the cache beside the landmark table at ``table_path``
+    (:mod:`.spec_cache`) without importing open_clip or torch; None when it is not there."""
+    key = _spec_key(model, pretrained)
+    stored = spec_cache.read(table_path, key) if key is not None else None
+    if stored is None:
+        return None
+    kind = _pretrained_kind(pretrained)
+    if kind == "file":  # a checkpoint's id is its content: hashed each time, never cached
+        weights_id = _checkpoint_id(Path(pretrained))
+        return ClipSpec(stored["name"], str(pretrained), stored["config_digest"], weights_id)
+    return ClipSpec(stored["name"], None if kind == "random" else pretrained, stored["config_digest"],
+                    stored["weights_id"])
+
+
+def remember_spec(model: str, pretrained: str | None, table_path: str | Path, spec: ClipSpec) -> None:
+    """Cache ``spec`` (:func:`resolve` of ``model`` and ``pretrained``) for :func:`cached_spec`."""
+    key = _spec_key(model, pretrained)
+    if key is not None:
+        weights = "" if _pretrained_kind(pretrained) == "file" else spec.weights_id
+        spec_cache.write(table_path, key, {"name": spec.name, "config_digest": spec.config_digest,
+                                           "weights_id": weights})
 
 
 OFFLINE_HINT = "without network access, pass a local checkpoint file to --clip-pretrained"

@@ -48,19 +48,27 @@ def _progress(enabled: bool, total: int, description: str):
 
 def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, batch_size: int = 64,
            workers: int = 2, progress: bool = True, chunk_views: int = CHUNK_VIEWS,
-           ctx: DistContext | None = None) -> tuple[LandmarkTable, DetectionCounts]:
+           ctx: DistContext | None = None, only_views: bool = False) -> tuple[LandmarkTable, DetectionCounts]:
     """Make sure every view of ``views`` is in the table at ``table_path``; returns it with the counts.
 
     Views already in the table are never recomputed; skipped views (missing or corrupt input) are
     counted, named in ``counts.examples`` and left out of the table, so a later run retries them.
+    With ``only_views`` the table read and returned holds just the rows of ``views`` (a build looks up
+    ~38k views of an all-views table's 380k: 1 s and 0.2 GB less than all of them as Python rows).
     """
     table_path = Path(table_path)
     ctx = ctx or dist_context(getattr(detector, "device_option", "cpu"))
     detector.rank = ctx.rank
     detector.table_path = table_path  # where a detector may keep what it derives once (CLIP label embeddings)
     detector_id = detector.detector_id
-    existing = read_table_if_present(table_path, expected_id=detector_id) or LandmarkTable(detector_id)
     wanted = sorted(set(views))
+    only = wanted if only_views else None
+
+    def read() -> LandmarkTable:
+        found = read_table_if_present(table_path, expected_id=detector_id, only=only)
+        return found if found is not None else LandmarkTable(detector_id)
+
+    existing = read()
     extra = detector.extra_views(wanted)
     todo = [v for v in wanted if v not in existing or v in extra]
     mine = rank_slice(todo, batch_size, ctx)
@@ -100,10 +108,8 @@ def detect(views: list[ViewKey], detector: Detector, table_path: str | Path, *, 
         compact(table_path, detector_id)
     detector.finalize(ctx.is_main)
     ctx.barrier()
-    if sum(rank_counts.get("computed", 0) for rank_counts, _ in gathered) == 0:
-        table = existing  # nothing new on any rank: what was read (main file + parts) is the table
-    else:
-        table = read_table_if_present(table_path, expected_id=detector_id) or LandmarkTable(detector_id)
+    # Nothing new on any rank: what was read (main file + parts) is the table.
+    table = existing if sum(rank_counts.get("computed", 0) for rank_counts, _ in gathered) == 0 else read()
 
     total = DetectionCounts(needed=len(wanted), cached=sum(1 for v in wanted if v in existing), computed=0)
     for rank_counts, rank_examples in gathered:
