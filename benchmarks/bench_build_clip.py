@@ -20,7 +20,11 @@ Not a test: run on demand. Its builds run under `nice -n 10` already (see bench_
    (this, before, this, …): wall, CPU (user + sys of the process tree), the largest process's peak
    RSS, the PSS summed over the tree, and the pipeline's stage profile (meta/info.json);
 3. checks that both codes wrote the same rows: every shard file's sha256 (``same_files``) and, when
-   the files differ, the shards' tables (``pyarrow.Table.equals``).
+   the files differ, the shards' tables (``pyarrow.Table.equals``);
+4. with ``--clip-checkpoint CKPT --image-embeddings FILE``, times the issue's form of the build instead:
+   ``--detector clip --clip-pretrained CKPT --image-embeddings FILE`` on a copy of the table stamped with
+   that model's detector id, so every view is cached and nothing is recomputed (the first run of this
+   code fills the model-identity cache beside the table, the later ones read it).
 
 Results: benchmarks/results/build_clip.json.
 """
@@ -96,6 +100,26 @@ def clip_shaped_table(views_from: Path, target: Path, seed: int = 0) -> dict:
             "top1_score_median": round(float(np.median(prob[:, 0])), 4)}
 
 
+def stamped_for_detector(table: Path, checkpoint: Path, embeddings: Path, work: Path) -> Path:
+    """A copy of ``table`` carrying the clip detector id of ViT-B-32 with ``checkpoint``, so that a
+    ``--detector clip`` build finds every view cached. Its spec cache (``.labels``) starts empty: the
+    first run of this code resolves the model with open_clip and caches it, later runs read it."""
+    import pyarrow.parquet as pq
+
+    from syfis.landmarks.clip import ClipDetector
+    from syfis.landmarks.table import table_schema
+
+    detector = ClipDetector(model="ViT-B-32", pretrained=str(checkpoint), image_embeddings=embeddings,
+                            device="cpu")
+    target = work / "clip-detector" / "landmarks" / "clip.parquet"
+    shutil.rmtree(target.parent, ignore_errors=True)
+    target.parent.mkdir(parents=True)
+    data = pq.read_table(table)
+    pq.write_table(data.replace_schema_metadata(table_schema(detector.detector_id).metadata), target,
+                   compression="zstd")
+    return target
+
+
 def same_rows(a: Path, b: Path) -> bool:
     """Whether two outputs' shards hold equal tables (file by file)."""
     import pyarrow.parquet as pq
@@ -118,6 +142,11 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2, help="runs of this code (the before code: one fewer)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--keep-outputs", action="store_true", help="keep each run's output folder")
+    ap.add_argument("--clip-checkpoint", type=Path, default=None,
+                    help="with --image-embeddings: time the issue's form, `--detector clip "
+                         "--clip-pretrained CHECKPOINT --image-embeddings FILE`, on a table stamped with that "
+                         "model's detector id (every view cached, nothing recomputed)")
+    ap.add_argument("--image-embeddings", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
     work = args.work
@@ -134,6 +163,13 @@ def main() -> None:
     table = work / "clip" / "landmarks" / "clip.parquet"
     if not table.is_file():
         result["table"] = clip_shaped_table(views_from, table)
+    detector: list[str] = []
+    if args.clip_checkpoint is not None:
+        table = stamped_for_detector(table, args.clip_checkpoint, args.image_embeddings, work)
+        detector = ["--detector", "clip", "--clip-model", "ViT-B-32", "--clip-pretrained",
+                    str(args.clip_checkpoint), "--image-embeddings", str(args.image_embeddings),
+                    "--device", "cpu"]
+        result["detector_form"] = " ".join(detector)
     src = baseline_src(args.baseline_commit, work) if args.baseline_commit else None
     order = []  # this, before, this2, before, ...: the before code between runs of this code
     for i in range(args.repeats):
@@ -141,7 +177,7 @@ def main() -> None:
         if src is not None and (i < args.repeats - 1 or args.repeats == 1):
             order.append("before" if i == 0 else f"before{i + 1}")
     build = ["build", "--split", "aug", *data, "--landmark-table", str(table), "--trajectories",
-             str(args.paths), "--workers", str(args.workers)]
+             str(args.paths), "--workers", str(args.workers), *detector]
     runs: dict = {}
     for name in order:
         out = work / f"out-{name}"
