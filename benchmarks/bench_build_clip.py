@@ -144,8 +144,8 @@ def main() -> None:
     ap.add_argument("--keep-outputs", action="store_true", help="keep each run's output folder")
     ap.add_argument("--clip-checkpoint", type=Path, default=None,
                     help="with --image-embeddings: time the issue's form, `--detector clip "
-                         "--clip-pretrained CHECKPOINT --image-embeddings FILE`, on a table stamped with that "
-                         "model's detector id (every view cached, nothing recomputed)")
+                         "--clip-pretrained CHECKPOINT --image-embeddings FILE`, on a table stamped with "
+                         "that model's detector id (every view cached, nothing recomputed)")
     ap.add_argument("--image-embeddings", type=Path, default=None)
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args()
