@@ -52,7 +52,7 @@ VIEWPOINT_WEIGHT = 0.8  # share of a view's vector that comes from its viewpoint
 SCORE_ROWS = 8192
 
 
-def clip_shaped_table(views_from: Path, target: Path, seed: int = 0) -> dict:
+def clip_shaped_table(views_from: Path, target: Path, seed: int = 0) -> None:
     """The CLIP detector's all-views table, from seeded random view and label vectors (see the module doc)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -96,14 +96,46 @@ def clip_shaped_table(views_from: Path, target: Path, seed: int = 0) -> dict:
         schema=table_schema(detector_id))
     target.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(table, target, compression="zstd")
-    return {"views": table.num_rows, "labels_used": int(len(np.unique(top))), "k": DEFAULT_TOP_K,
-            "top1_score_median": round(float(np.median(prob[:, 0])), 4)}
+
+
+def table_summary(path: Path) -> dict:
+    """Views, labels per view, distinct labels and the median top-1 score of a landmark table."""
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    data = pq.read_table(path)
+    labels = data.column("labels").combine_chunks()
+    top1 = pc.list_element(data.column("scores"), 0)
+    return {"views": data.num_rows, "labels_per_view": sorted(set(pc.list_value_length(labels).to_pylist())),
+            "labels_used": len(pc.unique(labels.flatten())),
+            "top1_score_median": round(float(pc.approximate_median(top1).as_py()), 4),
+            "bytes": path.stat().st_size}
 
 
 def stamped_for_detector(table: Path, checkpoint: Path, embeddings: Path, work: Path) -> Path:
     """A copy of ``table`` carrying the clip detector id of ViT-B-32 with ``checkpoint``, so that a
     ``--detector clip`` build finds every view cached. Its spec cache (``.labels``) starts empty: the
-    first run of this code resolves the model with open_clip and caches it, later runs read it."""
+    first run of this code resolves the model with open_clip and caches it, later runs read it.
+
+    Done in a spawned process: this one must not import torch. A build started from a process holding
+    ~1 GB would report that as its own peak — Linux keeps the forked image's high-water RSS in the
+    child's ``ru_maxrss`` across ``exec``.
+    """
+    import multiprocessing
+
+    target = work / "clip-detector" / "landmarks" / "clip.parquet"
+    shutil.rmtree(target.parent, ignore_errors=True)
+    target.parent.mkdir(parents=True)
+    child = multiprocessing.get_context("spawn").Process(target=_stamp, args=(table, checkpoint, embeddings,
+                                                                             target))
+    child.start()
+    child.join()
+    if child.exitcode != 0:
+        raise SystemExit(f"stamping {target} with the clip detector id failed (exit {child.exitcode})")
+    return target
+
+
+def _stamp(table: Path, checkpoint: Path, embeddings: Path, target: Path) -> None:
     import pyarrow.parquet as pq
 
     from syfis.landmarks.clip import ClipDetector
@@ -111,13 +143,9 @@ def stamped_for_detector(table: Path, checkpoint: Path, embeddings: Path, work: 
 
     detector = ClipDetector(model="ViT-B-32", pretrained=str(checkpoint), image_embeddings=embeddings,
                             device="cpu")
-    target = work / "clip-detector" / "landmarks" / "clip.parquet"
-    shutil.rmtree(target.parent, ignore_errors=True)
-    target.parent.mkdir(parents=True)
     data = pq.read_table(table)
     pq.write_table(data.replace_schema_metadata(table_schema(detector.detector_id).metadata), target,
                    compression="zstd")
-    return target
 
 
 def same_rows(a: Path, b: Path) -> bool:
@@ -147,7 +175,8 @@ def main() -> None:
                          "--clip-pretrained CHECKPOINT --image-embeddings FILE`, on a table stamped with "
                          "that model's detector id (every view cached, nothing recomputed)")
     ap.add_argument("--image-embeddings", type=Path, default=None)
-    ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--out", type=Path, default=RESULTS, help="(the issue's --detector clip form: "
+                    "benchmarks/results/build_clip_detector.json)")
     args = ap.parse_args()
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
@@ -162,7 +191,8 @@ def main() -> None:
                              "--table", str(views_from)), check=True)
     table = work / "clip" / "landmarks" / "clip.parquet"
     if not table.is_file():
-        result["table"] = clip_shaped_table(views_from, table)
+        clip_shaped_table(views_from, table)
+    result["table"] = table_summary(table)
     detector: list[str] = []
     if args.clip_checkpoint is not None:
         table = stamped_for_detector(table, args.clip_checkpoint, args.image_embeddings, work)

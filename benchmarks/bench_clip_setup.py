@@ -16,8 +16,8 @@ nice values add up, and at 19 a loaded machine starves them). Issue 21 ("CLIP mo
    path's views (a few hundred, a fraction of a second) and writing the table —
    *cold* (no cached label embeddings: the 686 prompts are encoded and cached) and *warm* (twice: a
    new table beside the cache, so every view is labelled again but the prompts are not re-encoded);
-4. with ``--baseline-commit``, the same cold command with the code of that commit (which builds the
-   model with its random initialisation and encodes the prompts on every run).
+4. with ``--baseline-commit``, the same cold and warm commands with the code of that commit (before
+   issue 21's label cache, 419b2bd, the warm run encodes the prompts again).
 
 ``--vocab-lines N`` labels with the first N vocabulary lines only, so that the cold runs encode fewer
 prompts (encoding is linear in the prompts; a warm start reads the cached matrix whatever its size).
@@ -95,8 +95,9 @@ def main() -> None:
     def run(name: str, table: Path, src: Path | None = None) -> None:
         table.unlink(missing_ok=True)  # every view is labelled again; a cache beside it is kept
         cmd = [*command, "--table", str(table)]
+        load = os.getloadavg()
         runs[name] = {**timed(baseline(src, *cmd) if src else syfis(*cmd), work / f"{name}.log"),
-                      "load_avg_before": os.getloadavg()}
+                      "load_avg_before": load}
         print(name, runs[name], flush=True)
 
     table = work / "landmarks" / "clip.parquet"
@@ -107,6 +108,7 @@ def main() -> None:
     if args.baseline_commit:
         src = baseline_src(args.baseline_commit, work)
         run("before_cold", work / "before" / "clip.parquet", src)
+        run("before_warm", work / "before" / "clip.parquet", src)  # its own cache, if that code has one
     result = {"machine": {"cpus": os.cpu_count()}, "model": args.model, "targets": TARGETS,
               "vocabulary_lines": args.vocab_lines or "all",
               "checkpoint_bytes": checkpoint.stat().st_size, "runs": runs}
