@@ -251,6 +251,16 @@ def test_line_reader_and_record_reader_agree(tmp_path, monkeypatch):
     for file in ("lines.json", "indented.json"):
         assert _flat(read_chunks(tmp_path / file)) == slow
         assert _flat(read_chunks(tmp_path / file, fast=False)) == slow
+    # Blocks of a few lines (cut where a short probe past each block's end finds a newline, or further
+    # on for lines longer than the probe), parsed side by side: the same records in the same order.
+    with monkeypatch.context() as m:
+        m.setattr(trajectories, "_FAST_BLOCK", 300)
+        m.setattr(trajectories, "_CUT_PROBE", 16)
+        blocks = list(trajectories._line_blocks(tmp_path / "lines.json"))
+        assert len(blocks) >= 3 and all(b.endswith(b"\n") for b in blocks[:-1])
+        assert b"".join(blocks) == (tmp_path / "lines.json").read_bytes().strip()[1:-1]
+        for threads in (1, 2, 3):
+            assert _flat(read_chunks(tmp_path / "lines.json", threads=threads)) == slow
     # A record the fast reader cannot take (a number in the path) goes to the precise reader.
     records[0]["path"][1] = 5
     write_r2r(records, tmp_path / "bad.json")
@@ -262,8 +272,9 @@ def test_line_reader_and_record_reader_agree(tmp_path, monkeypatch):
     records[0]["path"][1], records[6]["path"][1] = _vp("B"), 5
     write_r2r(records, tmp_path / "late.json")
     monkeypatch.setattr(trajectories, "_FAST_BLOCK", 300)
-    with pytest.raises(LayoutChanged):
-        list(read_chunks(tmp_path / "late.json"))
+    for threads in (1, 2):
+        with pytest.raises(LayoutChanged):
+            list(read_chunks(tmp_path / "late.json", threads=threads))
     result = run_cli("build", "--split", "late", "--data-dir", root, "--trajectories", tmp_path / "late.json",
                      "--landmark-table", root / "table.parquet", "--out", tmp_path / "o")
     assert result.exit_code == 1 and "record 6 (path_id 7)" in " ".join(result.output.split())

@@ -126,7 +126,7 @@ def prepare(config: BuildConfig, spill_dir: Path, say=print, progress: bool = Tr
     with ThreadPoolExecutor(1) as hasher:
         file = inputs.trajectories
         traj_sha256 = hasher.submit(sha256_file, file) if file.is_file() else None
-        scanned = scan_trajectories(file, inputs.data.connectivity_dir, spill_dir, reports)
+        scanned = scan_trajectories(file, inputs.data.connectivity_dir, spill_dir, reports, config.workers)
         traj_digest = traj_sha256.result() if traj_sha256 is not None else sha256_file(inputs.trajectories)
     numbering = final_numbering(scanned)
     index = numbering.index

@@ -94,25 +94,30 @@ class _IdOrder:
         return rank
 
 
-def scan_trajectories(path: Path, connectivity_dir: Path, spill_dir: Path, reports: Reports) -> Scanned:
-    """Read, resolve and expand the trajectory file chunk by chunk (one pass; see :class:`Scanned`)."""
+def scan_trajectories(path: Path, connectivity_dir: Path, spill_dir: Path, reports: Reports,
+                      threads: int = 1) -> Scanned:
+    """Read, resolve and expand the trajectory file chunk by chunk (one pass; see :class:`Scanned`).
+
+    ``threads`` blocks of a line-per-record file are parsed at a time while this thread resolves the
+    chunk before them (:func:`.trajectories.read_chunks`).
+    """
     from syfis.graph import GraphStore
 
     store = GraphStore(connectivity_dir)
     try:
-        return _scan(path, store, spill_dir, reports, fast=True)
+        return _scan(path, store, spill_dir, reports, fast=True, threads=threads)
     except LayoutChanged:  # a line-per-record file with an odd record late on: the precise reader
         for name in ("read_trajectories", "resolve_against_graphs", "steps"):
             reports.stages.pop(name, None)
         return _scan(path, store, spill_dir, reports, fast=False)
 
 
-def _scan(path: Path, store, spill_dir: Path, reports: Reports, fast: bool) -> Scanned:
+def _scan(path: Path, store, spill_dir: Path, reports: Reports, fast: bool, threads: int = 1) -> Scanned:
     catalog, seen, skipped = GraphCatalog(store), SeenIds(), Counts()
     marks, ids = _KeyMarks(), _IdOrder()
     writer = SpillWriter(spill_dir / "trajectories.arrow")
     records = steps = 0
-    chunks = read_chunks(path, fast=fast)
+    chunks = read_chunks(path, fast=fast, threads=threads)
     try:
         while True:
             with reports.timed("read_trajectories"):

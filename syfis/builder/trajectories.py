@@ -197,20 +197,23 @@ class LayoutChanged(Exception):
     the record-by-record reader (``read_chunks(path, fast=False)``)."""
 
 
-def read_chunks(path: str | Path, records: int | None = None, fast: bool = True) -> Iterator[Trajectories]:
+def read_chunks(path: str | Path, records: int | None = None, fast: bool = True,
+                threads: int = 1) -> Iterator[Trajectories]:
     """An R2R-format file (R2R, R4R, PREVALENT augmentation, ``syfis paths`` output) in chunks.
 
     Files with one record per line (what ``syfis paths`` writes) are parsed block by block by Arrow's
-    JSON reader; anything that path cannot take — other layouts, odd types, missing fields — goes
-    through the record-by-record reader, which also names the record of any problem. When that is
-    found only after the first chunks were handed out, :class:`LayoutChanged` is raised.
-    Viewpoint names are interned per chunk (``Trajectories.names``).
+    JSON reader, ``threads`` blocks at a time (the parser releases the GIL, so the caller's work on a
+    chunk overlaps the parsing of the next ones; chunks still come in file order). Anything that path
+    cannot take — other layouts, odd types, missing fields — goes through the record-by-record reader,
+    which also names the record of any problem. When that is found only after the first chunks were
+    handed out, :class:`LayoutChanged` is raised. Viewpoint names are interned per chunk
+    (``Trajectories.names``).
     """
     path = Path(path)
     blocks = _line_blocks(path) if fast and path.is_file() else None
     if blocks is not None:
         handed_out = False
-        for chunk in _line_chunks(blocks):
+        for chunk in _line_chunks(blocks, threads):
             if chunk is None:
                 if handed_out:
                     raise LayoutChanged(str(path))
@@ -224,6 +227,7 @@ def read_chunks(path: str | Path, records: int | None = None, fast: bool = True)
 
 
 _FAST_BLOCK = 1 << 24
+_CUT_PROBE = 1 << 16  # bytes read past a block's nominal end to find the line end it is cut at
 
 
 def _drop_record_commas(chunk: bytes) -> bytes:
@@ -237,7 +241,8 @@ def _drop_record_commas(chunk: bytes) -> bytes:
 
 
 def _line_blocks(path: Path) -> Iterator[bytes] | None:
-    """Blocks of a ``[`` / one record per line / ``]`` file as NDJSON; None for other layouts."""
+    """Blocks of whole lines of a ``[`` / one record per line / ``]`` file (the record commas still
+    in: :func:`_drop_record_commas` is the parser's job); None for other layouts."""
     size = path.stat().st_size
     with path.open("rb") as f:
         head = f.read(1 << 20)
@@ -253,22 +258,53 @@ def _line_blocks(path: Path) -> Iterator[bytes] | None:
     close_at = size - (len(tail) - len(stripped)) - 1  # offset of the closing bracket
 
     def blocks() -> Iterator[bytes]:
+        # Each block ends after the last newline before its nominal end: found by probing a little
+        # past that end, so that every block is one read of exactly its bytes (no concatenation).
         with path.open("rb") as f:
-            f.seek(start_at)
-            pos, rest = start_at, b""
+            pos = start_at
             while pos < close_at:
-                data = f.read(min(_FAST_BLOCK, close_at - pos))
-                pos += len(data)
-                chunk = rest + data
-                if pos < close_at:
-                    cut = chunk.rfind(b"\n") + 1
-                    chunk, rest = chunk[:cut], chunk[cut:]
-                yield _drop_record_commas(chunk)
+                end = min(close_at, pos + _FAST_BLOCK)
+                if end < close_at:
+                    f.seek(end)
+                    probe = f.read(min(_CUT_PROBE, close_at - end))
+                    cut = probe.find(b"\n")
+                    while cut < 0 and end + len(probe) < close_at:  # a line longer than the probe
+                        more = f.read(min(_CUT_PROBE, close_at - end - len(probe)))
+                        cut = more.find(b"\n")
+                        cut = cut if cut < 0 else len(probe) + cut
+                        probe += more
+                    end = close_at if cut < 0 else end + cut + 1
+                f.seek(pos)
+                yield f.read(end - pos)
+                pos = end
 
     return blocks()
 
 
-def _line_chunks(blocks: Iterator[bytes]) -> Iterator[Trajectories | None]:
+def _ordered(fn, items: Iterator, threads: int) -> Iterator:
+    """``map(fn, items)`` in order, ``threads`` calls at a time in a thread pool (``threads`` ≤ 1:
+    in this thread). At most ``threads`` results wait ahead of the consumer, so memory stays bounded."""
+    if threads <= 1:
+        yield from map(fn, items)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads, thread_name_prefix="syfis-read") as pool:
+        pending: deque = deque()
+        try:
+            for item in items:
+                pending.append(pool.submit(fn, item))
+                if len(pending) > threads:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:  # the consumer stopped early: drop what was not started
+            for future in pending:
+                future.cancel()
+
+
+def _line_chunks(blocks: Iterator[bytes], threads: int = 1) -> Iterator[Trajectories | None]:
     """One chunk per block of lines; None (and stop) at a block the Arrow reader cannot take."""
     import pyarrow.compute as pc
     import pyarrow.json as pj
@@ -282,15 +318,17 @@ def _line_chunks(blocks: Iterator[bytes]) -> Iterator[Trajectories | None]:
         ]
     )
     options = pj.ParseOptions(explicit_schema=schema, unexpected_field_behavior="infer")
-    for block in blocks:
-        if not block or block.isspace():  # isspace stops at the first record; strip() would copy
-            continue
+
+    def parse(block: bytes) -> Trajectories | None:
         try:
-            chunk = _line_chunk(pa, pc, pj, block, options)
+            return _line_chunk(pa, pc, pj, _drop_record_commas(block), options)
         except (pa.ArrowInvalid, ValueError):
-            chunk = None
+            return None
         finally:
             pa.default_memory_pool().release_unused()
+
+    wanted = (b for b in blocks if b and not b.isspace())  # isspace stops at the first record
+    for chunk in _ordered(parse, wanted, threads):
         yield chunk
         if chunk is None:
             return
@@ -300,7 +338,8 @@ def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
     t = pj.read_json(
         pa.py_buffer(block),
         parse_options=options,
-        read_options=pj.ReadOptions(block_size=max(1 << 20, len(block) // 4 + 1)),
+        # One thread per block: blocks are parsed side by side (Arrow's own threads do not overlap here).
+        read_options=pj.ReadOptions(use_threads=False, block_size=max(1 << 20, len(block) // 4 + 1)),
     )
     ids = t.column("path_id") if "path_id" in t.column_names else None
     if ids is None or not (pa.types.is_integer(ids.type) or pa.types.is_string(ids.type)):
