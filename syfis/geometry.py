@@ -32,6 +32,13 @@ def wrap_angle(angle: float) -> float:
     return wrapped
 
 
+def wrap_angles(angles: np.ndarray) -> np.ndarray:
+    """:func:`wrap_angle` of every element: the same IEEE operations, so the same values."""
+    wrapped = np.fmod(np.asarray(angles, dtype=np.float64), _TWO_PI)
+    wrapped = np.where(wrapped <= -math.pi, wrapped + _TWO_PI, wrapped)
+    return np.where(wrapped > math.pi, wrapped - _TWO_PI, wrapped)
+
+
 def normalize_heading(angle: float) -> float:
     """Wrap a heading to [0, 2*pi)."""
     wrapped = math.fmod(angle, _TWO_PI)

@@ -141,3 +141,28 @@ def dataclasses_frozen_error():
     import dataclasses
 
     return dataclasses.FrozenInstanceError
+
+
+def test_many_moves_at_once_agree_with_one_move_at_a_time(graph):
+    """The build categorises every distinct (edge, agent view, arrival) in one numpy pass: it must give what
+    the per-move rule gives — for every move of the toy house (its hand-checked cases above included),
+    every agent view and both arrivals, at thresholds that put edges on each side."""
+    import numpy as np
+
+    from syfis.motion.rules import CATEGORIES, move_category_ids
+
+    moves = [(vp, c) for vp in graph.viewpoints for c in graph.candidates(vp)]
+    cases = [(vp, c, view, arrives) for vp, c in moves for view in range(36) for arrives in (False, True)]
+    for rule in (PAPER, REFERENCE, MotionRule("goal", 30.0, 7.5), MotionRule("paper", 15.0, 5.0),
+                 MotionRule("paper", 0.0, 40.0)):
+        got = move_category_ids(np.array([c.heading for _, c, _, _ in cases]),
+                                np.array([c.elevation for _, c, _, _ in cases]),
+                                np.array([c.point_id for _, c, _, _ in cases]),
+                                np.array([view for _, _, view, _ in cases]),
+                                np.array([arrives for *_, arrives in cases]), rule)
+        want = [move_category(graph, vp, c.viewpoint, view, rule, arrives_at_goal=arrives)
+                for vp, c, view, arrives in cases]
+        assert [CATEGORIES[i] for i in got] == want
+        assert len(set(want)) >= 3
+    with pytest.raises(SyfisError, match="whole paths"):
+        move_category_ids(*[np.zeros(1)] * 5, MotionRule("spoken"))

@@ -25,29 +25,19 @@ OK = ""
 def move_categories(
     move_keys: np.ndarray, index: GraphIndex, rule, categories: tuple[str, ...]
 ) -> np.ndarray:
-    """Category id of each step (STOP where ``move_keys`` is −1), one ``move_category`` call per key."""
-    from syfis.motion import move_category
+    """Category id of each step (STOP where ``move_keys`` is −1): ``move_category`` of each distinct
+    key, computed for all keys at once on the index's edge arrays (the candidates' geometry)."""
+    from syfis.motion.rules import CATEGORIES, move_category_ids
 
     uniq, inverse = np.unique(move_keys, return_inverse=True)
-    stop_id = categories.index(STOP)
-    ids = np.empty(len(uniq), dtype=np.int64)
-    for k, key in enumerate(uniq.tolist()):
-        if key < 0:
-            ids[k] = stop_id
-            continue
-        arrives = key % 2
-        edge, agent_view = divmod(key // 2, NUM_VIEWS)
-        src, dst = int(index.edge_src[edge]), int(index.edge_dst[edge])
-        scan = index.scans[index.vp_scan[src]]
-        cat = move_category(
-            index.graphs[scan],
-            index.vp_names[src],
-            index.vp_names[dst],
-            agent_view,
-            rule,
-            arrives_at_goal=bool(arrives),
-        )
-        ids[k] = categories.index(cat)
+    moves = uniq >= 0
+    rest, arrives = np.divmod(uniq[moves], 2)
+    edge, agent_view = np.divmod(rest, NUM_VIEWS)
+    cat = move_category_ids(index.edge_heading[edge], index.edge_elevation[edge], index.edge_view[edge],
+                            agent_view, arrives.astype(bool), rule)
+    to_ours = np.array([categories.index(c) for c in CATEGORIES], dtype=np.int64)  # any order of `categories`
+    ids = np.full(len(uniq), categories.index(STOP), dtype=np.int64)
+    ids[moves] = to_ours[cat]
     return ids[inverse.reshape(-1)]
 
 

@@ -23,8 +23,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from syfis.errors import SyfisError
-from syfis.geometry import relative_heading
+from syfis.geometry import VIEW_STEP, VIEWS_PER_ROW, relative_heading, wrap_angles
 from syfis.graph import NavGraph, agent_views
 
 CATEGORIES = ("FORWARD", "LEFT", "RIGHT", "UP", "DOWN", "STOP")
@@ -87,15 +89,45 @@ def category_from_view_difference(target_point_id: int, agent_view: int) -> str:
     return "FORWARD"
 
 
+def _require_per_move(rule: MotionRule) -> None:
+    if rule.name not in PER_MOVE_RULES:
+        raise SyfisError(f"rule {rule.name!r} categorises whole paths (it looks at the previous and the next "
+                         f"move); per-move rules, as `syfis build` needs: {', '.join(PER_MOVE_RULES)}")
+
+
+def move_category_ids(heading: np.ndarray, elevation: np.ndarray, point_id: np.ndarray,
+                      agent_view: np.ndarray, arrives_at_goal: np.ndarray,
+                      rule: MotionRule = MotionRule()) -> np.ndarray:
+    """:func:`move_category` of many moves at once, as indices into :data:`CATEGORIES`.
+
+    Per move: the candidate's ``heading``, ``elevation`` (radians) and ``point_id``, the agent's view
+    and whether the move ends the path. The same comparisons on the same float64 values as the
+    per-move function, so the categories are identical (``tests/test_motion_rules.py``).
+    """
+    _require_per_move(rule)
+    ids = {name: i for i, name in enumerate(CATEGORIES)}
+    agent_view = np.asarray(agent_view, dtype=np.int64)
+    if rule.name == "reference":
+        d = np.asarray(point_id, dtype=np.int64) - agent_view
+        return np.select([d >= 12, d <= -12, (d >= 4) & (d <= 10), (d >= -10) & (d <= -4)],
+                         [ids["UP"], ids["DOWN"], ids["RIGHT"], ids["LEFT"]], ids["FORWARD"])
+    rel = wrap_angles(np.asarray(heading, dtype=np.float64) - VIEW_STEP * (agent_view % VIEWS_PER_ROW))
+    elevation = np.asarray(elevation, dtype=np.float64)
+    theta_e, theta_h = math.radians(rule.theta_e_deg), math.radians(rule.theta_h_deg)
+    out = np.select([elevation >= theta_e, elevation <= -theta_e, rel > theta_h, rel < -theta_h],
+                    [ids["UP"], ids["DOWN"], ids["RIGHT"], ids["LEFT"]], ids["FORWARD"])
+    if rule.name == "goal":
+        out = np.where(np.asarray(arrives_at_goal, dtype=bool) & (out == ids["FORWARD"]), ids["STOP"], out)
+    return out
+
+
 def move_category(graph: NavGraph, viewpoint: str, next_viewpoint: str, agent_view: int,
                   rule: MotionRule = MotionRule(), arrives_at_goal: bool = False) -> str:
     """Category of the move ``viewpoint -> next_viewpoint`` for an agent looking along ``agent_view``.
 
     ``arrives_at_goal`` (``next_viewpoint`` ends the path) matters only to the ``goal`` rule.
     """
-    if rule.name not in PER_MOVE_RULES:
-        raise SyfisError(f"rule {rule.name!r} categorises whole paths (it looks at the previous and the next "
-                         f"move); per-move rules, as `syfis build` needs: {', '.join(PER_MOVE_RULES)}")
+    _require_per_move(rule)
     cand = graph.candidate(viewpoint, next_viewpoint)
     if rule.name == "reference":
         return category_from_view_difference(cand.point_id, agent_view)
