@@ -8,6 +8,7 @@ graphs cannot support is skipped with a named, counted reason (``SKIP_*``).
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 
 from syfis.builder.ids import SeenIds, plain_numbers
 from syfis.builder.trajectories import Trajectories
@@ -71,16 +72,11 @@ def resolve_chunk(trajs: Trajectories, catalog: GraphCatalog, seen: SeenIds, ski
     width = max(1, len(trajs.names))
     pairs, inverse = _distinct(np.repeat(traj_scan.astype(np.int64), lengths) * width + trajs.path,
                                len(scan_names) * width)
-    pair_gid = np.full(len(pairs), -1, dtype=np.int32)
-    for u, pair in enumerate(pairs.tolist()):
-        row, k = divmod(pair, width)
-        graph = index.graphs.get(scan_names[row])
-        if graph is None:
-            continue
-        name = trajs.names[k]
-        j = graph.index.get(name)
-        if j is not None and name in graph:
-            pair_gid[u] = index.scan_offset[scan_names[row]] + j
+    rows, name_at = np.divmod(pairs, width)
+    number = {scan: i for i, scan in enumerate(index.scans)}
+    scan_number = np.array([number.get(scan, -1) for scan in scan_names] or [-1], dtype=np.int64)
+    names = pa.array(trajs.names, pa.string()) if trajs.names else pa.array([""], pa.string())
+    pair_gid = index.gids_of(scan_number[rows], names.take(pa.array(name_at))).astype(np.int32)
     gid_path = pair_gid[inverse]
     unknown = np.add.reduceat((gid_path < 0).astype(np.int32), trajs.path_offsets[:-1]) if n else np.zeros(0)
     for i in np.flatnonzero(keep & (unknown > 0)):

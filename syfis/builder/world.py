@@ -15,6 +15,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from syfis.graph import GraphStore, NavGraph
 
@@ -25,6 +27,7 @@ class ScanPart:
 
     scan: str
     names: list[str]
+    included: np.ndarray  # per name: an included viewpoint (a node of the graph), not only a record
     src: np.ndarray
     dst: np.ndarray
     heading: np.ndarray
@@ -53,6 +56,7 @@ class ScanPart:
         return cls(
             graph.scan,
             list(graph.ids),
+            np.array([vp in graph for vp in graph.ids], dtype=bool),
             np.array(src, dtype=np.int64),
             np.array(dst, dtype=np.int64),
             np.array(heading, dtype=np.float64),
@@ -79,12 +83,13 @@ class GraphIndex:
         self.scan_offset: dict[str, int] = {}
         self.edge_offset: dict[str, int] = {}
         names: list[str] = []
-        vp_scan, src, dst, heading, elevation, view, cand_start, cand_count = ([] for _ in range(8))
+        vp_scan, included, src, dst, heading, elevation, view, cand_start, cand_count = ([] for _ in range(9))
         edges = 0
         for s, scan in enumerate(self.scans):
             part = parts[scan]
             self.scan_offset[scan], self.edge_offset[scan] = len(names), edges
             vp_scan.append(np.full(len(part.names), s, dtype=np.int32))
+            included.append(part.included)
             src.append(part.src + len(names))
             dst.append(part.dst + len(names))
             heading.append(part.heading)
@@ -100,6 +105,7 @@ class GraphIndex:
 
         self.vp_names = names
         self.vp_scan = cat(vp_scan, np.int32)
+        self.vp_included = cat(included, bool)
         self.num_vps = len(names)
         self.edge_src = cat(src, np.int64)
         self.edge_dst = cat(dst, np.int64)
@@ -108,18 +114,70 @@ class GraphIndex:
         self.edge_view = cat(view, np.int64)
         self.cand_start = cat(cand_start, np.int64)
         self.cand_count = cat(cand_count, np.int64)
-        keys = self.edge_src * self.num_vps + self.edge_dst
-        self._edge_order = np.argsort(keys, kind="stable")
-        self._edge_keys = keys[self._edge_order]
+        starts = [self.scan_offset[scan] for scan in self.scans] + [len(names)]
+        self._scan_start = np.array(starts, dtype=np.int64)
+        self._edge_table: np.ndarray | None = None
+        self._names: pa.Array | None = None
+
+    def _edge_lookup(self) -> np.ndarray:
+        """Edge id by (source, target's place in the source's scan): one dense int32 slot per pair.
+
+        An edge never leaves its scan, and a scan has a few hundred viewpoints, so the table is small
+        (10.8k viewpoints × 349 for Matterport3D: 15 MB) and a move's edge is one gather, not a search.
+        """
+        if self._edge_table is None:
+            width = self._scan_width()
+            table = np.full(self.num_vps * width, -1, dtype=np.int32)
+            local = self.edge_dst - self._scan_start[self.vp_scan[self.edge_dst]]
+            table[self.edge_src * width + local] = np.arange(len(self.edge_src), dtype=np.int32)
+            self._edge_table = table
+        return self._edge_table
+
+    def _scan_width(self) -> int:
+        return int(np.diff(self._scan_start).max(initial=1))
 
     def edge_of(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
         """Edge ids of (src, dst) pairs, −1 where dst is not a candidate of src."""
-        keys = np.asarray(src, dtype=np.int64) * self.num_vps + np.asarray(dst, dtype=np.int64)
-        if len(self._edge_keys) == 0:
-            return np.full(len(keys), -1, dtype=np.int64)
-        pos = np.minimum(np.searchsorted(self._edge_keys, keys), len(self._edge_keys) - 1)
-        found = self._edge_keys[pos] == keys
-        return np.where(found, self._edge_order[pos], -1)
+        src = np.asarray(src, dtype=np.int64)
+        dst = np.asarray(dst, dtype=np.int64)
+        if len(self.edge_src) == 0 or len(src) == 0:
+            return np.full(len(src), -1, dtype=np.int64)
+        width = self._scan_width()
+        if self.num_vps * width > 1 << 25:  # huge scans (a table over 128 MB): search the sorted edge keys
+            return self._edge_by_search(src, dst)
+        local = dst - self._scan_start[self.vp_scan[src]]
+        inside = (local >= 0) & (local < width)  # a target in another scan is never a candidate
+        found = self._edge_lookup()[src * width + np.where(inside, local, 0)]
+        return np.where(inside, found, -1).astype(np.int64)
+
+    def _edge_by_search(self, src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+        keys = self.edge_src * self.num_vps + self.edge_dst
+        order = np.argsort(keys, kind="stable")
+        sorted_keys = keys[order]
+        wanted = src * self.num_vps + dst
+        pos = np.minimum(np.searchsorted(sorted_keys, wanted), len(sorted_keys) - 1)
+        return np.where(sorted_keys[pos] == wanted, order[pos], -1)
+
+    def gids_of(self, scan_numbers: np.ndarray, names: pa.Array) -> np.ndarray:
+        """The gid of each (scan number in ``scans``, viewpoint name) pair; −1 where the name is not an
+        included viewpoint of that scan (or the scan number is −1).
+
+        One hash lookup of all names at once (Arrow ``index_in``) finds the first viewpoint of that name;
+        only names that several scans use (synthetic worlds) are looked up one by one.
+        """
+        scan_numbers = np.asarray(scan_numbers, dtype=np.int64)
+        if self._names is None:
+            self._names = pa.array(self.vp_names, pa.string())
+        first = pc.index_in(names, value_set=self._names).fill_null(-1).to_numpy(zero_copy_only=False)
+        first = first.astype(np.int64)
+        hit = (first >= 0) & (scan_numbers >= 0)
+        same_scan = hit & (self.vp_scan[np.maximum(first, 0)] == scan_numbers)
+        gids = np.where(same_scan, first, -1)
+        for i in np.flatnonzero(hit & ~same_scan).tolist():  # the name is also in an earlier scan
+            scan = self.scans[int(scan_numbers[i])]
+            j = self.graphs[scan].index.get(names[i].as_py())
+            gids[i] = -1 if j is None else self.scan_offset[scan] + j
+        return np.where((gids >= 0) & self.vp_included[np.maximum(gids, 0)], gids, -1)
 
     def candidate_views(self, g: int) -> list[int]:
         s = self.cand_start[g]
