@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import compress
 from pathlib import Path
 
 import numpy as np
@@ -171,6 +172,9 @@ def scan_of_connectivity_file(path: Path) -> str:
     return path.name[: -len(CONNECTIVITY_SUFFIX)]
 
 
+_NUMBER_TYPES = {int, float}
+
+
 def parse_connectivity(records: object, scan: str, file: str | Path, sink: ProblemSink) -> NavGraph | None:
     """Build a graph from parsed connectivity JSON, reporting every malformed record to ``sink``."""
     if not isinstance(records, list) or not records:
@@ -197,9 +201,9 @@ def parse_connectivity(records: object, scan: str, file: str | Path, sink: Probl
             sink.add(file, where, "missing or non-string 'image_id'")
             ok = False
         pose = rec.get("pose")
+        # type() in {int, float} excludes bool (bool has no subclasses); map runs at C speed.
         if not (isinstance(pose, list) and len(pose) == 16
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                        for v in pose)):
+                and set(map(type, pose)) <= _NUMBER_TYPES and all(map(math.isfinite, pose))):
             got = f"{len(pose)} values" if isinstance(pose, list) else type(pose).__name__
             sink.add(file, where, f"'pose' must be 16 finite numbers (4×4 row-major), got {got}")
             ok = False
@@ -231,8 +235,8 @@ def parse_connectivity(records: object, scan: str, file: str | Path, sink: Probl
     for i, rec in enumerate(records):
         if not included[i]:
             continue
-        neighbors[ids[i]] = [ids[j] for j, free in enumerate(rec["unobstructed"])
-                             if free and included[j] and j != i]
+        free = compress(range(n), rec["unobstructed"])  # only the True flags are visited
+        neighbors[ids[i]] = [ids[j] for j in free if included[j] and j != i]
     return NavGraph(scan, ids, positions, neighbors, heights)
 
 

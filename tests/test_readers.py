@@ -44,6 +44,18 @@ def test_pose_of_fifteen_numbers(tmp_path):
         load_graph(path)
 
 
+@pytest.mark.parametrize("value", [True, "1.0", None, float("nan"), float("inf")])
+def test_pose_with_a_value_that_is_not_a_finite_number(tmp_path, value):
+    records = connectivity_records(POS, EDGES)
+    records[2]["pose"][7] = value  # JSON: true, "1.0", null, NaN, Infinity
+    path = write_json(tmp_path / "house_connectivity.json", records)
+    pattern = r"record 2 \(c\)\]: 'pose' must be 16 finite numbers .* got 16 values"
+    with pytest.raises(DataError, match=pattern):
+        load_graph(path)
+    records[2]["pose"][7] = 8  # an integer is a number
+    assert load_graph(write_json(tmp_path / "house_connectivity.json", records)).position("c")[1] == 8.0
+
+
 def test_every_bad_record_is_listed_by_a_lenient_sink(tmp_path):
     records = connectivity_records(POS, EDGES)
     records[0]["unobstructed"] = [False, True]          # wrong length
