@@ -309,20 +309,25 @@ def _line_chunks(blocks: Iterator[bytes], threads: int = 1) -> Iterator[Trajecto
     import pyarrow.compute as pc
     import pyarrow.json as pj
 
-    schema = pa.schema(
-        [
-            ("scan", pa.string()),
-            ("path", pa.list_(pa.string())),
-            ("heading", pa.float64()),
-            ("instructions", pa.list_(pa.string())),
-        ]
-    )
-    options = pj.ParseOptions(explicit_schema=schema, unexpected_field_behavior="infer")
+    fields = [
+        ("scan", pa.string()),
+        ("path", pa.list_(pa.string())),
+        ("heading", pa.float64()),
+        ("instructions", pa.list_(pa.string())),
+    ]
+    # Other fields (``distance``, …) are skipped unparsed; ``path_id`` is an integer in R2R-format files,
+    # and a string is tried when it is not.
+    options = [pj.ParseOptions(explicit_schema=pa.schema([*fields, ("path_id", id_type)]),
+                               unexpected_field_behavior="ignore") for id_type in (pa.int64(), pa.string())]
 
     def parse(block: bytes) -> Trajectories | None:
+        block = _drop_record_commas(block)
         try:
-            return _line_chunk(pa, pc, pj, _drop_record_commas(block), options)
-        except (pa.ArrowInvalid, ValueError):
+            for option in options:
+                try:
+                    return _line_chunk(pa, pc, pj, block, option)
+                except (pa.ArrowInvalid, ValueError):
+                    continue
             return None
         finally:
             pa.default_memory_pool().release_unused()
@@ -341,10 +346,7 @@ def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
         # One thread per block: blocks are parsed side by side (Arrow's own threads do not overlap here).
         read_options=pj.ReadOptions(use_threads=False, block_size=max(1 << 20, len(block) // 4 + 1)),
     )
-    ids = t.column("path_id") if "path_id" in t.column_names else None
-    if ids is None or not (pa.types.is_integer(ids.type) or pa.types.is_string(ids.type)):
-        return None
-    scan, vps, heading = t.column("scan"), t.column("path"), t.column("heading")
+    ids, scan, vps, heading = t.column("path_id"), t.column("scan"), t.column("path"), t.column("heading")
     if any(c.null_count for c in (ids, scan, vps, heading)):
         return None
     n_vps = pc.list_value_length(vps).to_numpy()
