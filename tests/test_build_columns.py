@@ -95,8 +95,8 @@ def test_integer_ids_are_kept_as_numbers_only_when_plain(tmp_path):
     write_r2r([{**base, "path_id": i} for i in (5, 0, 12)], tmp_path / "ints.json")
     for fast in (True, False):
         ints = read(tmp_path / "ints.json", fast)
-        assert ints.int_ids.tolist() == [5, 0, 12] and ints.traj_id == ["5", "0", "12"]
-        assert ints.numbers().tolist() == numeric_ids(ints.traj_id).tolist()
+        assert ints.int_ids.tolist() == [5, 0, 12] and ints.ids() == ["5", "0", "12"]
+        assert ints.numbers().tolist() == numeric_ids(ints.ids()).tolist()
         assert ints.subset(np.array([2, 0])).int_ids.tolist() == [12, 5]
     write_r2r([{**base, "path_id": i} for i in (5, -1, 10**18)], tmp_path / "negative.json")
     negative = read(tmp_path / "negative.json")

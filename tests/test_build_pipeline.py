@@ -227,7 +227,8 @@ def _flat(chunks) -> dict:
     out: dict = {"traj_id": [], "scan": [], "instructions": [], "heading": [], "lengths": [], "path": []}
     for c in chunks:
         for name in ("traj_id", "scan", "instructions"):
-            out[name] += getattr(c, name)
+            values = getattr(c, name)  # lists, or Arrow arrays from the line reader
+            out[name] += values if isinstance(values, list) else values.to_pylist()
         out["heading"] += c.heading.tolist()
         out["lengths"] += c.lengths().tolist()
         out["path"] += [c.names[i] for i in c.path]

@@ -60,8 +60,11 @@ class SeenIds:
         self.largest = -1  # of the plain ids met so far: a chunk of larger ids needs no lookup
 
     def repeated(self, traj_ids: list[str], numbers: np.ndarray) -> np.ndarray:
-        """Per id (in file order) whether it was met before, earlier in this call included; records them."""
-        dup = np.zeros(len(traj_ids), dtype=bool)
+        """Per id (in file order) whether it was met before, earlier in this call included; records them.
+
+        ``traj_ids`` is only read where ``numbers`` is −1 (an id that is not a plain number).
+        """
+        dup = np.zeros(len(numbers), dtype=bool)
         at = np.flatnonzero(numbers >= 0)
         values = numbers[at]
         order = np.argsort(values, kind="stable")

@@ -49,10 +49,11 @@ def resolve_chunk(trajs: Trajectories, catalog: GraphCatalog, seen: SeenIds, ski
 
     def skip(i: int, reason: str, detail: str) -> None:
         keep[i] = False
-        skipped.add(reason, example=f"path_id {trajs.traj_id[i]}: {detail}")
+        skipped.add(reason, example=f"path_id {trajs.id_at(i)}: {detail}")
 
-    numbers = trajs.int_ids if trajs.int_ids is not None else plain_numbers(trajs.traj_id)
-    for i in np.flatnonzero(seen.repeated(trajs.traj_id, numbers)):
+    numbers = trajs.int_ids if trajs.int_ids is not None else plain_numbers(trajs.ids())
+    texts = trajs.ids() if (numbers < 0).any() else []  # only ids that are not plain numbers are read
+    for i in np.flatnonzero(seen.repeated(texts, numbers)):
         skip(int(i), SKIP_DUPLICATE_ID, "the id appears earlier in the file; the first one is kept")
     # The chunk's scans in name order (the catalog numbers scans in the order they are added).
     used = np.zeros(len(trajs.scans), dtype=bool)

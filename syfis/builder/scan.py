@@ -76,7 +76,7 @@ class _IdOrder:
     def add(self, trajs: Trajectories) -> None:
         numbers = trajs.int_ids
         for k in np.flatnonzero(numbers < 0).tolist():
-            self.texts[self.count + k] = trajs.traj_id[k]
+            self.texts[self.count + k] = trajs.id_at(k)
         self.numbers.append(numbers)
         self.count += len(trajs)
 

@@ -111,9 +111,9 @@ class Trajectories:
     """Trajectories as arrays. ``path`` holds viewpoint ids (interned, or graph gids once resolved).
 
     Scans are codes into ``scans`` (a chunk holds a few dozen scans and a million trajectories: no
-    string per trajectory). ``traj_id`` and ``instructions`` are Python lists as the readers make
-    them, or Arrow arrays (``string``, ``list<string>``) as they come back from the spill, where they
-    only travel on to the output columns.
+    string per trajectory). ``traj_id`` and ``instructions`` are Python lists as the record-by-record
+    reader makes them, or Arrow arrays (``string``, ``list<string>``) as the line reader and the spill
+    give them, where they only travel on to the output columns (:meth:`ids`, :meth:`id_at` read them).
     """
 
     file: str
@@ -143,6 +143,11 @@ class Trajectories:
     def ids(self) -> list[str]:
         """``traj_id`` as a list of strings."""
         return self.traj_id if isinstance(self.traj_id, list) else self.traj_id.to_pylist()
+
+    def id_at(self, i: int) -> str:
+        """The id of trajectory ``i`` as a string."""
+        value = self.traj_id[i]
+        return value if isinstance(value, str) else value.as_py()
 
     def lengths(self) -> np.ndarray:
         return np.diff(self.path_offsets)
@@ -356,19 +361,17 @@ def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
     values = pc.list_flatten(vps).combine_chunks().dictionary_encode()
     if values.null_count:
         return None
-    traj_ids = pc.cast(ids, pa.string()).to_pylist()
+    # Ids and instructions stay Arrow arrays: they only travel on, to the spill and the output columns.
+    traj_ids = pc.cast(ids, pa.string()).combine_chunks()
     if pa.types.is_integer(ids.type):
         numbers = ids.to_numpy().astype(np.int64)
         numbers[(numbers < 0) | (numbers >= 10**18)] = -1  # only plain decimal text may skip the text
     else:
-        numbers = plain_numbers(traj_ids)
+        numbers = plain_numbers(traj_ids.to_pylist())
     codes = scan.combine_chunks().dictionary_encode()
-    instr = t.column("instructions")
-    counts = pc.list_value_length(instr).to_numpy(zero_copy_only=False)
-    if (counts > 0).any():
-        instructions = [x if x else _NO_INSTRUCTIONS for x in instr.to_pylist()]
-    else:
-        instructions = [_NO_INSTRUCTIONS] * len(t)
+    instructions = t.column("instructions").combine_chunks()
+    if instructions.null_count:  # a record without instructions has none
+        instructions = pc.fill_null(instructions, pa.scalar([], instructions.type))
     offsets = np.zeros(len(n_vps) + 1, dtype=np.int64)
     np.cumsum(n_vps, out=offsets[1:])
     return Trajectories(
