@@ -262,6 +262,10 @@ def test_line_reader_and_record_reader_agree(tmp_path, monkeypatch):
         assert b"".join(blocks) == (tmp_path / "lines.json").read_bytes().strip()[1:-1]
         for threads in (1, 2, 3):
             assert _flat(read_chunks(tmp_path / "lines.json", threads=threads)) == slow
+    # Windows line ends: the record commas before "\r\n" are blanked too, and the line reader takes it.
+    (tmp_path / "crlf.json").write_bytes((tmp_path / "lines.json").read_bytes().replace(b"\n", b"\r\n"))
+    assert trajectories._line_blocks(tmp_path / "crlf.json") is not None
+    assert _flat(trajectories._line_chunks(trajectories._line_blocks(tmp_path / "crlf.json"))) == slow
     # A record the fast reader cannot take (a number in the path) goes to the precise reader.
     records[0]["path"][1] = 5
     write_r2r(records, tmp_path / "bad.json")

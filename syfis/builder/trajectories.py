@@ -235,17 +235,22 @@ _FAST_BLOCK = 1 << 24
 _CUT_PROBE = 1 << 16  # bytes read past a block's nominal end to find the line end it is cut at
 
 
-def _drop_record_commas(chunk: bytes) -> bytes:
-    """Blank the comma of every ``},<newline>`` so the lines become NDJSON (``bytes.replace``: C speed).
+def _drop_record_commas(chunk: bytearray) -> bytearray:
+    """Blank, in place, the comma of every ``},<newline>`` so the lines become NDJSON.
 
     A JSON string cannot hold a raw newline, so ``},`` before one is always between records or,
-    in another layout, inside a record — which then fails to parse and takes the slow path.
+    in another layout, inside a record — which then fails to parse and takes the slow path. numpy
+    passes (not ``bytes.replace``), so the parsing threads do it without holding the GIL.
     """
-    chunk = chunk.replace(b"},\n", b"} \n")
-    return chunk.replace(b"},\r", b"} \r") if b"\r" in chunk else chunk
+    a = np.frombuffer(chunk, dtype=np.uint8)
+    last = np.flatnonzero(a == ord("\n")) - 1  # the last character of each line …
+    last = np.where((last >= 0) & (a[np.maximum(last, 0)] == ord("\r")), last - 1, last)  # … before "\r\n"
+    comma = (last >= 1) & (a[np.maximum(last, 0)] == ord(",")) & (a[np.maximum(last - 1, 0)] == ord("}"))
+    a[last[comma]] = ord(" ")
+    return chunk
 
 
-def _line_blocks(path: Path) -> Iterator[bytes] | None:
+def _line_blocks(path: Path) -> Iterator[bytearray] | None:
     """Blocks of whole lines of a ``[`` / one record per line / ``]`` file (the record commas still
     in: :func:`_drop_record_commas` is the parser's job); None for other layouts."""
     size = path.stat().st_size
@@ -280,7 +285,9 @@ def _line_blocks(path: Path) -> Iterator[bytes] | None:
                         probe += more
                     end = close_at if cut < 0 else end + cut + 1
                 f.seek(pos)
-                yield f.read(end - pos)
+                block = bytearray(end - pos)  # writable: the parser blanks the record commas in place
+                f.readinto(block)
+                yield block
                 pos = end
 
     return blocks()
@@ -309,7 +316,7 @@ def _ordered(fn, items: Iterator, threads: int) -> Iterator:
                 future.cancel()
 
 
-def _line_chunks(blocks: Iterator[bytes], threads: int = 1) -> Iterator[Trajectories | None]:
+def _line_chunks(blocks: Iterator[bytearray], threads: int = 1) -> Iterator[Trajectories | None]:
     """One chunk per block of lines; None (and stop) at a block the Arrow reader cannot take."""
     import pyarrow.compute as pc
     import pyarrow.json as pj
@@ -325,7 +332,7 @@ def _line_chunks(blocks: Iterator[bytes], threads: int = 1) -> Iterator[Trajecto
     options = [pj.ParseOptions(explicit_schema=pa.schema([*fields, ("path_id", id_type)]),
                                unexpected_field_behavior="ignore") for id_type in (pa.int64(), pa.string())]
 
-    def parse(block: bytes) -> Trajectories | None:
+    def parse(block: bytearray) -> Trajectories | None:
         block = _drop_record_commas(block)
         try:
             for option in options:
@@ -344,7 +351,7 @@ def _line_chunks(blocks: Iterator[bytes], threads: int = 1) -> Iterator[Trajecto
             return
 
 
-def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
+def _line_chunk(pa, pc, pj, block: bytearray, options) -> Trajectories | None:
     t = pj.read_json(
         pa.py_buffer(block),
         parse_options=options,
