@@ -267,23 +267,21 @@ def _line_blocks(path: Path) -> Iterator[bytearray] | None:
     start_at = head.index(b"[") + 1
     close_at = size - (len(tail) - len(stripped)) - 1  # offset of the closing bracket
 
-    def blocks() -> Iterator[bytes]:
-        # Each block ends after the last newline before its nominal end: found by probing a little
-        # past that end, so that every block is one read of exactly its bytes (no concatenation).
+    def blocks() -> Iterator[bytearray]:
+        # A block ends at the first newline from its nominal end on, found by probing forward, so that
+        # every block is one read of exactly its bytes (no concatenation of a remainder).
         with path.open("rb") as f:
             pos = start_at
             while pos < close_at:
                 end = min(close_at, pos + _FAST_BLOCK)
-                if end < close_at:
-                    f.seek(end)
+                f.seek(end)
+                while end < close_at:
                     probe = f.read(min(_CUT_PROBE, close_at - end))
                     cut = probe.find(b"\n")
-                    while cut < 0 and end + len(probe) < close_at:  # a line longer than the probe
-                        more = f.read(min(_CUT_PROBE, close_at - end - len(probe)))
-                        cut = more.find(b"\n")
-                        cut = cut if cut < 0 else len(probe) + cut
-                        probe += more
-                    end = close_at if cut < 0 else end + cut + 1
+                    if cut >= 0:
+                        end += cut + 1
+                        break
+                    end += len(probe)  # a line longer than the probe: read on
                 f.seek(pos)
                 block = bytearray(end - pos)  # writable: the parser blanks the record commas in place
                 f.readinto(block)
