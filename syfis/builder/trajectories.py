@@ -232,6 +232,9 @@ def read_chunks(path: str | Path, records: int | None = None, fast: bool = True,
 
 
 _FAST_BLOCK = 1 << 24
+# Parsing threads are capped: each holds a block and its parsed table (~50 MB), and beyond a few the
+# thread that resolves the chunks is the bottleneck anyway.
+MAX_THREADS = 4
 _CUT_PROBE = 1 << 16  # bytes read past a block's nominal end to find the line end it is cut at
 
 
@@ -292,8 +295,10 @@ def _line_blocks(path: Path) -> Iterator[bytearray] | None:
 
 
 def _ordered(fn, items: Iterator, threads: int) -> Iterator:
-    """``map(fn, items)`` in order, ``threads`` calls at a time in a thread pool (``threads`` ≤ 1:
-    in this thread). At most ``threads`` results wait ahead of the consumer, so memory stays bounded."""
+    """``map(fn, items)`` in order, ``threads`` (at most :data:`MAX_THREADS`) calls at a time in a thread
+    pool (``threads`` ≤ 1: in this thread). At most ``threads`` + 1 items are in flight, so memory stays
+    bounded."""
+    threads = min(threads, MAX_THREADS)
     if threads <= 1:
         yield from map(fn, items)
         return
