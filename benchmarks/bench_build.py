@@ -15,9 +15,11 @@ and at 19 a loaded machine starves the builds).
    1,076,818 and of the 4,900,000 trajectories — the memory of the largest process and of all
    processes, and the CPU time, which a streaming build keeps flat and linear in the input;
 4. with ``--baseline-src DIR`` (a copy of an older checkout with ``cli/`` copied to ``syfis/cli``), or
-   ``--baseline-commit REV`` (that copy made here from ``git worktree add`` of REV), runs R2R train,
-   the sample world's train split and the 1,076,818 build with that code too, alternating with this
-   code (this, before, this again);
+   ``--baseline-commit REV[,REV…]`` (copies made here from ``git worktree add`` of each REV), runs R2R
+   train, the sample world's train split and the 1,076,818 build with that code too, alternating with
+   this code (this, each before, this again), and checks that each before-build holds the same rows as
+   this code's, shard by shard (``same_rows_as_this_code``; a REV before a deliberate wording change
+   gives False);
 5. with ``--density``, repeats the 1,076,818 build (with 1 and with --workers processes) from a
    *density-filled* copy of the table — every view that REVERIE leaves empty gets the five largest
    objects seen from its viewpoint — so that most steps become rows, closer to CLIP top-5 labels on
@@ -170,11 +172,21 @@ def split_summary(out: Path, split: str) -> dict:
             "bytes_per_row": round(disk / max(1, entry["rows"]), 1),
             "dropped_steps": entry["dropped_steps"], "fallback_rate": round(entry["fallback_rate"], 4),
             "negatives_per_row": round(entry["negatives_per_row"], 3), "categories": entry["categories"],
-            # One digest of every shard file's sha256: equal digests = byte-identical files (so rows).
+            # One digest of every shard file's sha256: equal digests = byte-identical files.
             "shards_sha256": _digest_of([s["sha256"] for s in entry["shards"]]),
             "stages": {s["name"]: {"seconds": round(s["seconds"], 2), "cpu_seconds": s.get("cpu_seconds"),
                                    "in": s["inputs"], "out": s["outputs"], "peak_rss_mb": s["peak_rss_mb"]}
                        for s in entry["pipeline"]}}
+
+
+def same_rows(a: Path, b: Path, split: str) -> bool:
+    """Whether two builds hold the same rows, shard by shard (row groups may differ)."""
+    import pyarrow.parquet as pq
+
+    shards_a = sorted((a / "data").glob(f"{split}-*.parquet"))
+    shards_b = sorted((b / "data").glob(f"{split}-*.parquet"))
+    return [p.name for p in shards_a] == [p.name for p in shards_b] and all(
+        pq.read_table(x).equals(pq.read_table(y)) for x, y in zip(shards_a, shards_b, strict=True))
 
 
 def _digest_of(values: list[str]) -> str:
@@ -303,7 +315,9 @@ def main() -> None:
     ap.add_argument("--big", type=int, default=4_900_000, help="the ScaleVLN-sized input (0: skip)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--baseline-src", type=Path, default=None)
-    ap.add_argument("--baseline-commit", default=None, help="e.g. 419b2bd: the code before issue 21")
+    ap.add_argument("--baseline-commit", default=None,
+                    help="e.g. 419b2bd: the code before issue 21; several comma-separated (419b2bd,ed710d8) "
+                         "run side by side, each named paths_N_baseline_REV")
     ap.add_argument("--this-commit", default=None,
                     help="run 'this code' from a copy of this commit, not the working tree")
     ap.add_argument("--only", default=None,
@@ -313,8 +327,11 @@ def main() -> None:
     args = ap.parse_args()
     work = args.work
     work.mkdir(parents=True, exist_ok=True)
-    if args.baseline_commit is not None:
-        args.baseline_src = baseline_src(args.baseline_commit, work)
+    baselines: dict[str, Path] = {}  # run-name suffix -> the code
+    if args.baseline_src is not None:
+        baselines["_baseline"] = args.baseline_src
+    for commit in (args.baseline_commit.split(",") if args.baseline_commit else []):
+        baselines[f"_baseline_{commit}"] = baseline_src(commit, work)
     if args.this_commit is not None:
         THIS_SRC.append(baseline_src(args.this_commit, work))
         sys.path.insert(0, str(THIS_SRC[0]))  # the in-process profile below imports that code too
@@ -345,7 +362,7 @@ def main() -> None:
     runs = {}
 
     def run(name: str, split: str, extra: list[str], tab: Path | None, workers: int,
-            src: Path | None = None) -> None:
+            src: Path | None = None) -> Path:
         out = work / name
         shutil.rmtree(out, ignore_errors=True)
         # No table: the sample world (no --data-dir), its REVERIE-style annotations detected each time.
@@ -353,24 +370,26 @@ def main() -> None:
         args_ = ["build", "--split", split, *inputs, "--out", str(out), "--workers", str(workers), *extra]
         cmd = baseline(src, *args_) if src is not None else syfis(*args_)
         runs[name] = measured(cmd, work / f"{name}.log", out, split, workers)
-        shutil.rmtree(out, ignore_errors=True)  # the 4.9M output is ~0.5 GB
+        return out
 
     for name, split, extra, tab in builds:
-        run(name, split, extra, tab, args.workers)
-        if args.baseline_src is not None and name != f"paths_{args.big}":
-            run(f"{name}_baseline", split, extra, tab, args.workers, args.baseline_src)
-            run(f"{name}_again", split, extra, tab, args.workers)
+        this_out = run(name, split, extra, tab, args.workers)
+        if baselines and name != f"paths_{args.big}":
+            for suffix, src in baselines.items():
+                before_out = run(f"{name}{suffix}", split, extra, tab, args.workers, src)
+                # The speed work must not move a row (file bytes may differ: row groups are chunks).
+                runs[f"{name}{suffix}"]["same_rows_as_this_code"] = same_rows(this_out, before_out, split)
+                shutil.rmtree(before_out, ignore_errors=True)
+            shutil.rmtree(run(f"{name}_again", split, extra, tab, args.workers), ignore_errors=True)
+        shutil.rmtree(this_out, ignore_errors=True)  # the 4.9M output is ~0.5 GB
     if args.density:
         dense = work / "dense" / "table.parquet"
         if not dense.is_file():  # deterministic from the warm table: cached like the paths file
             result["density_fill"] = density_filled_table(table, dense, args.data_dir / "reverie_bbox")
         for workers in sorted({1, args.workers}):
-            run(f"paths_{args.num}_density_filled_workers{workers}", "aug",
-                ["--trajectories", str(paths[args.num])], dense, workers)
-    for name, run_ in runs.items():
-        if name.endswith("_baseline"):  # the speed work must not move a single byte of the output
-            base = name[: -len("_baseline")]
-            run_["same_files_as_this_code"] = run_["shards_sha256"] == runs[base]["shards_sha256"]
+            out = run(f"paths_{args.num}_density_filled_workers{workers}", "aug",
+                      ["--trajectories", str(paths[args.num])], dense, workers)
+            shutil.rmtree(out, ignore_errors=True)
     for run_ in runs.values():
         run_["steps_per_wall_s"] = round(run_["steps"] / run_["wall_s"])
         run_["steps_per_cpu_s"] = round(run_["steps"] / run_["cpu_s"])
