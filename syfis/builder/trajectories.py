@@ -111,9 +111,9 @@ class Trajectories:
     """Trajectories as arrays. ``path`` holds viewpoint ids (interned, or graph gids once resolved).
 
     Scans are codes into ``scans`` (a chunk holds a few dozen scans and a million trajectories: no
-    string per trajectory). ``traj_id`` and ``instructions`` are Python lists as the readers make
-    them, or Arrow arrays (``string``, ``list<string>``) as they come back from the spill, where they
-    only travel on to the output columns.
+    string per trajectory). ``traj_id`` and ``instructions`` are Python lists as the record-by-record
+    reader makes them, or Arrow arrays (``string``, ``list<string>``) as the line reader and the spill
+    give them, where they only travel on to the output columns (:meth:`ids`, :meth:`id_at` read them).
     """
 
     file: str
@@ -143,6 +143,11 @@ class Trajectories:
     def ids(self) -> list[str]:
         """``traj_id`` as a list of strings."""
         return self.traj_id if isinstance(self.traj_id, list) else self.traj_id.to_pylist()
+
+    def id_at(self, i: int) -> str:
+        """The id of trajectory ``i`` as a string."""
+        value = self.traj_id[i]
+        return value if isinstance(value, str) else value.as_py()
 
     def lengths(self) -> np.ndarray:
         return np.diff(self.path_offsets)
@@ -197,20 +202,23 @@ class LayoutChanged(Exception):
     the record-by-record reader (``read_chunks(path, fast=False)``)."""
 
 
-def read_chunks(path: str | Path, records: int | None = None, fast: bool = True) -> Iterator[Trajectories]:
+def read_chunks(path: str | Path, records: int | None = None, fast: bool = True,
+                threads: int = 1) -> Iterator[Trajectories]:
     """An R2R-format file (R2R, R4R, PREVALENT augmentation, ``syfis paths`` output) in chunks.
 
     Files with one record per line (what ``syfis paths`` writes) are parsed block by block by Arrow's
-    JSON reader; anything that path cannot take — other layouts, odd types, missing fields — goes
-    through the record-by-record reader, which also names the record of any problem. When that is
-    found only after the first chunks were handed out, :class:`LayoutChanged` is raised.
-    Viewpoint names are interned per chunk (``Trajectories.names``).
+    JSON reader, ``threads`` blocks at a time (the parser releases the GIL, so the caller's work on a
+    chunk overlaps the parsing of the next ones; chunks still come in file order). Anything that path
+    cannot take — other layouts, odd types, missing fields — goes through the record-by-record reader,
+    which also names the record of any problem. When that is found only after the first chunks were
+    handed out, :class:`LayoutChanged` is raised. Viewpoint names are interned per chunk
+    (``Trajectories.names``).
     """
     path = Path(path)
     blocks = _line_blocks(path) if fast and path.is_file() else None
     if blocks is not None:
         handed_out = False
-        for chunk in _line_chunks(blocks):
+        for chunk in _line_chunks(blocks, threads):
             if chunk is None:
                 if handed_out:
                     raise LayoutChanged(str(path))
@@ -224,20 +232,30 @@ def read_chunks(path: str | Path, records: int | None = None, fast: bool = True)
 
 
 _FAST_BLOCK = 1 << 24
+# Parsing threads are capped: each holds a block and its parsed table (~50 MB), and beyond a few the
+# thread that resolves the chunks is the bottleneck anyway.
+MAX_THREADS = 4
+_CUT_PROBE = 1 << 16  # bytes read past a block's nominal end to find the line end it is cut at
 
 
-def _drop_record_commas(chunk: bytes) -> bytes:
-    """Blank the comma of every ``},<newline>`` so the lines become NDJSON (``bytes.replace``: C speed).
+def _drop_record_commas(chunk: bytearray) -> bytearray:
+    """Blank, in place, the comma of every ``},<newline>`` so the lines become NDJSON.
 
     A JSON string cannot hold a raw newline, so ``},`` before one is always between records or,
-    in another layout, inside a record — which then fails to parse and takes the slow path.
+    in another layout, inside a record — which then fails to parse and takes the slow path. numpy
+    passes (not ``bytes.replace``), so the parsing threads do it without holding the GIL.
     """
-    chunk = chunk.replace(b"},\n", b"} \n")
-    return chunk.replace(b"},\r", b"} \r") if b"\r" in chunk else chunk
+    a = np.frombuffer(chunk, dtype=np.uint8)
+    last = np.flatnonzero(a == ord("\n")) - 1  # the last character of each line …
+    last = np.where((last >= 0) & (a[np.maximum(last, 0)] == ord("\r")), last - 1, last)  # … before "\r\n"
+    comma = (last >= 1) & (a[np.maximum(last, 0)] == ord(",")) & (a[np.maximum(last - 1, 0)] == ord("}"))
+    a[last[comma]] = ord(" ")
+    return chunk
 
 
-def _line_blocks(path: Path) -> Iterator[bytes] | None:
-    """Blocks of a ``[`` / one record per line / ``]`` file as NDJSON; None for other layouts."""
+def _line_blocks(path: Path) -> Iterator[bytearray] | None:
+    """Blocks of whole lines of a ``[`` / one record per line / ``]`` file (the record commas still
+    in: :func:`_drop_record_commas` is the parser's job); None for other layouts."""
     size = path.stat().st_size
     with path.open("rb") as f:
         head = f.read(1 << 20)
@@ -252,60 +270,98 @@ def _line_blocks(path: Path) -> Iterator[bytes] | None:
     start_at = head.index(b"[") + 1
     close_at = size - (len(tail) - len(stripped)) - 1  # offset of the closing bracket
 
-    def blocks() -> Iterator[bytes]:
+    def blocks() -> Iterator[bytearray]:
+        # A block ends at the first newline from its nominal end on, found by probing forward, so that
+        # every block is one read of exactly its bytes (no concatenation of a remainder).
         with path.open("rb") as f:
-            f.seek(start_at)
-            pos, rest = start_at, b""
+            pos = start_at
             while pos < close_at:
-                data = f.read(min(_FAST_BLOCK, close_at - pos))
-                pos += len(data)
-                chunk = rest + data
-                if pos < close_at:
-                    cut = chunk.rfind(b"\n") + 1
-                    chunk, rest = chunk[:cut], chunk[cut:]
-                yield _drop_record_commas(chunk)
+                end = min(close_at, pos + _FAST_BLOCK)
+                f.seek(end)
+                while end < close_at:
+                    probe = f.read(min(_CUT_PROBE, close_at - end))
+                    cut = probe.find(b"\n")
+                    if cut >= 0:
+                        end += cut + 1
+                        break
+                    end += len(probe)  # a line longer than the probe: read on
+                f.seek(pos)
+                block = bytearray(end - pos)  # writable: the parser blanks the record commas in place
+                f.readinto(block)
+                yield block
+                pos = end
 
     return blocks()
 
 
-def _line_chunks(blocks: Iterator[bytes]) -> Iterator[Trajectories | None]:
+def _ordered(fn, items: Iterator, threads: int) -> Iterator:
+    """``map(fn, items)`` in order, ``threads`` (at most :data:`MAX_THREADS`) calls at a time in a thread
+    pool (``threads`` ≤ 1: in this thread). At most ``threads`` + 1 items are in flight, so memory stays
+    bounded."""
+    threads = min(threads, MAX_THREADS)
+    if threads <= 1:
+        yield from map(fn, items)
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(threads, thread_name_prefix="syfis-read") as pool:
+        pending: deque = deque()
+        try:
+            for item in items:
+                pending.append(pool.submit(fn, item))
+                if len(pending) > threads:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:  # the consumer stopped early: drop what was not started
+            for future in pending:
+                future.cancel()
+
+
+def _line_chunks(blocks: Iterator[bytearray], threads: int = 1) -> Iterator[Trajectories | None]:
     """One chunk per block of lines; None (and stop) at a block the Arrow reader cannot take."""
     import pyarrow.compute as pc
     import pyarrow.json as pj
 
-    schema = pa.schema(
-        [
-            ("scan", pa.string()),
-            ("path", pa.list_(pa.string())),
-            ("heading", pa.float64()),
-            ("instructions", pa.list_(pa.string())),
-        ]
-    )
-    options = pj.ParseOptions(explicit_schema=schema, unexpected_field_behavior="infer")
-    for block in blocks:
-        if not block or block.isspace():  # isspace stops at the first record; strip() would copy
-            continue
+    fields = [
+        ("scan", pa.string()),
+        ("path", pa.list_(pa.string())),
+        ("heading", pa.float64()),
+        ("instructions", pa.list_(pa.string())),
+    ]
+    # Other fields (``distance``, …) are skipped unparsed; ``path_id`` is an integer in R2R-format files,
+    # and a string is tried when it is not.
+    options = [pj.ParseOptions(explicit_schema=pa.schema([*fields, ("path_id", id_type)]),
+                               unexpected_field_behavior="ignore") for id_type in (pa.int64(), pa.string())]
+
+    def parse(block: bytearray) -> Trajectories | None:
+        block = _drop_record_commas(block)
         try:
-            chunk = _line_chunk(pa, pc, pj, block, options)
-        except (pa.ArrowInvalid, ValueError):
-            chunk = None
+            for option in options:
+                try:
+                    return _line_chunk(pa, pc, pj, block, option)
+                except (pa.ArrowInvalid, ValueError):
+                    continue
+            return None
         finally:
             pa.default_memory_pool().release_unused()
+
+    wanted = (b for b in blocks if b and not b.isspace())  # isspace stops at the first record
+    for chunk in _ordered(parse, wanted, threads):
         yield chunk
         if chunk is None:
             return
 
 
-def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
+def _line_chunk(pa, pc, pj, block: bytearray, options) -> Trajectories | None:
     t = pj.read_json(
         pa.py_buffer(block),
         parse_options=options,
-        read_options=pj.ReadOptions(block_size=max(1 << 20, len(block) // 4 + 1)),
+        # One thread per block: blocks are parsed side by side (Arrow's own threads do not overlap here).
+        read_options=pj.ReadOptions(use_threads=False, block_size=max(1 << 20, len(block) // 4 + 1)),
     )
-    ids = t.column("path_id") if "path_id" in t.column_names else None
-    if ids is None or not (pa.types.is_integer(ids.type) or pa.types.is_string(ids.type)):
-        return None
-    scan, vps, heading = t.column("scan"), t.column("path"), t.column("heading")
+    ids, scan, vps, heading = t.column("path_id"), t.column("scan"), t.column("path"), t.column("heading")
     if any(c.null_count for c in (ids, scan, vps, heading)):
         return None
     n_vps = pc.list_value_length(vps).to_numpy()
@@ -315,19 +371,17 @@ def _line_chunk(pa, pc, pj, block: bytes, options) -> Trajectories | None:
     values = pc.list_flatten(vps).combine_chunks().dictionary_encode()
     if values.null_count:
         return None
-    traj_ids = pc.cast(ids, pa.string()).to_pylist()
+    # Ids and instructions stay Arrow arrays: they only travel on, to the spill and the output columns.
+    traj_ids = pc.cast(ids, pa.string()).combine_chunks()
     if pa.types.is_integer(ids.type):
         numbers = ids.to_numpy().astype(np.int64)
         numbers[(numbers < 0) | (numbers >= 10**18)] = -1  # only plain decimal text may skip the text
     else:
-        numbers = plain_numbers(traj_ids)
+        numbers = plain_numbers(traj_ids.to_pylist())
     codes = scan.combine_chunks().dictionary_encode()
-    instr = t.column("instructions")
-    counts = pc.list_value_length(instr).to_numpy(zero_copy_only=False)
-    if (counts > 0).any():
-        instructions = [x if x else _NO_INSTRUCTIONS for x in instr.to_pylist()]
-    else:
-        instructions = [_NO_INSTRUCTIONS] * len(t)
+    instructions = t.column("instructions").combine_chunks()
+    if instructions.null_count:  # a record without instructions has none
+        instructions = pc.fill_null(instructions, pa.scalar([], instructions.type))
     offsets = np.zeros(len(n_vps) + 1, dtype=np.int64)
     np.cumsum(n_vps, out=offsets[1:])
     return Trajectories(
