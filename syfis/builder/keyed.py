@@ -1,9 +1,9 @@
 """Per-key work, done once per distinct key instead of once per step.
 
 - categories: ``syfis.motion.move_category`` per distinct (edge, agent view, arrives at goal);
-- landmark sets: ``syfis.builder.sets`` per distinct (viewpoint, target view), encoded as flat
-  arrays (ids into one label list) for the vectorised assembly, plus Arrow list columns per key that
-  the writer gathers per step (``columns.KeyedList``).
+- landmark sets: the rules of ``syfis.builder.sets`` for every distinct (viewpoint, target view) at
+  once (:mod:`.setarrays`), encoded as flat arrays (ids into one label list) for the vectorised
+  assembly, plus Arrow list columns per key that the writer gathers per step (``columns.KeyedList``).
 """
 
 from __future__ import annotations
