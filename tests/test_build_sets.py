@@ -171,3 +171,14 @@ def test_keyed_sets_equal_step_positive_key_by_key(seed, policy):
     assert got == want
     assert keyed.digest == lookups.hexdigest()
     assert set(keyed.reason) > {""}  # the random world does reach named reasons
+
+
+def test_keyed_sets_of_no_keys_and_of_views_without_labels():
+    graph = _star_graph()
+    index = GraphIndex({"scanX": graph})
+    none = keyed_sets(np.array([], dtype=np.int64), index, lambda *v: None, "top1")
+    assert (none.keys.tolist(), none.reason, none.labels, len(none.columns["easy"])) == ([], [], [], 0)
+    a = index.scan_offset["scanX"] + graph.index["A"]
+    empty = keyed_sets(np.array([a * NUM_VIEWS + 12]), index, lambda *v: ((), ()), "top1")
+    assert empty.reason == [sets.REASON_NO_LANDMARKS] and empty.positive.tolist() == [-1]
+    assert empty.columns["target_labels"].to_pylist() == [[]] and empty.columns["easy"].to_pylist() == [[]]

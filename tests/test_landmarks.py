@@ -146,6 +146,22 @@ def test_annotations_cache_is_reused(tmp_path):
     assert not parts_dir(tmp_path / "t.parquet").exists()  # merged into the main file
 
 
+def test_only_views_reads_and_returns_just_those_rows_of_a_bigger_table(tmp_path):
+    ann = tmp_path / "bbox"
+    _bbox_file(ann, "s", "v", {"1": {"name": "bed", "visible_pos": [2, 3], "bbox2d": [[0, 0, 5, 5]] * 2}})
+    det = make_detector("annotations", annotations=ann)
+    path = tmp_path / "t.parquet"
+    detect([("s", "v", ix) for ix in range(36)], det, path, progress=False)  # the whole viewpoint
+    wanted = [("s", "v", 2), ("s", "v", 7)]
+    cached, counts = detect(wanted, det, path, progress=False, only_views=True)
+    assert sorted(cached.rows) == wanted and dict(counts) == {"needed": 2, "cached": 2, "computed": 0}
+    assert cached.lookup("s", "v", 2)[0] == ("bed",) and cached.lookup("s", "v", 7) == ((), ())
+    _bbox_file(ann, "s", "w", {"1": {"name": "sofa", "visible_pos": [0], "bbox2d": [[0, 0, 5, 5]]}})
+    fresh, counts = detect([("s", "v", 3), ("s", "w", 0)], det, path, progress=False, only_views=True)
+    assert sorted(fresh.rows) == [("s", "v", 3), ("s", "w", 0)]  # the new view is read back alone too
+    assert counts["computed"] == 1 and len(LandmarkTable.read(path)) == 37  # the file keeps every row
+
+
 def test_malformed_annotation_file_names_the_object(tmp_path):
     ann = tmp_path / "bbox"
     _bbox_file(ann, "s", "v", {"7": {"name": "bed", "visible_pos": [2, 3], "bbox2d": [[0, 0, 5, 5]]}})
