@@ -44,6 +44,17 @@ def test_nth_unused_matches_brute_force():
         assert draws.nth_unused(np.array([u]), padded)[0] == free[u]
 
 
+@pytest.mark.parametrize("width", range(9))
+def test_sorted_columns_sort_every_row_whatever_the_width(width):
+    # The network (up to NETWORK_MAX_WIDTH columns) and np.sort beyond it, repeats and padding included.
+    rng = np.random.default_rng(width)
+    values = rng.integers(-1, 6, size=(500, width))
+    got = draws.sorted_columns(values)
+    assert got.shape == (width, 500)
+    assert (np.sort(values, axis=1) == got.T).all()
+    assert [sorted(row) for row in values[:3].tolist()] == got.T[:3].tolist()
+
+
 def test_group_visits_numbers_each_groups_rows_in_order():
     # by hand: group 7 holds rows 0 (order 5), 2 (order 1), 3 (order 3); group 2 holds rows 1 and 4
     group = np.array([7, 2, 7, 7, 2])

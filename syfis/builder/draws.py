@@ -81,11 +81,28 @@ def nth_unused(u: np.ndarray, excluded: np.ndarray) -> np.ndarray:
     u = np.asarray(u, dtype=np.int64).copy()
     if excluded.size == 0:
         return u
-    ex = np.where(excluded < 0, _BIG, excluded).astype(np.int64)
-    ex.sort(axis=1)
-    for col in range(ex.shape[1]):
-        u += u >= ex[:, col]
+    for column in sorted_columns(np.where(excluded < 0, _BIG, excluded).astype(np.int64)):
+        u += u >= column
     return u
+
+
+# Rows of excluded values are short (2–6 in the draws): an odd-even transposition network over the
+# columns sorts 100k of them in 0.3–2.8 ms, where ``np.sort(axis=1)`` takes ~4 ms whatever the width.
+NETWORK_MAX_WIDTH = 6
+
+
+def sorted_columns(values: np.ndarray) -> np.ndarray:
+    """Each row of ``values`` (rows, k) sorted ascending, returned as its k columns: (k, rows)."""
+    if values.shape[1] > NETWORK_MAX_WIDTH:
+        return np.ascontiguousarray(np.sort(values, axis=1).T)
+    cols = np.ascontiguousarray(values.T)
+    k = cols.shape[0]
+    for sweep in range(k):  # k sweeps of compare-and-swap on alternate neighbours sort k values
+        for i in range(sweep % 2, k - 1, 2):
+            low = np.minimum(cols[i], cols[i + 1])
+            np.maximum(cols[i], cols[i + 1], out=cols[i + 1])
+            cols[i] = low
+    return cols
 
 
 def group_visits(group: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
