@@ -149,7 +149,17 @@ def _stamp(table: Path, checkpoint: Path, embeddings: Path, target: Path) -> Non
 
 
 def same_rows(a: Path, b: Path) -> bool:
-    """Whether two outputs' shards hold equal tables (file by file)."""
+    """Whether two outputs' shards hold equal tables (file by file), compared in a spawned process: the
+    tables would leave this one at ~1 GB, which every later build would report as its own peak (see
+    :func:`stamped_for_detector`)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return pool.submit(_same_rows, a, b).result()
+
+
+def _same_rows(a: Path, b: Path) -> bool:
     import pyarrow.parquet as pq
 
     files_a, files_b = sorted((a / "data").glob("*.parquet")), sorted((b / "data").glob("*.parquet"))
