@@ -86,6 +86,8 @@ def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):
 
     lines = tmp_path / "train_lines.json"
     write_r2r(json.loads(default_sample_world().r2r_file("train").read_text()), lines)
-    result = run_cli("build", "--split", "train", "--trajectories", lines, "--out", tmp_path / "lines")
-    assert result.exit_code == 0, result.output
-    assert rows_digest(tmp_path / "lines" / "data" / "train-00000-of-00001.parquet") == PINNED["train"]
+    for workers in ("1", "3"):  # blocks parsed in this thread, or three at a time in threads
+        result = run_cli("build", "--split", "train", "--trajectories", lines, "--out", tmp_path / workers,
+                         "--workers", workers)
+        assert result.exit_code == 0, result.output
+        assert rows_digest(tmp_path / workers / "data" / "train-00000-of-00001.parquet") == PINNED["train"]
