@@ -62,31 +62,31 @@ class MotionRule:
         return f"{self.name} (θh={self.theta_h_deg:g}°, θe={self.theta_e_deg:g}°)"
 
 
+def _paper_tests(rel_heading, elevation, rule: MotionRule) -> list:
+    """The ``paper`` rule's tests, first match wins, else FORWARD: on floats or numpy arrays alike."""
+    theta_e, theta_h = math.radians(rule.theta_e_deg), math.radians(rule.theta_h_deg)
+    return [("UP", elevation >= theta_e), ("DOWN", elevation <= -theta_e),
+            ("RIGHT", rel_heading > theta_h), ("LEFT", rel_heading < -theta_h)]
+
+
+def _reference_tests(d) -> list:
+    """The ``reference`` rule's tests on d = pointId − agent view (ints or numpy arrays alike)."""
+    return [("UP", d >= 12), ("DOWN", d <= -12),
+            ("RIGHT", (d >= 4) & (d <= 10)), ("LEFT", (d >= -10) & (d <= -4))]
+
+
+def _first(tests: list) -> str:
+    return next((name for name, hit in tests if hit), "FORWARD")
+
+
 def category_from_angles(rel_heading: float, elevation: float, rule: MotionRule) -> str:
     """The ``paper`` thresholds applied to a relative heading and an elevation (radians)."""
-    if elevation >= math.radians(rule.theta_e_deg):
-        return "UP"
-    if elevation <= -math.radians(rule.theta_e_deg):
-        return "DOWN"
-    if rel_heading > math.radians(rule.theta_h_deg):
-        return "RIGHT"
-    if rel_heading < -math.radians(rule.theta_h_deg):
-        return "LEFT"
-    return "FORWARD"
+    return _first(_paper_tests(rel_heading, elevation, rule))
 
 
 def category_from_view_difference(target_point_id: int, agent_view: int) -> str:
     """The ``reference`` rule: plain difference of view indices, without wrap-around."""
-    d = target_point_id - agent_view
-    if d >= 12:
-        return "UP"
-    if d <= -12:
-        return "DOWN"
-    if 4 <= d <= 10:
-        return "RIGHT"
-    if -10 <= d <= -4:
-        return "LEFT"
-    return "FORWARD"
+    return _first(_reference_tests(target_point_id - agent_view))
 
 
 def _require_per_move(rule: MotionRule) -> None:
@@ -108,14 +108,11 @@ def move_category_ids(heading: np.ndarray, elevation: np.ndarray, point_id: np.n
     ids = {name: i for i, name in enumerate(CATEGORIES)}
     agent_view = np.asarray(agent_view, dtype=np.int64)
     if rule.name == "reference":
-        d = np.asarray(point_id, dtype=np.int64) - agent_view
-        return np.select([d >= 12, d <= -12, (d >= 4) & (d <= 10), (d >= -10) & (d <= -4)],
-                         [ids["UP"], ids["DOWN"], ids["RIGHT"], ids["LEFT"]], ids["FORWARD"])
-    rel = wrap_angles(np.asarray(heading, dtype=np.float64) - VIEW_STEP * (agent_view % VIEWS_PER_ROW))
-    elevation = np.asarray(elevation, dtype=np.float64)
-    theta_e, theta_h = math.radians(rule.theta_e_deg), math.radians(rule.theta_h_deg)
-    out = np.select([elevation >= theta_e, elevation <= -theta_e, rel > theta_h, rel < -theta_h],
-                    [ids["UP"], ids["DOWN"], ids["RIGHT"], ids["LEFT"]], ids["FORWARD"])
+        tests = _reference_tests(np.asarray(point_id, dtype=np.int64) - agent_view)
+    else:
+        rel = wrap_angles(np.asarray(heading, dtype=np.float64) - VIEW_STEP * (agent_view % VIEWS_PER_ROW))
+        tests = _paper_tests(rel, np.asarray(elevation, dtype=np.float64), rule)
+    out = np.select([hit for _, hit in tests], [ids[name] for name, _ in tests], ids["FORWARD"])
     if rule.name == "goal":
         out = np.where(np.asarray(arrives_at_goal, dtype=bool) & (out == ids["FORWARD"]), ids["STOP"], out)
     return out
