@@ -179,14 +179,25 @@ def split_summary(out: Path, split: str) -> dict:
                        for s in entry["pipeline"]}}
 
 
-def same_rows(a: Path, b: Path, split: str) -> bool:
-    """Whether two builds hold the same rows, shard by shard (row groups may differ)."""
+def _same_rows(a: Path, b: Path, split: str) -> bool:
     import pyarrow.parquet as pq
 
     shards_a = sorted((a / "data").glob(f"{split}-*.parquet"))
     shards_b = sorted((b / "data").glob(f"{split}-*.parquet"))
     return [p.name for p in shards_a] == [p.name for p in shards_b] and all(
         pq.read_table(x).equals(pq.read_table(y)) for x, y in zip(shards_a, shards_b, strict=True))
+
+
+def same_rows(a: Path, b: Path, split: str) -> bool:
+    """Whether two builds hold the same rows, shard by shard (row groups may differ).
+
+    Compared in a spawned process: a forked child's ``ru_maxrss`` starts from its parent's, so tables
+    loaded here would show up as the "largest process" of every build run after.
+    """
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(_same_rows, (a, b, split))
 
 
 def _digest_of(values: list[str]) -> str:
