@@ -231,8 +231,10 @@ def read_chunks(path: str | Path, records: int | None = None, fast: bool = True,
     yield from _record_chunks(path, records or CHUNK_RECORDS)
 
 
-_FAST_BLOCK = 1 << 24
-# Parsing threads are capped: each holds a block and its parsed table (~50 MB), and beyond a few the
+# 8 MB blocks of lines (~24k records): the reading pass of 1.07M paths peaks at ~280 MiB against
+# ~380 MiB with 16 MB blocks (each parsing thread holds a block and its table), at the same speed.
+_FAST_BLOCK = 1 << 23
+# Parsing threads are capped: each holds a block and its parsed table (~25 MB), and beyond a few the
 # thread that resolves the chunks is the bottleneck anyway.
 MAX_THREADS = 4
 _CUT_PROBE = 1 << 16  # bytes read past a block's nominal end to find the line end it is cut at
