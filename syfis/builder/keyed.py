@@ -9,12 +9,11 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from syfis.builder import setarrays, sets
-from syfis.builder.setarrays import OK
+from syfis.builder.setarrays import OK, KeyedSets
 from syfis.builder.world import GraphIndex
 from syfis.geometry import NUM_VIEWS
 
@@ -53,37 +52,6 @@ def views_of_keys(set_keys: np.ndarray, index: GraphIndex) -> list[tuple[str, st
     return sorted(views)
 
 
-@dataclass
-class KeyedSets:
-    """Landmark sets of every distinct set key, sorted by key.
-
-    ``reason[k]`` is "" when key k has a positive, else the named reason; label ids index ``labels``.
-    """
-
-    keys: np.ndarray
-    reason: list[str]
-    positive: np.ndarray  # label id, −1 when none
-    fallback: np.ndarray  # bool
-    hard_flat: np.ndarray
-    hard_start: np.ndarray
-    hard_size: np.ndarray
-    easy_flat: np.ndarray
-    easy_start: np.ndarray
-    easy_size: np.ndarray
-    labels: list[str]
-    columns: dict  # name -> pyarrow ListArray per key: target_labels, target_scores, distinctive, hard, easy
-    digest: str  # of every looked-up detection, so a changed landmark table invalidates resumed shards
-
-    def rows_of(self, set_keys: np.ndarray) -> np.ndarray:
-        """Row of each set key (all must be among ``keys``), through a dense table over the key space."""
-        lut = self.__dict__.get("_lut")
-        if lut is None:
-            lut = np.full(int(self.keys.max(initial=-1)) + 1, -1, dtype=np.int32)
-            lut[self.keys] = np.arange(len(self.keys), dtype=np.int32)
-            self.__dict__["_lut"] = lut
-        return lut[set_keys].astype(np.int64)
-
-
 def keyed_sets(
     set_keys: np.ndarray, index: GraphIndex, lookup: Callable[[str, str, int], tuple | None], policy: str
 ) -> KeyedSets:
@@ -99,19 +67,4 @@ def keyed_sets(
     g, t = np.divmod(keys, NUM_VIEWS)
     others = setarrays.other_views(g, t, index.cand_start, index.cand_count, index.edge_view)
     views = setarrays.ViewLabels.looked_up(keys, others, index, lookup)
-    found = setarrays.key_sets(keys, others, views, policy)
-    return KeyedSets(
-        keys,
-        found.reason,
-        found.positive,
-        found.fallback,
-        found.hard_flat,
-        found.hard_start,
-        found.hard_size,
-        found.easy_flat,
-        found.easy_start,
-        found.easy_size,
-        found.labels,
-        found.columns,
-        views.digest(keys, others),
-    )
+    return setarrays.key_sets(keys, others, views, policy)

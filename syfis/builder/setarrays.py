@@ -123,21 +123,35 @@ class ViewLabels:
         return digest.hexdigest()
 
 
-@dataclass(frozen=True)
-class SetArrays:
-    """Per key (in key order): the reason, positive, fallback, pools and the Arrow set columns."""
+@dataclass
+class KeyedSets:
+    """Landmark sets of every distinct set key, sorted by key.
 
+    ``reason[k]`` is "" when key k has a positive, else the named reason; label ids index ``labels``.
+    """
+
+    keys: np.ndarray
     reason: list[str]
-    positive: np.ndarray  # label id into ``labels``, −1 when none
-    fallback: np.ndarray
+    positive: np.ndarray  # label id, −1 when none
+    fallback: np.ndarray  # bool
     hard_flat: np.ndarray
     hard_start: np.ndarray
     hard_size: np.ndarray
     easy_flat: np.ndarray
     easy_start: np.ndarray
     easy_size: np.ndarray
-    labels: list[str]  # the labels of positives and pools, in first-use order (key, positive, hard, easy)
-    columns: dict
+    labels: list[str]
+    columns: dict  # name -> pyarrow ListArray per key: target_labels, target_scores, distinctive, hard, easy
+    digest: str  # of every looked-up detection, so a changed landmark table invalidates resumed shards
+
+    def rows_of(self, set_keys: np.ndarray) -> np.ndarray:
+        """Row of each set key (all must be among ``keys``), through a dense table over the key space."""
+        lut = self.__dict__.get("_lut")
+        if lut is None:
+            lut = np.full(int(self.keys.max(initial=-1)) + 1, -1, dtype=np.int32)
+            lut[self.keys] = np.arange(len(self.keys), dtype=np.int32)
+            self.__dict__["_lut"] = lut
+        return lut[set_keys].astype(np.int64)
 
 
 def _contains(sorted_values: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -168,7 +182,8 @@ def _list_column(owner: np.ndarray, values, n: int, null: np.ndarray):
     return pa.ListArray.from_arrays(pa.array(offsets), values, mask=pa.array(null) if null.any() else None)
 
 
-def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: str) -> SetArrays:
+def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: str) -> KeyedSets:
+    """The :class:`KeyedSets` of the sorted distinct ``keys``."""
     import pyarrow as pa
 
     n, width = len(keys), max(1, len(views.names))
@@ -234,7 +249,8 @@ def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: st
         "hard": _list_column(t_key[in_o], names.take(pa.array(t_label[in_o])), n, null),
         "easy": _list_column(e_key, names.take(pa.array(e_label)), n, null),
     }
-    return SetArrays(
+    return KeyedSets(
+        keys,
         reason.tolist(),
         np.where(positive >= 0, remap[np.maximum(positive, 0)], -1),
         fallback,
@@ -246,4 +262,5 @@ def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: st
         easy_size,
         [views.names[i] for i in used.tolist()],
         columns,
+        views.digest(keys, others),
     )
