@@ -25,7 +25,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def sample_world(data_dir: str | None):
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
 
     if data_dir:
         return DataDir.open(data_dir)
@@ -42,8 +42,9 @@ def speed(args: argparse.Namespace) -> dict:
     from syfis.agent.model import NavigationAgent
     from syfis.agent.rollout import EpisodeEncoder
     from syfis.agent.train import NavigationLoss
-    from syfis.env import NavEnv, load_nav_episodes
-    from syfis.features import open_features
+    from syfis.features.stores import open_features
+    from syfis.navigation.env import NavEnv
+    from syfis.navigation.episodes import load_nav_episodes
     from syfis.text.tokenizer import WordTokenizer
     from syfis.translator.config import TranslatorConfig
     from syfis.translator.model import Translator, TranslatorShape
@@ -115,11 +116,12 @@ def learning(args: argparse.Namespace) -> dict:
     import torch
 
     from syfis.agent.config import load_config
-    from syfis.agent.evaluate import default_features, evaluate_checkpoint, load_split
+    from syfis.agent.evaluate import default_features, evaluate_checkpoint
     from syfis.agent.train import TrainSetup, train
-    from syfis.env import NavEnv, SkipReport
-    from syfis.features import open_features
-    from syfis.metrics import score_trajectory, summarize
+    from syfis.features.stores import open_features
+    from syfis.navigation.env import NavEnv
+    from syfis.navigation.episodes import SkipReport, load_split
+    from syfis.navigation.metrics import score_trajectory, summarize
 
     torch.set_num_threads(args.threads or 1)
     data = sample_world(args.data_dir)

@@ -63,7 +63,7 @@ def cli(*args: str) -> list[str]:
 
 
 def write_json(path: Path, obj: dict) -> Path:
-    from syfis.jsonio import dumps_finite
+    from syfis.io.jsonio import dumps_finite
 
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -193,7 +193,7 @@ def plan(args: argparse.Namespace) -> list[tuple[Path, list[str], list[Path]]]:
 def first_instructions(data_dir: str, out: Path) -> Path:
     """val_unseen with each path's first instruction only: every held-out path, a third of the evaluation
     cost (the path bootstrap resamples paths, so more paths matter more than more instructions per path)."""
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
 
     records = json.loads(DataDir.open(data_dir).episodes_file("r2r", "val_unseen").read_text())
     return write_json(out, [{**r, "instructions": r["instructions"][:1]} for r in records])
@@ -252,10 +252,10 @@ class PathScores:
     """Per held-out path, each run's summed SR / SPL over its scored evaluations: for the bootstrap."""
 
     def __init__(self, data_dir: str, split: str, file: str | None = None) -> None:
-        from syfis.agent.evaluate import default_features, load_split
-        from syfis.datadir import DataDir
-        from syfis.env import SkipReport
-        from syfis.features import open_features
+        from syfis.agent.evaluate import default_features
+        from syfis.data.datadir import DataDir
+        from syfis.features.stores import open_features
+        from syfis.navigation.episodes import SkipReport, load_split
 
         data = DataDir.open(data_dir)
         self.graphs = data.graphs()
@@ -274,7 +274,7 @@ class PathScores:
 
     def sums(self, prediction_files: list[Path]) -> np.ndarray:
         """(2, paths): SR and SPL summed over each path's episodes, averaged over the files."""
-        from syfis.metrics import score_trajectory
+        from syfis.navigation.metrics import score_trajectory
 
         out = np.zeros((2, len(self.paths)))
         for f in prediction_files:

@@ -153,7 +153,7 @@ def baseline_src(commit: str, work: Path) -> Path:
     shutil.rmtree(src, ignore_errors=True)
     shutil.copytree(tree / "syfis", src / "syfis")
     shutil.copytree(tree / "cli", src / "syfis" / "cli")  # installed as syfis.cli (pyproject package-dir)
-    shutil.copytree(tree / "vocab", src / "vocab")  # syfis.resources.vocab_dir: beside the package
+    shutil.copytree(tree / "vocab", src / "vocab")  # syfis.io.resources.vocab_dir: beside the package
     return src
 
 
@@ -231,7 +231,7 @@ def density_filled_table(source: Path, target: Path, annotations: Path) -> dict:
     """
     import pyarrow.parquet as pq
 
-    from syfis.jsonio import read_json
+    from syfis.io.jsonio import read_json
     from syfis.landmarks.annotations import AnnotationsDetector, view_areas
     from syfis.landmarks.table import LandmarkTable
 

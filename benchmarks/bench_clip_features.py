@@ -48,8 +48,8 @@ TARGETS = {"label_all_views_s": 60.0, "build_wall_s": 30.0}
 
 def write_synthetic_features(connectivity: Path, path: Path, width: int, seed: int = 0) -> dict:
     """All included viewpoints × 36 views of random vectors, in the R2R TSV layout (scan by scan)."""
-    from syfis.features import write_tsv_features
-    from syfis.graph import GraphStore
+    from syfis.features.stores import write_tsv_features
+    from syfis.world.graph import GraphStore
 
     graphs = GraphStore(connectivity)
     rng = np.random.default_rng(seed)
@@ -85,9 +85,9 @@ def label(which: str, data_dir: Path, features: Path, model: str, table: Path) -
     starts later do not inherit a large parent's pages in their ``ru_maxrss``."""
     import torch
 
-    from syfis.datadir import DataDir
-    from syfis.episodes import read_episodes
+    from syfis.data.datadir import DataDir
     from syfis.landmarks import all_views, detect, make_detector, views_needed
+    from syfis.world.episodes import read_episodes
 
     data = DataDir.open(data_dir)
     graphs = data.graphs()
@@ -123,7 +123,7 @@ def in_child(*args) -> dict:
 
 
 def main() -> None:
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data-dir", type=Path, default=REPO.parent / "shared" / "data")

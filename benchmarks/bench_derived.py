@@ -25,10 +25,10 @@ NOTE = "timed on a shared 2-core CPU with other jobs running (nice); expect fast
 
 
 def derive(args: argparse.Namespace) -> dict:
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
     from syfis.derive.r2r_last import derive_r2r_last
     from syfis.derive.r4r import derive_r4r, dump_r4r, read_r2r_for_r4r
-    from syfis.jsonio import read_json
+    from syfis.io.jsonio import read_json
 
     data = DataDir.open(args.data_dir)
     graphs = data.graphs()

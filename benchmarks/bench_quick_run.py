@@ -146,7 +146,7 @@ def report(args: argparse.Namespace) -> None:
         "notes": args.note,
     }
     path = RESULTS / "agent_quick_run.json"
-    from syfis.jsonio import dumps_finite  # NaN (a standard error of one seed) is written as null
+    from syfis.io.jsonio import dumps_finite  # NaN (a standard error of one seed) is written as null
 
     path.write_text(dumps_finite(result, indent=1) + "\n")
     print("| preset | seed | SR instructions | SR blank | gap | SPL instructions | SPL blank "

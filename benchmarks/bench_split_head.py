@@ -18,13 +18,14 @@ from pathlib import Path
 import torch
 
 from syfis.agent.checkpoint import build_agent, load_checkpoint
-from syfis.agent.evaluate import default_features, load_split
+from syfis.agent.evaluate import default_features
 from syfis.agent.rollout import EpisodeEncoder
 from syfis.agent.split_stats import lookup_bce, split_tokens
-from syfis.datadir import DataDir
-from syfis.env import NavEnv, SkipReport
-from syfis.features import open_features
-from syfis.jsonio import dumps_finite
+from syfis.data.datadir import DataDir
+from syfis.features.stores import open_features
+from syfis.io.jsonio import dumps_finite
+from syfis.navigation.env import NavEnv
+from syfis.navigation.episodes import SkipReport, load_split
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

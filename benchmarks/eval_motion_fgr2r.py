@@ -18,12 +18,12 @@ import json
 import platform
 from pathlib import Path
 
-from syfis.atomicfile import write_text_atomic
-from syfis.datadir import DataDir
-from syfis.episodes import read_fgr2r
-from syfis.hashing import sha256_file
+from syfis.data.datadir import DataDir
+from syfis.io.atomicfile import write_text_atomic
+from syfis.io.hashing import sha256_file
 from syfis.motion import RULES, MotionRule
 from syfis.motion.agreement import DEFAULT_LABELLER, evaluate_agreement
+from syfis.world.episodes import read_fgr2r
 
 REPO = Path(__file__).resolve().parents[1]
 THETA_H_GRID = (15.0, 20.0, 25.0, 30.0, 35.0, 40.0, 45.0)

@@ -42,7 +42,7 @@ def _world(preset: str, given: Path | None, tmp: Path) -> tuple[Path, dict | Non
 
 
 def _counts(root: Path) -> dict:
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
 
     data = DataDir.open(root)
     out = {}

@@ -30,8 +30,8 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
+from syfis.io.resources import vocab_dir
 from syfis.motion.spatial import SPATIAL_FILE, SpatialVocab
-from syfis.resources import vocab_dir
 
 COLUMNS = ["split", "traj_id", "step", "category", "verb", "landmark", "positive", "anchor", "negatives"]
 

@@ -9,12 +9,12 @@ from pathlib import Path
 import typer
 
 from syfis.cli.common import console, err_console, progress_option, setup_compute, threads_option
-from syfis.interrupts import Interrupted
+from syfis.runtime.interrupts import Interrupted
 
 
 @contextlib.contextmanager
 def _progress(description: str, total: int):
-    from syfis.progress import JobProgress
+    from syfis.runtime.progress import JobProgress
 
     with JobProgress(description, total, unit="trajectories", console=console) as bar:
         yield bar.advance

@@ -109,13 +109,13 @@ def progress_option():
 
 
 def device_option():
-    from syfis.devices import DEVICE_HELP
+    from syfis.runtime.devices import DEVICE_HELP
 
     return typer.Option("auto", "--device", help=DEVICE_HELP)
 
 
 def preset_option():
-    from syfis.devices import PRESET_HELP
+    from syfis.runtime.devices import PRESET_HELP
 
     return typer.Option(None, "--preset", help=PRESET_HELP, show_default=False)
 
@@ -155,7 +155,7 @@ def setup_compute(threads: int, progress_every: float | None = None, *, torch_ve
     for CLIP, not for annotations): torch is not imported just to set its threads (1.7 s of a 3 s build);
     the choice goes into ``OMP_NUM_THREADS``, which torch reads when it is first imported.
     """
-    from syfis.progress import set_every_seconds
+    from syfis.runtime.progress import set_every_seconds
 
     set_every_seconds(progress_every)
     if torch_verb or "torch" in sys.modules:
@@ -177,7 +177,7 @@ def open_data_dir(data_dir: Path | None, *, features: bool = False):
     """The ``DataDir`` at ``--data-dir``; without one, the built-in sample world (built once, cached),
     with per-view features when ``features``; ``sample:<preset>`` (e.g. ``sample:ablation``) names a
     preset's cached world (docs/sample_world.md)."""
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
 
     if data_dir is not None and not str(data_dir).startswith(SAMPLE_PREFIX):
         return DataDir.open(data_dir)

@@ -45,7 +45,7 @@ def register(app: typer.Typer) -> None:
         """Room-for-Room: pairs of R2R paths joined by a shortest path, as the official generator."""
         from syfis.derive.fg import fg_r4r_records, write_fg_r4r
         from syfis.derive.r4r import derive_r4r, read_r2r_for_r4r, write_r4r
-        from syfis.episodes import read_fgr2r
+        from syfis.world.episodes import read_fgr2r
 
         data = _open(data_dir)
         graphs = data.graphs()
@@ -81,9 +81,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """R2R-Last: every instruction replaced by its last sentence (instr_ids stay those of R2R)."""
         from syfis.derive.r2r_last import derive_r2r_last, write_r2r_last
-        from syfis.episodes import parse_episodes
         from syfis.errors import ProblemSink
-        from syfis.jsonio import read_json
+        from syfis.io.jsonio import read_json
+        from syfis.world.episodes import parse_episodes
 
         data = _open(data_dir)
         source = data.r2r_file(split)

@@ -62,8 +62,8 @@ def register(app: typer.Typer) -> None:
             TransferSpeedColumn,
         )
 
-        from syfis.download import DownloadError, default_manifest, parse_manifest, select
-        from syfis.download import download as run_download
+        from syfis.data.download import DownloadError, default_manifest, parse_manifest, select
+        from syfis.data.download import download as run_download
 
         if manifest is not None:
             if not manifest.is_file():

@@ -84,8 +84,8 @@ def register(app: typer.Typer) -> None:
             setup_compute(threads)
         data = open_data_dir(data_dir, features=True)
         if predictions is not None:
-            from syfis.episodes import read_episodes
-            from syfis.metrics import score_predictions_file
+            from syfis.navigation.metrics import score_predictions_file
+            from syfis.world.episodes import read_episodes
 
             file = episodes_file or data.episodes_file(dataset or "r2r", split)
             episodes = read_episodes(file, require_path=True)
@@ -106,6 +106,6 @@ def register(app: typer.Typer) -> None:
                 console.print(f"predictions: {write_predictions(out, preds)}")
         if metrics_out is not None:
             metrics_out.parent.mkdir(parents=True, exist_ok=True)
-            from syfis.jsonio import dumps_finite
+            from syfis.io.jsonio import dumps_finite
 
             metrics_out.write_text(dumps_finite(metrics, indent=1), encoding="utf-8")

@@ -61,7 +61,7 @@ def register(app: typer.Typer) -> None:
         if len(result.skipped) > 10:
             err_console.print(f"... and {len(result.skipped) - 10} more skipped", highlight=False)
         if json_out is not None:
-            from syfis.atomicfile import write_text_atomic
+            from syfis.io.atomicfile import write_text_atomic
 
             write_text_atomic(json.dumps(report, indent=1) + "\n", json_out)
             console.print(f"wrote {json_out}")

@@ -71,7 +71,7 @@ def _read(source: str, split: str, data: Path | None, data_dir: Path | None, dat
     """(records, (sub-instructions, chunks) or None) of the source."""
     from syfis.errors import DataError
     from syfis.export import check_records, r2r_last_fg, syfis_trajectories
-    from syfis.jsonio import read_json
+    from syfis.io.jsonio import read_json
 
     if source == "syfis":
         from syfis.dataset import load_info

@@ -41,9 +41,9 @@ def register(app: typer.Typer) -> None:
         Multi-GPU: torchrun --nproc_per_node N -m syfis.cli.app features ... (rank r takes every N-th scan).
         Rerunning the same command resumes: views already in --out are not encoded again.
         """
-        from syfis.devices import resolve_device
+        from syfis.encode.images import ENCODERS, clip_encoder, make_features, resnet152_encoder, write_tsv
         from syfis.errors import SyfisError
-        from syfis.viewfeatures import ENCODERS, clip_encoder, make_features, resnet152_encoder, write_tsv
+        from syfis.runtime.devices import resolve_device
 
         if encoder not in ENCODERS:
             raise SyfisError(f"--encoder {encoder!r}: use {' or '.join(ENCODERS)}")

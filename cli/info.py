@@ -30,13 +30,13 @@ def collect() -> dict[str, str]:
     except Exception as e:  # a broken torch install is exactly what this report must show
         report["torch"] = f"import failed: {e}"
     if "torch" in sys.modules:  # torchvision and open_clip import only beside a working torch
-        from syfis.vision_stack import stack_report
+        from syfis.features.vision_stack import stack_report
 
         report.update(stack_report())
     else:
         report["torchvision"] = _version("torchvision")
         report["open_clip_torch"] = _version("open_clip_torch")
-    from syfis.nlp import spacy_report
+    from syfis.motion.nlp import spacy_report
 
     report.update(spacy_report())
     for dist in ("pyarrow", "numpy", "pandas", "h5py", "typer", "rich"):

@@ -14,12 +14,12 @@ from rich.table import Table
 
 from syfis.cli.common import console, open_data_dir, progress_option, setup_compute, threads_option
 from syfis.errors import SyfisError
-from syfis.interrupts import Interrupted
+from syfis.runtime.interrupts import Interrupted
 
 
 def _views(data, split: str | None, trajectories: Path | None, all_views: bool) -> tuple[list, str]:
-    from syfis.episodes import read_episodes
     from syfis.landmarks import needed
+    from syfis.world.episodes import read_episodes
 
     graphs = data.graphs()
     if trajectories is not None and split is not None:

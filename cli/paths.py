@@ -24,9 +24,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Shortest paths between random viewpoint pairs (4–7 moves) on the train scans, R2R format."""
         from syfis.builder.augment import check_counts, sample_paths, train_scans, write_r2r
-        from syfis.datadir import DataDir
+        from syfis.data.datadir import DataDir
         from syfis.errors import SyfisError
-        from syfis.progress import JobProgress
+        from syfis.runtime.progress import JobProgress
 
         check_counts(num, min_moves, max_moves)  # before any output
         if data_dir is None:
@@ -48,7 +48,7 @@ def register(app: typer.Typer) -> None:
         missing = [s for s in scans if s not in store]
         if missing:
             raise SyfisError(f"{len(missing)} train scans have no connectivity file, e.g. {missing[0]}")
-        # a bar on a terminal, plain lines in a pipe or a log (syfis.progress)
+        # a bar on a terminal, plain lines in a pipe or a log (syfis.runtime.progress)
         with JobProgress("shortest paths", len(scans), unit="scans", console=console) as bar:
             records = sample_paths(store, scans, num, seed, min_moves, max_moves, on_scan=bar.advance)
         count, steps = write_r2r(records, out)

@@ -83,10 +83,10 @@ def register(app: typer.Typer) -> None:
         from syfis.agent.config import load_config
         from syfis.agent.train import TrainSetup, train
         from syfis.cli.eval_agent import print_metrics
-        from syfis.devices import default_preset, resolve_device
+        from syfis.runtime.devices import default_preset, resolve_device
 
         if wandb:
-            from syfis.tracking import require_wandb
+            from syfis.runtime.tracking import require_wandb
 
             require_wandb()  # before any work
         setup_compute(threads, progress_every)

@@ -71,13 +71,13 @@ def register(app: typer.Typer) -> None:
         Multi-process: torchrun --nproc_per_node N -m syfis.cli.app train-translator --data OUT --features F
         --out RUN (the same options).
         """
-        from syfis.devices import default_preset, resolve_device
-        from syfis.distributed import cleanup
+        from syfis.runtime.devices import default_preset, resolve_device
+        from syfis.runtime.distributed import cleanup
         from syfis.translator.config import load_config
         from syfis.translator.train import CHECKPOINT_NAME, train
 
         if wandb:
-            from syfis.tracking import require_wandb
+            from syfis.runtime.tracking import require_wandb
 
             require_wandb()  # before any work
         setup_compute(threads, progress_every)

@@ -37,7 +37,7 @@ def register(app: typer.Typer) -> None:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
         from rich.table import Table
 
-        from syfis.validate import validate_data_dir
+        from syfis.data.validate import validate_data_dir
 
         if data_dir is None:
             from syfis.sample import default_sample_world

@@ -8,7 +8,7 @@ import typer
 
 from syfis.cli.common import console
 from syfis.errors import DataError
-from syfis.resources import read_stoplist, vocab_dir
+from syfis.io.resources import read_stoplist, vocab_dir
 
 VOCAB_DIR = vocab_dir()
 
@@ -31,15 +31,15 @@ def register(vocab_app: typer.Typer) -> None:
                                         "(default en_core_web_sm if installed, else the re-upload)."),
     ) -> None:
         """Derive the CLIP landmark vocabulary from the nouns and noun phrases of R2R train instructions."""
-        from syfis.atomicfile import write_text_atomic
+        from syfis.io.atomicfile import write_text_atomic
         from syfis.landmarks import vocab_build
-        from syfis.nlp import load_spacy, model_origin, resolve_spacy_model
+        from syfis.motion.nlp import load_spacy, model_origin, resolve_spacy_model
 
         if instructions is None:
             if data_dir is None:
                 raise DataError("--data-dir", "", "say where the R2R train instructions are",
                                 "pass --data-dir DIR (with r2r/R2R_train.json) or --instructions FILE")
-            from syfis.datadir import DataDir
+            from syfis.data.datadir import DataDir
 
             instructions = DataDir.open(data_dir).r2r_file("train")
         texts = vocab_build.instructions_of(instructions)

@@ -32,7 +32,7 @@ def register(app: typer.Typer) -> None:
         """Extract motion phrases (verb + particle / preposition) per category from instructions."""
         from rich.table import Table
 
-        from syfis.jsonio import read_json
+        from syfis.io.jsonio import read_json
         from syfis.motion.phrasebook import SUPPLEMENT_FILE
         from syfis.motion.vocab import build_motion_vocab, size_comparison, write_json_atomic
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from syfis.cli.common import console, parse_progress, r2r_split_file
-from syfis.resources import vocab_dir
+from syfis.io.resources import vocab_dir
 
 VOCAB_DIR = vocab_dir()
 

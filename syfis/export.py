@@ -27,8 +27,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from syfis.atomicfile import write_text_atomic
 from syfis.errors import DataError, SyfisError
+from syfis.io.atomicfile import write_text_atomic
 
 FORMATS = ("hamt", "duet", "fgr2r")
 SOURCES = ("syfis", "r2r", "r4r", "r2r-last")

@@ -21,10 +21,11 @@ from syfis.agent.rewards import (
     trajectory_rewards,
 )
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout
-from syfis.env import NavEnv, load_nav_episodes
-from syfis.features import open_features
-from syfis.graph import NavGraph
+from syfis.features.stores import open_features
+from syfis.navigation.env import NavEnv
+from syfis.navigation.episodes import load_nav_episodes
 from syfis.text.tokenizer import WordTokenizer
+from syfis.world.graph import NavGraph
 
 torch.set_num_threads(1)
 

@@ -13,14 +13,14 @@ from test_agent_train import TINY, world  # noqa: F401  (the module fixture)
 
 from syfis.agent.checkpoint import load_pretrained_translator
 from syfis.agent.config import AgentConfig
-from syfis.agent.evaluate import load_split
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, teacher_rollout
 from syfis.agent.split_stats import SplitTokens, SplitWindow, constant_bce, lookup_bce, split_tokens
 from syfis.agent.train import TrainSetup, train
-from syfis.datadir import DataDir
-from syfis.env import NavEnv, SkipReport
-from syfis.features import open_features
+from syfis.data.datadir import DataDir
+from syfis.features.stores import open_features
+from syfis.navigation.env import NavEnv
+from syfis.navigation.episodes import SkipReport, load_split
 
 torch.set_num_threads(1)
 

@@ -187,7 +187,7 @@ def test_cli_train_eval_and_score(world, tmp_path):
     result = run_cli("eval-agent", "--predictions", preds, "--data-dir", data.root, "--allow-missing")
     assert result.exit_code == 1 and "99_0" in result.output
     # a teleport (two consecutive viewpoints that are not an edge) is refused in one line naming both
-    from syfis.episodes import read_episodes
+    from syfis.world.episodes import read_episodes
 
     ep = next(e for e in read_episodes(data.r2r_file("val_unseen")) if "4_0" in e.instr_ids)
     graph = data.graphs()[ep.scan]
@@ -245,8 +245,9 @@ def test_ddp_two_gloo_processes(world, tmp_path):
 
 def test_sub_instruction_targets(world):
     from syfis.agent.rollout import EpisodeEncoder
-    from syfis.env import IGNORE, load_nav_episodes
-    from syfis.features import open_features
+    from syfis.features.stores import open_features
+    from syfis.navigation.env import IGNORE
+    from syfis.navigation.episodes import load_nav_episodes
 
     root, data, ckpt_path = world
     features = open_features(data.features_dir / "tiny.h5")
@@ -277,8 +278,8 @@ def test_encoder_cache_is_keyed_by_the_instruction_not_its_id(world):
     import dataclasses
 
     from syfis.agent.rollout import EpisodeEncoder
-    from syfis.env import load_nav_episodes
-    from syfis.features import open_features
+    from syfis.features.stores import open_features
+    from syfis.navigation.episodes import load_nav_episodes
 
     root, data, _ = world
     features = open_features(data.features_dir / "tiny.h5")
@@ -355,8 +356,9 @@ def test_words_mode_translator_is_refused(world, tmp_path):
 def test_il_is_summed_over_steps_and_divided_by_the_batch(world):
     """Recurrent VLN-BERT's normalisation: "batch" = "steps" x (live steps / batch size)."""
     from syfis.agent.rollout import EpisodeEncoder, teacher_rollout
-    from syfis.env import NavEnv, load_nav_episodes
-    from syfis.features import open_features
+    from syfis.features.stores import open_features
+    from syfis.navigation.env import NavEnv
+    from syfis.navigation.episodes import load_nav_episodes
 
     root, data, _ = world
     features = open_features(data.features_dir / "tiny.h5")

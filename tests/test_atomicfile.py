@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-from syfis.atomicfile import write_text_atomic
+from syfis.io.atomicfile import write_text_atomic
 
 
 def test_write_text_atomic_creates_the_folder_replaces_and_leaves_no_temporary(tmp_path):

@@ -17,7 +17,7 @@ import pytest
 from conftest import REPO, run_cli
 
 from syfis.builder.columns import SCHEMA
-from syfis.hashing import sha256_file
+from syfis.io.hashing import sha256_file
 
 
 def read_rows(out: Path, split: str) -> pa.Table:

@@ -14,7 +14,7 @@ import pytest
 from conftest import REPO
 
 from syfis.builder.output import OutputDir
-from syfis.hashing import sha256_file
+from syfis.io.hashing import sha256_file
 
 pytestmark = pytest.mark.slow
 

@@ -8,8 +8,8 @@ import pytest
 from syfis.builder import sets
 from syfis.builder.keyed import keyed_sets, views_of_keys
 from syfis.builder.world import GraphIndex
-from syfis.geometry import NUM_VIEWS
-from syfis.graph import NavGraph
+from syfis.world.geometry import NUM_VIEWS
+from syfis.world.graph import NavGraph
 
 
 def test_paper_sets_in_rank_order():

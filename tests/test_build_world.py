@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow as pa
 
 from syfis.builder.world import GraphIndex
-from syfis.graph import NavGraph
+from syfis.world.graph import NavGraph
 
 
 def _two_scans() -> GraphIndex:

@@ -8,7 +8,7 @@ import re
 import pytest
 from conftest import run_cli
 
-from syfis.datadir import DataDir
+from syfis.data.datadir import DataDir
 from syfis.derive.r2r_last import derive_r2r_last, last_sentence, sentences
 
 

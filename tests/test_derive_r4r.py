@@ -10,12 +10,12 @@ import pytest
 from conftest import run_cli
 from connectivity_helpers import write_graph, write_json
 
-from syfis.datadir import DataDir
+from syfis.data.datadir import DataDir
 from syfis.derive.fg import fg_r4r_records, shift_chunks
 from syfis.derive.r4r import DijkstraGraph, derive_r4r, dump_r4r, read_r2r_for_r4r
-from syfis.episodes import read_fgr2r
 from syfis.errors import DataError
-from syfis.graph import GraphStore
+from syfis.world.episodes import read_fgr2r
+from syfis.world.graph import GraphStore
 
 # S1: a line Z - A1 - a1 - a2 - a3 - Y. The three middle edges sum to exactly 3.0 from A1 but to
 # 3.0000000000000004 from a3 (float addition is not associative): the official code sums from the

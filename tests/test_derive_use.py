@@ -75,8 +75,8 @@ def test_train_and_eval_on_derived_files(sample_world_full, tmp_path, dataset):
 
 
 def test_r4r_episodes_carry_fg_chunks(sample_world_full):
-    from syfis.env import load_nav_episodes
-    from syfis.features import open_features
+    from syfis.features.stores import open_features
+    from syfis.navigation.episodes import load_nav_episodes
 
     data = sample_world_full
     graphs = data.graphs()

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from conftest import run_cli
 
-from syfis.download import DownloadError, default_manifest, fetch, parse_manifest, select, split_scans
-from syfis.download_manifest import SPLIT_SCANS_SHA256
+from syfis.data.download import DownloadError, default_manifest, fetch, parse_manifest, select, split_scans
+from syfis.data.manifest import SPLIT_SCANS_SHA256
 
 
 class FileServer:

@@ -9,15 +9,10 @@ import numpy as np
 import pytest
 from connectivity_helpers import write_graph, write_json
 
-from syfis.datadir import DataDir
-from syfis.env import (
-    IGNORE,
-    NavEnv,
-    align_sub_instructions,
-    load_nav_episodes,
-    sub_instruction_at,
-)
-from syfis.features import open_features, write_hdf5_features
+from syfis.data.datadir import DataDir
+from syfis.features.stores import open_features, write_hdf5_features
+from syfis.navigation.env import IGNORE, NavEnv
+from syfis.navigation.episodes import align_sub_instructions, load_nav_episodes, sub_instruction_at
 from syfis.text.vocab import instruction_words
 
 FEATURE_DIM = 8

@@ -14,9 +14,9 @@ import sys
 import pytest
 from conftest import REPO
 
-from syfis.episodes import read_fgr2r
 from syfis.export import bert_words, syfis_trajectories, with_encodings
 from syfis.text.tokenizer import WordPieceTokenizer
+from syfis.world.episodes import read_fgr2r
 
 # bert-base-uncased puts [PAD] at 0, [UNK] 100, [CLS] 101, [SEP] 102, [MASK] 103: the ids HAMT's files hold
 WORDS = ["walk", "the", "stair", "##s", "go", "to", "pool", "table", ".", ",", "stop", "turn", "left"]

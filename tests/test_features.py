@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from syfis.errors import DataError
-from syfis.features import (
+from syfis.features.stores import (
     HDF5Features,
     TSVFeatures,
     open_features,
@@ -124,7 +124,7 @@ def test_view_angle_feature_is_relative_to_the_agent():
 
 
 def test_view_angle_table_matches_the_function():
-    from syfis.features import view_angle_table
+    from syfis.features.stores import view_angle_table
 
     table = view_angle_table()
     assert table.shape == (36, 36, 128) and not table.flags.writeable

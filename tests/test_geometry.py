@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from syfis import geometry as g
+from syfis.world import geometry as g
 
 deg = math.radians
 

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from connectivity_helpers import write_graph
 
-from syfis import geometry
-from syfis.episodes import read_episodes
-from syfis.graph import GraphStore, agent_views, load_graph
+from syfis.world import geometry
+from syfis.world.episodes import read_episodes
+from syfis.world.graph import GraphStore, agent_views, load_graph
 
 deg = math.radians
 S355 = (2 * math.sin(deg(355)), 2 * math.cos(deg(355)), 0.0)

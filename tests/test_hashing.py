@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import hashlib
 
-from syfis.hashing import sha256_file
+from syfis.io.hashing import sha256_file
 
 
 def test_sha256_file_reads_in_blocks_and_matches_the_whole_file_digest(tmp_path):

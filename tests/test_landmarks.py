@@ -9,11 +9,11 @@ import pytest
 from conftest import run_cli
 from connectivity_helpers import write_graph, write_json
 
-from syfis.episodes import Episode
 from syfis.errors import DataError, SyfisError
-from syfis.graph import GraphStore
 from syfis.landmarks import LandmarkTable, detect, make_detector, views_needed
 from syfis.landmarks.table import parts_dir, write_part
+from syfis.world.episodes import Episode
+from syfis.world.graph import GraphStore
 
 AREA = 640 * 480
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from syfis.errors import DataError, SyfisError
-from syfis.features import write_hdf5_features, write_tsv_features
+from syfis.features.stores import write_hdf5_features, write_tsv_features
 from syfis.landmarks import LandmarkTable, make_detector
 
 torch = pytest.importorskip("torch")

@@ -9,8 +9,8 @@ from conftest import run_cli
 from connectivity_helpers import write_json
 
 from syfis.errors import DataError
+from syfis.io.resources import read_stoplist
 from syfis.landmarks.vocabulary import parse_vocabulary, read_vocabulary
-from syfis.resources import read_stoplist
 
 VOCAB_DIR = Path(__file__).resolve().parents[1] / "vocab"
 
@@ -30,7 +30,7 @@ def test_a_landmark_listed_twice_is_an_error():
 
 @pytest.fixture(scope="module")
 def nlp():
-    from syfis.nlp import load_spacy
+    from syfis.motion.nlp import load_spacy
 
     return load_spacy(disable=("ner",))
 

@@ -83,12 +83,12 @@ def recipe(data, tmp_path_factory):
     from syfis.agent.checkpoint import save_checkpoint as save_agent
     from syfis.agent.config import AgentConfig
     from syfis.agent.model import NavigationAgent
-    from syfis.episodes import read_episodes
     from syfis.text.encoder import TextCodec, load_text_encoder
     from syfis.text.tokenizer import WordTokenizer
     from syfis.translator.checkpoint import save_checkpoint as save_translator
     from syfis.translator.config import TranslatorConfig
     from syfis.translator.model import Translator, TranslatorShape
+    from syfis.world.episodes import read_episodes
 
     root = tmp_path_factory.mktemp("recipe")
     texts = [t for ep in read_episodes(data.r2r_file("train")) for t in ep.instructions]
@@ -113,7 +113,7 @@ def test_translator_checkpoint_records_the_digest_of_its_encoder(recipe):
     import torch
 
     from syfis.agent.checkpoint import language_branch_digest, load_pretrained_translator
-    from syfis.checkpointing import state_digest
+    from syfis.runtime.checkpointing import state_digest
 
     base, base_ckpt, tr_ckpt, _ = recipe
     recorded = torch.load(tr_ckpt, weights_only=True)["text_encoder"]["digest"]

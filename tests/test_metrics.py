@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from syfis.episodes import Episode, read_episodes
 from syfis.errors import DataError
-from syfis.graph import GraphStore, NavGraph
-from syfis.metrics import score_predictions, score_predictions_file, score_trajectory
+from syfis.navigation.metrics import score_predictions, score_predictions_file, score_trajectory
+from syfis.world.episodes import Episode, read_episodes
+from syfis.world.graph import GraphStore, NavGraph
 
 
 @pytest.fixture
@@ -220,7 +220,7 @@ def test_teleports_and_edgeless_viewpoints_are_refused(line_graph, tmp_path):
 
 
 def test_json_outputs_never_hold_infinity_or_nan():
-    from syfis.jsonio import dumps_finite
+    from syfis.io.jsonio import dumps_finite
 
     assert dumps_finite({"NE": math.inf, "x": [math.nan, 1.5]}) == '{"NE": null, "x": [null, 1.5]}'
     json.loads(dumps_finite({"a": float("inf")}), parse_constant=lambda c: pytest.fail(c))

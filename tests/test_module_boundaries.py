@@ -68,16 +68,18 @@ def test_a_lazy_translator_import_of_the_agent_breaks_its_contracts(tmp_path):
 
 
 def test_a_type_only_import_of_the_cli_breaks_the_layers_and_makes_a_circle(tmp_path):
-    """syfis.metrics importing the CLI under TYPE_CHECKING: the CLI (cli/eval_agent.py) imports it back."""
-    source = (REPO / "syfis" / "metrics.py").read_text(encoding="utf-8")
+    """syfis.navigation.metrics importing the CLI under TYPE_CHECKING: the CLI
+    (cli/eval_agent.py) imports it back."""
+    source = (REPO / "syfis" / "navigation" / "metrics.py").read_text(encoding="utf-8")
     source += "\nfrom typing import TYPE_CHECKING\n\nif TYPE_CHECKING:\n    import syfis.cli.eval_agent\n"
-    out = _lint(tmp_path, {"syfis/metrics.py": source})
-    assert "syfis.metrics -> syfis.cli.eval_agent" in out
+    out = _lint(tmp_path, {"syfis/navigation/metrics.py": source})
+    assert "syfis.navigation.metrics -> syfis.cli.eval_agent" in out
     assert _broken(out) >= {"layers", "no-circles"}
 
 
 def test_evaluation_importing_training_indirectly_breaks_its_contract(tmp_path):
-    """syfis.metrics (evaluation) -> a new helper -> syfis.agent.train: caught through the chain."""
+    """syfis.navigation.metrics (evaluation) -> a new helper -> syfis.agent.train: caught
+    through the chain."""
     out = _lint(tmp_path, {"syfis/agent/helper.py": "import syfis.agent.train\n",
                            "syfis/agent/evaluate.py": (REPO / "syfis/agent/evaluate.py").read_text(
                                encoding="utf-8") + "\nimport syfis.agent.helper\n"})

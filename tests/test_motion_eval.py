@@ -100,7 +100,7 @@ def test_cli_json_png_and_skip_report(world, tmp_path):
 
 def test_val_seen_paper_rule_beats_reference(shared_data):
     graphs = shared_data / "connectivity"
-    from syfis.graph import GraphStore
+    from syfis.world.graph import GraphStore
 
     store = GraphStore(graphs)
     fg = shared_data / "fgr2r" / "FGR2R_val_seen.json"
@@ -112,7 +112,7 @@ def test_val_seen_paper_rule_beats_reference(shared_data):
 
 
 def test_val_seen_spoken_rule_reaches_the_issue_targets(shared_data):
-    from syfis.graph import GraphStore
+    from syfis.world.graph import GraphStore
 
     store = GraphStore(shared_data / "connectivity")
     fg = shared_data / "fgr2r" / "FGR2R_val_seen.json"

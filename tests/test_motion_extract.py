@@ -9,8 +9,8 @@ from conftest import run_cli
 
 from syfis.errors import DataError, SyfisError
 from syfis.motion.extract import extract_phrases, load_motion_pipeline, phrase_category, phrases_in_doc
+from syfis.motion.nlp import DEFAULT_SPACY_MODEL, load_spacy
 from syfis.motion.vocab import build_motion_vocab
-from syfis.nlp import DEFAULT_SPACY_MODEL, load_spacy
 
 
 @pytest.fixture(scope="module")

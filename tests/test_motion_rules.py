@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from syfis.errors import SyfisError
-from syfis.graph import GraphStore, agent_views
 from syfis.motion import MotionRule, move_category, path_categories
+from syfis.world.graph import GraphStore, agent_views
 
 SCAN = "toyhouse"
 

@@ -9,9 +9,9 @@ from conftest import run_cli
 from connectivity_helpers import write_graph
 
 from syfis.errors import SyfisError
-from syfis.graph import GraphStore
 from syfis.motion import MotionRule, move_category, path_categories
 from syfis.motion.agreement import direction_label
+from syfis.world.graph import GraphStore
 
 SCAN = "spokenhouse"
 

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from syfis import nlp
 from syfis.errors import SyfisError
+from syfis.motion import nlp
 
 
 def _installed(monkeypatch, names: set[str]) -> None:
@@ -65,7 +65,7 @@ def _run(body: str, cwd) -> None:
 
 
 def test_importing_the_cli_and_the_library_does_not_import_spacy(tmp_path):
-    _run("import syfis.cli.app, syfis.motion, syfis.motion.vocab, syfis.builder, syfis.nlp\n"
+    _run("import syfis.cli.app, syfis.motion, syfis.motion.vocab, syfis.builder, syfis.motion.nlp\n"
          "from syfis.cli.info import collect\ncollect()", tmp_path)
 
 

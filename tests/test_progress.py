@@ -8,7 +8,7 @@ import pytest
 from rich.console import Console
 
 from syfis.errors import SyfisError
-from syfis.progress import JobProgress, every_seconds, format_duration, plain_line, set_every_seconds
+from syfis.runtime.progress import JobProgress, every_seconds, format_duration, plain_line, set_every_seconds
 
 
 class Clock:

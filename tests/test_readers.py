@@ -8,9 +8,9 @@ import math
 import pytest
 from connectivity_helpers import connectivity_records, write_graph, write_json
 
-from syfis.episodes import check_distances, check_episodes_against_graphs, read_episodes, read_fgr2r
 from syfis.errors import DataError, ProblemSink
-from syfis.graph import GraphStore, load_graph
+from syfis.world.episodes import check_distances, check_episodes_against_graphs, read_episodes, read_fgr2r
+from syfis.world.graph import GraphStore, load_graph
 
 POS = {"a": (0.0, 0.0, 0.0), "b": (3.0, 4.0, 0.0), "c": (3.0, 8.0, 0.0)}
 EDGES = [("a", "b"), ("b", "c")]

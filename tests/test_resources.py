@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from syfis.resources import vocab_dir
+from syfis.io.resources import vocab_dir
 
 
 def test_vocab_dir_holds_the_shipped_vocabularies():

@@ -17,8 +17,8 @@ import torch
 from conftest import REPO
 from test_env import tiny_world
 
-from syfis.checkpointing import read_weights
 from syfis.errors import DataError
+from syfis.runtime.checkpointing import read_weights
 
 ENV = {**os.environ, "COLUMNS": "200", "PYTHONPATH": str(REPO), "HF_HUB_OFFLINE": "1"}
 
@@ -99,7 +99,7 @@ def test_crafted_weights_file_never_runs(verb, data, tmp_path):
 def test_checkpoints_syfis_writes_hold_only_tensors_and_plain_values(tmp_path):
     import numpy as np
 
-    from syfis.checkpointing import rng_state, save_checkpoint_file, set_rng_state
+    from syfis.runtime.checkpointing import rng_state, save_checkpoint_file, set_rng_state
 
     np.random.seed(3)
     np.random.randn()  # a cached Gaussian is part of numpy's state
@@ -139,7 +139,7 @@ def test_checkpoints_from_before_plain_rng_states_still_load_and_resume(tmp_path
 
     import numpy as np
 
-    from syfis.checkpointing import load_checkpoint_file, set_rng_state
+    from syfis.runtime.checkpointing import load_checkpoint_file, set_rng_state
 
     np.random.seed(5)
     random.seed(5)

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from syfis.errors import SyfisError
-from syfis.graph import agent_views
 from syfis.sample import build_sample_world
 from syfis.sample.annotations import house_annotations
 from syfis.sample.ceiling import MoveCase, ceiling_shares, move_chunk, world_cases
@@ -25,6 +24,7 @@ from syfis.sample.instructions import cue_words, path_facts
 from syfis.sample.presets import PRESETS, world_preset
 from syfis.sample.view_rooms import RAY_STEP, ray_ends, view_room_evidence
 from syfis.sample.world import house_evidence
+from syfis.world.graph import agent_views
 
 LANDING_WORDS = {"landing": ("stair", "hallway"), "staircase": ("stair",)}
 SMALL = dict(num_train_houses=1, num_unseen_houses=1, num_test_houses=1, paths_per_house=4,

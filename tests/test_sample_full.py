@@ -9,12 +9,12 @@ import os
 import numpy as np
 import pytest
 
-from syfis.datadir import DataDir
+from syfis.data.datadir import DataDir
 from syfis.sample import world as world_module
 from syfis.sample.features import ROOM_WEIGHT, unit_vector
 from syfis.sample.house import generate_house
 from syfis.sample.render import class_colour
-from syfis.views import view_image_path
+from syfis.world.views import view_image_path
 
 
 def _first_house(world: DataDir):
@@ -68,7 +68,7 @@ def test_images_show_the_annotated_objects(sample_world_full):
 
 
 def test_features_follow_the_recipe_and_are_learnable(sample_world_full):
-    from syfis.features import open_features
+    from syfis.features.stores import open_features
 
     world = sample_world_full
     path = world.features_dir / "sample_features.h5"

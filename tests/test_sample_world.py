@@ -8,13 +8,13 @@ import re
 
 import pytest
 
-from syfis import geometry
-from syfis.episodes import check_episodes_against_graphs, read_episodes, read_fgr2r
 from syfis.errors import ProblemSink, SyfisError
-from syfis.graph import agent_views, load_graph
 from syfis.sample import build_sample_world
 from syfis.sample.house import generate_house
 from syfis.sample.instructions import lemma_tokens, move_category
+from syfis.world import geometry
+from syfis.world.episodes import check_episodes_against_graphs, read_episodes, read_fgr2r
+from syfis.world.graph import agent_views, load_graph
 
 HEX32 = re.compile(r"^[0-9a-f]{32}$")
 SCAN = re.compile(r"^[0-9A-Za-z]{11}$")

@@ -177,8 +177,8 @@ def test_build_counts_the_object_safe_fallback(tmp_path):
     import pyarrow.parquet as pq
     from conftest import run_cli
 
+    from syfis.io.resources import vocab_dir
     from syfis.motion.spatial import SPATIAL_FILE
-    from syfis.resources import vocab_dir
 
     vocab = tmp_path / "vocab"
     vocab.mkdir()

@@ -10,10 +10,10 @@ from conftest import run_cli
 
 from syfis.errors import DataError
 from syfis.motion.extract import load_motion_pipeline
+from syfis.motion.nlp import DEFAULT_SPACY_MODEL
 from syfis.motion.spatial import OBJECT_SAFE, SPATIAL_CURATION_SCHEMA, SpatialVocab
 from syfis.motion.spatial_extract import relations_in_doc
 from syfis.motion.spatial_vocab import SpatialCuration, noun_entries
-from syfis.nlp import DEFAULT_SPACY_MODEL
 
 
 @pytest.fixture(scope="module")
@@ -100,10 +100,10 @@ def test_cli_rebuilds_the_same_file(tmp_path):
 
 def test_committed_file_covers_every_phrase_relation():
     """Every relation of the dictionary's indicators is one the vocabulary can decide."""
+    from syfis.io.resources import vocab_dir
     from syfis.motion import CATEGORIES, PhraseBook
     from syfis.motion.spatial import relation
     from syfis.motion.spatial_vocab import RELATIONS
-    from syfis.resources import vocab_dir
 
     book = PhraseBook.load()
     assert {relation(i) for c in CATEGORIES for i in book.indicators(c)} <= RELATIONS

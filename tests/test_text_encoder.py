@@ -117,7 +117,7 @@ def test_fallback_rows_serve_sig_but_stay_out_of_dsl_by_default():
 def test_r2r_val_unseen_words_the_agent_vocabulary_cannot_spell(shared_data):
     """With the agent's word vocabulary of R2R train, ≤ 1 % of val_unseen instruction words are unknown
     (the translator's own SyFiS vocabulary left ~24 % of train words unknown)."""
-    from syfis.episodes import read_episodes
+    from syfis.world.episodes import read_episodes
 
     def texts(split: str) -> list[str]:
         return [t for ep in read_episodes(shared_data / "r2r" / f"R2R_{split}.json") for t in ep.instructions]

@@ -19,7 +19,7 @@ from test_translator_toy import make_toy_dataset
 from syfis.agent.config import AgentConfig
 from syfis.agent.train import TrainSetup
 from syfis.agent.train import train as train_agent
-from syfis.tracking import WANDB_ID_FILE, Tracker
+from syfis.runtime.tracking import WANDB_ID_FILE, Tracker
 from syfis.translator.config import load_config
 from syfis.translator.train import train as train_translator
 
@@ -40,7 +40,7 @@ def events(run) -> dict[str, list[tuple[int, float]]]:
 
 def test_tracker_writes_finite_numbers_and_a_rate(tmp_path, monkeypatch):
     clock = iter([10.0, 12.0, 13.0])  # start, first log, second log
-    monkeypatch.setattr("syfis.tracking.time.perf_counter", lambda: next(clock))
+    monkeypatch.setattr("syfis.runtime.tracking.time.perf_counter", lambda: next(clock))
     with Tracker(tmp_path) as tracker:
         tracker.log("train", 4, {"loss": 2.5, "note": "text", "nan": float("nan"), "flag": True},
                     rate="steps")

@@ -17,8 +17,8 @@ from test_translator_toy import make_toy_dataset
 
 from syfis.agent.checkpoint import load_checkpoint
 from syfis.agent.config import PRESETS as AGENT_PRESETS
-from syfis.devices import check_device, default_preset, resolve_device
 from syfis.errors import SyfisError
+from syfis.runtime.devices import check_device, default_preset, resolve_device
 from syfis.translator.config import PRESETS as TRANSLATOR_PRESETS
 
 VERBS = ("train-agent", "train-translator")

@@ -92,7 +92,7 @@ def write_shards(out: Path, split: str, rows: list[dict], num_shards: int = 1) -
 def make_toy_dataset(root: Path, *, dim: int = 32, vps_per_scan: int = 6, steps_per_vp: int = 4,
                      seed: int = 0) -> tuple[Path, Path]:
     """(dataset dir with train + val_unseen shards, HDF5 features file)."""
-    from syfis.features import write_hdf5_features
+    from syfis.features.stores import write_hdf5_features
 
     rng = random.Random(seed)
     vectors = np.random.default_rng(seed).normal(0, 1, (len(CLASSES), dim)).astype(np.float32)

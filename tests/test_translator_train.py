@@ -15,7 +15,7 @@ from conftest import REPO, run_cli
 from test_translator_toy import make_toy_dataset
 
 from syfis.errors import DataError
-from syfis.features import open_features, write_hdf5_features
+from syfis.features.stores import open_features, write_hdf5_features
 from syfis.text.vocab import PAD_ID, Vocab
 from syfis.translator.checkpoint import load_checkpoint, load_translator
 from syfis.translator.config import load_config

@@ -12,8 +12,8 @@ import pytest
 from conftest import run_cli
 from connectivity_helpers import connectivity_records, write_graph, write_json
 
-from syfis.features import write_hdf5_features
-from syfis.validate import validate_data_dir
+from syfis.data.validate import validate_data_dir
+from syfis.features.stores import write_hdf5_features
 
 HOUSE = {"a": (0.0, 0.0, 0.0), "b": (3.0, 4.0, 0.0), "c": (3.0, 8.0, 0.0), "d": (3.0, 8.0, 3.0)}
 HOUSE_EDGES = [("a", "b"), ("b", "c"), ("c", "d")]

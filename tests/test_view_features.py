@@ -16,10 +16,10 @@ import torch
 from conftest import REPO
 from test_landmarks_clip import VOCAB, tiny_model  # noqa: F401 (a fixture)
 
+from syfis.encode.images import clip_encoder, make_features
 from syfis.errors import DataError
-from syfis.features import open_features
+from syfis.features.stores import open_features
 from syfis.landmarks import detect, make_detector
-from syfis.viewfeatures import clip_encoder, make_features
 
 open_clip = pytest.importorskip("open_clip")
 torch.set_num_threads(1)

@@ -14,7 +14,8 @@ import torch
 
 from syfis.agent.config import AgentConfig
 from syfis.agent.model import NavigationAgent
-from syfis.checkpointing import (
+from syfis.errors import DataError
+from syfis.runtime.checkpointing import (
     load_checkpoint_file,
     load_state_checked,
     read_weights,
@@ -22,7 +23,6 @@ from syfis.checkpointing import (
     state_digest,
     training_state,
 )
-from syfis.errors import DataError
 from syfis.text.pretrained import (
     AGENT_FORMAT,
     PRETRAINED_HINT,
@@ -49,7 +49,7 @@ class TranslatorInfo:
     source: str
     text_dim: int | None = None  # the size of the token states its text LSTM reads (the agent's hidden)
     tokenizer_digest: str = ""  # the tokenizer of its pre-training text encoder = its generation vocabulary
-    encoder_digest: str = ""  # the weights of that text encoder (syfis.checkpointing.state_digest)
+    encoder_digest: str = ""  # the weights of that text encoder (syfis.runtime.checkpointing.state_digest)
     encoder_source: str = ""  # where they came from (its --text-encoder)
 
     def build(self):

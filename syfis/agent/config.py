@@ -9,9 +9,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import check_budget, load_preset_config
-from syfis.datadir import DATASETS
+from syfis.data.datadir import DATASETS
 from syfis.errors import DataError
+from syfis.io.configfile import check_budget, load_preset_config
 from syfis.text.config import TextConfig
 
 
@@ -140,7 +140,7 @@ def load_config(preset: str = "small", path: str | Path | None = None, dataset: 
     presets = PRESETS
     if preset in PRESETS:
         if dataset is None and path is not None:
-            from syfis.configfile import read_config_file
+            from syfis.io.configfile import read_config_file
 
             dataset = read_config_file(path).get("dataset")
         dataset = dataset or "r2r"

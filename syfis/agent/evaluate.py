@@ -14,14 +14,15 @@ import torch
 from syfis.agent.checkpoint import build_agent, load_checkpoint
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, greedy_rollout
-from syfis.atomicfile import write_text_atomic
-from syfis.datadir import DataDir
-from syfis.devices import resolve_device
-from syfis.env import NavEnv, NavEpisode, SkipReport, load_nav_episodes
+from syfis.data.datadir import DataDir
 from syfis.errors import DataError
-from syfis.features import FeatureStore, open_features
-from syfis.jsonio import dumps_finite
-from syfis.metrics import score_trajectory, summarize
+from syfis.features.stores import open_features
+from syfis.io.atomicfile import write_text_atomic
+from syfis.io.jsonio import dumps_finite
+from syfis.navigation.env import NavEnv
+from syfis.navigation.episodes import NavEpisode, SkipReport, load_split
+from syfis.navigation.metrics import score_trajectory, summarize
+from syfis.runtime.devices import resolve_device
 
 
 def default_features(data: DataDir) -> Path:
@@ -31,21 +32,6 @@ def default_features(data: DataDir) -> Path:
             data.features_dir, "", "no feature file (*.h5 or *.tsv) in the data dir", "pass --features FILE"
         )
     return found[0]
-
-
-def load_split(
-    data: DataDir, split: str, features: FeatureStore, skips: SkipReport, graphs, dataset: str = "r2r",
-    file: Path | None = None,
-) -> list[NavEpisode]:
-    """The navigable episodes of ``dataset``'s ``split`` (or of ``file``), with their FG chunks if any."""
-    file = Path(file) if file is not None else data.episodes_file(dataset, split)
-    if not file.is_file():
-        hint = f"splits here: {', '.join(data.splits())}"
-        if dataset != "r2r":
-            hint = f"derive it: syfis derive {dataset} --split {split} --data-dir {data.root}"
-        raise DataError(file, "", f"no {dataset} file for split {split!r}", hint)
-    episodes, _ = load_nav_episodes(file, graphs, features, data.fg_beside(file), skips)
-    return episodes
 
 
 def predict(
@@ -105,7 +91,7 @@ def evaluate_checkpoint(
 ) -> tuple[dict[str, float], list[dict], SkipReport]:
     """Metrics and predictions of a checkpoint on ``split`` of ``dataset`` (default: the one it was trained
     on), or on ``episodes_file``; episodes without features are counted skips. ``device`` is a
-    ``--device`` value (syfis.devices); ``max_episodes`` > 0 keeps the first that many navigable
+    ``--device`` value (syfis.runtime.devices); ``max_episodes`` > 0 keeps the first that many navigable
     instructions, in file order."""
     torch_device = resolve_device(device)
     ckpt = load_checkpoint(ckpt_path)

@@ -2,7 +2,8 @@
 per term, so that each can be checked by hand.
 
 Notation: ``d`` = shortest-path distance to the goal in metres *before* (``d₀``) and *after* (``d₁``) an
-action; ``n`` = nDTW of the visited path against the reference (``syfis.metrics.ndtw``) before (``n₀``)
+action; ``n`` = nDTW of the visited path against the reference
+(``syfis.navigation.metrics.ndtw``) before (``n₀``)
 and after (``n₁``) it. Per action:
 
 - a move:  ``sign(d₀ − d₁) + (n₁ − n₀)``, minus ``2·(1 − d₀)`` when ``d₀ ≤ 1`` and ``d₁ > d₀`` (the agent
@@ -20,8 +21,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from syfis.graph import NavGraph
-from syfis.metrics import SUCCESS_DISTANCE, ndtw
+from syfis.navigation.metrics import SUCCESS_DISTANCE, ndtw
+from syfis.world.graph import NavGraph
 
 MISS_RADIUS = 1.0  # metres: within this of the goal, walking away is penalised
 STOP_SUCCESS_REWARD = 2.0

@@ -29,10 +29,11 @@ from torch import nn
 
 from syfis.agent.model import NavigationAgent, TextContext
 from syfis.agent.rewards import discounted_returns, trajectory_rewards
-from syfis.env import IGNORE, NavEnv, NavEpisode, StepObservation
-from syfis.geometry import angle_feature
-from syfis.metrics import SUCCESS_DISTANCE
+from syfis.navigation.env import IGNORE, NavEnv, StepObservation
+from syfis.navigation.episodes import NavEpisode
+from syfis.navigation.metrics import SUCCESS_DISTANCE
 from syfis.text.tokenizer import AgentTokenizer, Encoded
+from syfis.world.geometry import angle_feature
 
 
 @dataclass

@@ -22,7 +22,8 @@ import torch.nn.functional as F
 
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder
-from syfis.env import NavEnv, NavEpisode
+from syfis.navigation.env import NavEnv
+from syfis.navigation.episodes import NavEpisode
 
 EPS = 1e-6  # probabilities are clipped to [EPS, 1 - EPS] so that an empty cell never scores infinity
 

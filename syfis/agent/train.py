@@ -34,24 +34,25 @@ from syfis.agent.checkpoint import (
     save_checkpoint,
 )
 from syfis.agent.config import AgentConfig
-from syfis.agent.evaluate import default_features, evaluate, load_split, write_predictions
+from syfis.agent.evaluate import default_features, evaluate, write_predictions
 from syfis.agent.model import NavigationAgent
 from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
 from syfis.agent.split_stats import SplitWindow
-from syfis.checkpointing import read_weights, rng_state, set_rng_state
-from syfis.datadir import DataDir
-from syfis.determinism import stable_seed
-from syfis.devices import resolve_device
-from syfis.distributed import Dist, barrier, gather_rng_states, init_distributed
-from syfis.env import NavEnv, NavEpisode, SkipReport
+from syfis.data.datadir import DataDir
 from syfis.errors import DataError, SyfisError
-from syfis.features import open_features
-from syfis.interrupts import StopOnSignal, resume_command
-from syfis.jsonio import dumps_finite
-from syfis.progress import JobProgress
+from syfis.features.stores import open_features
+from syfis.io.jsonio import dumps_finite
+from syfis.navigation.env import NavEnv
+from syfis.navigation.episodes import NavEpisode, SkipReport, load_split
+from syfis.runtime.checkpointing import read_weights, rng_state, set_rng_state
+from syfis.runtime.determinism import stable_seed
+from syfis.runtime.devices import resolve_device
+from syfis.runtime.distributed import Dist, barrier, gather_rng_states, init_distributed
+from syfis.runtime.interrupts import StopOnSignal, resume_command
+from syfis.runtime.progress import JobProgress
+from syfis.runtime.tracking import Tracker
 from syfis.text.pretrained import PRETRAINED_HINT, is_agent_checkpoint
 from syfis.text.tokenizer import AgentTokenizer, WordPieceTokenizer, WordTokenizer, tokenizer_from_dict
-from syfis.tracking import Tracker
 
 LATEST = "latest.pt"
 BEST = "best.pt"
@@ -74,8 +75,8 @@ class TrainSetup:
     val_file: Path | None = None  # default: the dataset's file of val_split
     strict_pretrained: bool = False  # a backbone tensor missing from --pretrained is an error
     allow_encoder_mismatch: bool = False  # warn, not refuse, when --translator read another language branch
-    device: str = "auto"  # --device (syfis.devices)
-    wandb: bool = False  # also log to Weights & Biases (syfis.tracking)
+    device: str = "auto"  # --device (syfis.runtime.devices)
+    wandb: bool = False  # also log to Weights & Biases (syfis.runtime.tracking)
 
 
 # --- data order -------------------------------------------------------------------------------------

@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from syfis.determinism import stable_seed
 from syfis.errors import DataError, SyfisError
-from syfis.graph import GraphStore, NavGraph
-from syfis.jsonio import read_json
+from syfis.io.jsonio import read_json
+from syfis.runtime.determinism import stable_seed
+from syfis.world.graph import GraphStore, NavGraph
 
 MIN_MOVES = 4
 MAX_MOVES = 7

@@ -18,11 +18,11 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import ClassVar
 
-from syfis import configfile
 from syfis.builder.sets import NO_DISTINCTIVE_POLICIES
-from syfis.configfile import DataclassConfig
 from syfis.dataset import DEFAULT_TEMPLATE
 from syfis.errors import DataError, SyfisError
+from syfis.io import configfile
+from syfis.io.configfile import DataclassConfig
 
 DEFAULT_OUT = "syfis-out"
 # Flags that name files or folders (of the build and of the detectors): ``~`` is expanded when they are

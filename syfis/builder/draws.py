@@ -1,6 +1,6 @@
 """Vectorised, stable random draws for millions of steps at once (docs/design.md §6).
 
-Every step owns a random stream keyed by ``blake2b(seed, split, traj_id)`` (``syfis.determinism.
+Every step owns a random stream keyed by ``blake2b(seed, split, traj_id)`` (``syfis.runtime.determinism.
 stable_seed``) and its step index, mixed with splitmix64. Draw number ``d`` of a step is a pure
 function of (seed, split, traj_id, step, d), so rows are identical for any number of workers or
 shards and under any ``PYTHONHASHSEED``. The draws are counter-based rather than one seeded
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from syfis.determinism import stable_seed
+from syfis.runtime.determinism import stable_seed
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)

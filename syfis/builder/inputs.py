@@ -19,14 +19,14 @@ from syfis.errors import DataError, SyfisError
 class Inputs:
     """Where the build reads from: the data dir (or the sample world) and the trajectory file."""
 
-    data: object  # syfis.datadir.DataDir
+    data: object  # syfis.data.datadir.DataDir
     trajectories: Path
     sample_world: bool
 
 
 def open_inputs(config: BuildConfig, say) -> Inputs:
     """The data dir (or the sample world), the trajectory file, and whether it is the sample world."""
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
 
     sample = False
     if config.data_dir is not None:

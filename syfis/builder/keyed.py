@@ -15,7 +15,7 @@ import numpy as np
 from syfis.builder import setarrays, sets
 from syfis.builder.setarrays import OK, KeyedSets
 from syfis.builder.world import GraphIndex
-from syfis.geometry import NUM_VIEWS
+from syfis.world.geometry import NUM_VIEWS
 
 STOP = "STOP"
 __all__ = ["OK", "KeyedSets", "keyed_sets", "move_categories", "views_of_keys"]

@@ -20,7 +20,7 @@ from syfis.builder.keyed import OK, KeyedSets, keyed_sets, move_categories, view
 from syfis.builder.reports import Reports
 from syfis.builder.verbs import PhraseIndex
 from syfis.builder.world import GraphIndex
-from syfis.hashing import sha256_file
+from syfis.io.hashing import sha256_file
 
 REASON_NO_PHRASES = "category_has_no_phrases"
 

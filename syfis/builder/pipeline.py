@@ -55,7 +55,7 @@ from syfis.builder.shards import DiskFull, ShardWork, build_shards, shard_bounds
 from syfis.builder.spill import ShardSource
 from syfis.dataset import SCHEMA_VERSION, ShardCounts, ShardRecord, SplitEntry
 from syfis.errors import SyfisError
-from syfis.hashing import sha256_file
+from syfis.io.hashing import sha256_file
 
 
 def _digest(obj: object) -> str:

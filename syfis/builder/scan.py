@@ -22,7 +22,7 @@ from syfis.builder.trajectories import LayoutChanged, Trajectories, read_chunks
 from syfis.builder.world import GraphCatalog, GraphIndex
 from syfis.counts import Counts
 from syfis.errors import DataError, SyfisError
-from syfis.geometry import NUM_VIEWS
+from syfis.world.geometry import NUM_VIEWS
 
 
 @dataclass
@@ -101,7 +101,7 @@ def scan_trajectories(path: Path, connectivity_dir: Path, spill_dir: Path, repor
     ``threads`` blocks of a line-per-record file are parsed at a time while this thread resolves the
     chunk before them (:func:`.trajectories.read_chunks`).
     """
-    from syfis.graph import GraphStore
+    from syfis.world.graph import GraphStore
 
     store = GraphStore(connectivity_dir)
     try:

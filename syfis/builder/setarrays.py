@@ -22,7 +22,7 @@ import numpy as np
 
 from syfis.builder import sets
 from syfis.builder.world import GraphIndex
-from syfis.geometry import NUM_VIEWS
+from syfis.world.geometry import NUM_VIEWS
 
 OK = ""
 

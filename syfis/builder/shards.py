@@ -27,7 +27,7 @@ from syfis.builder.steps import expand
 from syfis.builder.trajectories import Trajectories
 from syfis.dataset import SCHEMA_VERSION, ShardCounts, write_json_atomic
 from syfis.errors import SyfisError
-from syfis.hashing import sha256_file
+from syfis.io.hashing import sha256_file
 
 # Columns whose values repeat (ids, labels, phrases, phrase+landmark texts) are dictionary-encoded;
 # they reach the writer as dictionary arrays (columns.WRITE_SCHEMA), so it stores our codes as they are.

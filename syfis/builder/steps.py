@@ -15,7 +15,7 @@ import numpy as np
 
 from syfis.builder.trajectories import Trajectories
 from syfis.builder.world import GraphIndex
-from syfis.geometry import NUM_VIEWS, VIEWS_PER_ROW
+from syfis.world.geometry import NUM_VIEWS, VIEWS_PER_ROW
 
 _VIEW_STEP = 2 * math.pi / VIEWS_PER_ROW
 

@@ -18,7 +18,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from syfis.graph import GraphStore, NavGraph
+from syfis.world.graph import GraphStore, NavGraph
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from syfis.atomicfile import write_text_atomic
-from syfis.episodes import FgEpisode
+from syfis.io.atomicfile import write_text_atomic
+from syfis.world.episodes import FgEpisode
 
 
 def shift_chunks(

@@ -25,7 +25,7 @@ import json
 import re
 from pathlib import Path
 
-from syfis.atomicfile import write_text_atomic
+from syfis.io.atomicfile import write_text_atomic
 
 # an end mark: terminators plus closers, then a blank / the end / a letter
 _END = re.compile(r"[.!?]+[\"')\]]*(?=\s|$|[A-Za-z])")

@@ -36,9 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
-from syfis.atomicfile import write_text_atomic
 from syfis.errors import DataError, ProblemSink
-from syfis.graph import GraphStore, NavGraph
+from syfis.io.atomicfile import write_text_atomic
+from syfis.world.graph import GraphStore, NavGraph
 
 DISTANCE_THRESHOLD = 3.0  # metres; the README's convention (the script's flag default is off)
 OFFICIAL_JOIN = ""
@@ -199,10 +199,10 @@ def derive_r4r(
 def read_r2r_for_r4r(file: str | Path, graphs: GraphStore | Mapping[str, NavGraph]) -> list[dict]:
     """The raw records of an R2R file, checked: full paths on the graphs and a ``distance`` on each.
 
-    Raw records (not :class:`~syfis.episodes.Episode`) so ids and numbers are written back untouched.
+    Raw records (not :class:`~syfis.world.episodes.Episode`) so ids and numbers are written back untouched.
     """
-    from syfis.episodes import check_episodes_against_graphs, parse_episodes
-    from syfis.jsonio import read_json
+    from syfis.io.jsonio import read_json
+    from syfis.world.episodes import check_episodes_against_graphs, parse_episodes
 
     file = Path(file)
     data = read_json(file)

@@ -11,9 +11,9 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from syfis.datadir import DataDir
-from syfis.episodes import Episode, read_episodes, read_fgr2r
+from syfis.data.datadir import DataDir
 from syfis.errors import SyfisError
+from syfis.world.episodes import Episode, read_episodes, read_fgr2r
 
 
 @dataclass(frozen=True)

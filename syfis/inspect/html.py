@@ -13,11 +13,11 @@ from html import escape
 from pathlib import Path
 from typing import Any
 
-from syfis.atomicfile import write_text_atomic
 from syfis.inspect import charts
 from syfis.inspect.context import StepContext, mention_pattern
 from syfis.inspect.viewpoint import ViewpointPanel
-from syfis.views import view_image_path
+from syfis.io.atomicfile import write_text_atomic
+from syfis.world.views import view_image_path
 
 THUMB_SIZE = (160, 120)
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 
 from syfis.dataset import DEFAULT_TEMPLATE
-from syfis.geometry import NUM_VIEWS
 from syfis.inspect.stats import CATEGORIES, NEGATIVE_KINDS
+from syfis.world.geometry import NUM_VIEWS
 
 # the columns the row pass reads for every row; ``target_labels`` and ``num_negatives`` when present
 ROW_COLUMNS = ("category", "verb", "landmark", "positive", "anchor", "negatives", "distinctive", "hard",

@@ -12,11 +12,11 @@ from typing import Any
 
 from rich.markup import escape
 
-from syfis.atomicfile import write_text_atomic
 from syfis.errors import SyfisError
 from syfis.inspect.context import InstructionIndex, StepContext
 from syfis.inspect.dataset import BuiltDataset, DatasetInfo
 from syfis.inspect.stats import SUMMARY_COLUMNS, summarize
+from syfis.io.atomicfile import write_text_atomic
 
 HTML_DEFAULT_SAMPLES = 12
 

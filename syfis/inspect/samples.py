@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from syfis.determinism import stable_seed
+from syfis.runtime.determinism import stable_seed
 
 
 def sample_order(table, seed: int) -> list[int]:

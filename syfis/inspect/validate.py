@@ -20,10 +20,10 @@ from pathlib import Path
 
 from syfis.dataset import DEFAULT_TEMPLATE, READABLE_SCHEMA_VERSIONS, SHARD_TEMPLATE, shard_name
 from syfis.errors import Problem
-from syfis.hashing import sha256_file
 from syfis.inspect.dataset import BuiltDataset, DatasetInfo, ShardFile, ShardRecord, SplitInfo
 from syfis.inspect.rows import check_rows
 from syfis.inspect.schema import schema_problems
+from syfis.io.hashing import sha256_file
 
 # Schema versions of `syfis build` output that this validator understands (the format's own list).
 SUPPORTED_SCHEMA_VERSIONS = READABLE_SCHEMA_VERSIONS

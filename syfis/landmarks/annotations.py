@@ -14,7 +14,7 @@ from itertools import groupby
 from pathlib import Path
 
 from syfis.errors import DataError
-from syfis.jsonio import read_json
+from syfis.io.jsonio import read_json
 from syfis.landmarks.detector import Detection, DetectionChunk, Detector, ViewKey, top_k_sorted
 
 IMAGE_WIDTH, IMAGE_HEIGHT = 640, 480

@@ -3,8 +3,8 @@
 Text embeddings are computed once per model, weights, vocabulary and prompt, and cached beside the
 landmark table (:mod:`syfis.landmarks.label_cache`); view images stream through a DataLoader (decoding in
 workers, batched inference, autocast on CUDA), or precomputed view vectors are read from any feature
-file :func:`syfis.features.open_features` reads (HDF5 or the R2R TSV) and mapped into CLIP's joint space
-(:mod:`syfis.landmarks.clip_features`).
+file :func:`syfis.features.stores.open_features` reads (HDF5 or the R2R TSV) and
+mapped into CLIP's joint space (:mod:`syfis.landmarks.clip_features`).
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
+from syfis.io.resources import vocab_dir
 from syfis.landmarks import clip_model
 from syfis.landmarks.detector import DetectionChunk, Detector, ViewKey
 from syfis.landmarks.vocabulary import Vocabulary, parse_vocabulary, read_vocabulary
-from syfis.resources import vocab_dir
 
 DEFAULT_MODEL = "ViT-B-32"
 DEFAULT_PRETRAINED = "openai"

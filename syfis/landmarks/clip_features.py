@@ -1,4 +1,5 @@
-"""Precomputed CLIP view vectors, read through :func:`syfis.features.open_features`, in CLIP's joint space.
+"""Precomputed CLIP view vectors, read through :func:`syfis.features.stores.open_features`,
+in CLIP's joint space.
 
 Public view-feature releases store one of three vectors per view (docs/landmarks.md, "SyFiS from public
 CLIP features"):
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from syfis.errors import DataError, SyfisError
-from syfis.features import FeatureStore, feature_key, open_features
+from syfis.features.stores import FeatureStore, feature_key, open_features
 
 STAGES = ("auto", "joint", "pre-ln-post", "pre-proj")
 # Rows sampled to decide whether visual-width vectors already went through ln_post.

@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
-from syfis.hashing import sha256_file
+from syfis.features.vision_stack import import_open_clip
+from syfis.io.hashing import sha256_file
 from syfis.landmarks import spec_cache
-from syfis.vision_stack import import_open_clip
 
 RANDOM_WEIGHTS = "none"
 

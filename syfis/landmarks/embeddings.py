@@ -3,7 +3,7 @@
 Rows of views that were never computed are NaN. The file's attributes name the model and weights that
 made it, so embeddings of another model are refused instead of scored against the wrong text tower.
 Writers append ``.npz`` parts beside the file and merge them (atomically) at the end of a run. Reading
-goes through :func:`syfis.features.open_features` like every other feature file.
+goes through :func:`syfis.features.stores.open_features` like every other feature file.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ class EmbeddingWriter:
         self.attrs = dict(attrs or {})
         if self.path.exists():
             # Validates width and provenance before any work is done.
-            from syfis.features import open_features
+            from syfis.features.stores import open_features
             from syfis.landmarks.clip_features import check_provenance
 
             store = open_features(self.path)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from syfis.views import view_image_path
+from syfis.world.views import view_image_path
 
 ViewKey = tuple[str, str, int]
 

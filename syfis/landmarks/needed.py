@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from syfis.episodes import Episode
 from syfis.errors import DataError
-from syfis.graph import GraphStore, agent_views
+from syfis.world.episodes import Episode
+from syfis.world.graph import GraphStore, agent_views
 
 ViewKey = tuple[str, str, int]
 VIEWS_PER_VIEWPOINT = 36

@@ -41,7 +41,7 @@ class DetectionCounts(dict):
 def _progress(enabled: bool, total: int, description: str):
     if not enabled:
         return nullcontext(None)
-    from syfis.progress import JobProgress
+    from syfis.runtime.progress import JobProgress
 
     return JobProgress(description, total, unit="views")
 

@@ -95,7 +95,7 @@ def select_entries(forms: dict[tuple, Counter], min_count: int) -> list[VocabEnt
 
 
 def instructions_of(r2r_file: str | Path) -> list[str]:
-    from syfis.episodes import read_episodes
+    from syfis.world.episodes import read_episodes
 
     return [text for ep in read_episodes(r2r_file) for text in ep.instructions if text.strip()]
 

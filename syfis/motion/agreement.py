@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from syfis.episodes import FgEpisode, check_episodes_against_graphs, read_fgr2r
 from syfis.errors import DataError, Problem, ProblemSink, SyfisError
-from syfis.graph import GraphStore
 from syfis.motion.rules import CATEGORIES, MotionRule, path_categories
+from syfis.world.episodes import FgEpisode, check_episodes_against_graphs, read_fgr2r
+from syfis.world.graph import GraphStore
 
 STAIR_WORDS = frozenset({"stair", "stairs", "staircase", "stairway", "stairwell", "step", "steps"})
 _WORD_LABELS = {

@@ -86,7 +86,7 @@ def add_motion_fixes(nlp, name: str = "motion_fixes"):
 
 def load_motion_pipeline(model: str):
     """The spaCy pipeline phrase extraction needs: tagger, parser (sentence starts), fixes, lemmatizer."""
-    from syfis.nlp import load_spacy
+    from syfis.motion.nlp import load_spacy
 
     nlp = load_spacy(model, disable=("ner",))
     add_motion_fixes(nlp)

@@ -6,10 +6,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from syfis.errors import DataError, SyfisError
-from syfis.jsonio import read_json
+from syfis.io.jsonio import read_json
+from syfis.io.resources import vocab_dir
 from syfis.motion.phrasing import check_spatial, derive_spatial, indicator
 from syfis.motion.rules import CATEGORIES
-from syfis.resources import vocab_dir
 
 VERBS_FILE = "motion_verbs.json"
 SUPPLEMENT_FILE = "motion_supplement.json"

@@ -97,7 +97,7 @@ class Curation:
 
     @classmethod
     def read(cls, path: str | Path) -> Curation:
-        from syfis.jsonio import read_json
+        from syfis.io.jsonio import read_json
 
         path = Path(path)
         if not path.is_file():

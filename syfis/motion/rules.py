@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from syfis.errors import SyfisError
-from syfis.geometry import VIEW_STEP, VIEWS_PER_ROW, relative_heading, wrap_angles
-from syfis.graph import NavGraph, agent_views
+from syfis.world.geometry import VIEW_STEP, VIEWS_PER_ROW, relative_heading, wrap_angles
+from syfis.world.graph import NavGraph, agent_views
 
 CATEGORIES = ("FORWARD", "LEFT", "RIGHT", "UP", "DOWN", "STOP")
 RULES = ("paper", "reference", "goal", "spoken")

@@ -162,7 +162,7 @@ class SpatialVocab:
 
     @classmethod
     def load(cls, path: str | Path) -> SpatialVocab:
-        from syfis.jsonio import read_json
+        from syfis.io.jsonio import read_json
 
         path = Path(path)
         if not path.is_file():
@@ -173,7 +173,7 @@ class SpatialVocab:
 
 def spatial_file_beside(phrases_file: str | Path | None) -> Path:
     """The spatial vocabulary a build with ``--phrases FILE`` uses: the one beside FILE, else the repo's."""
-    from syfis.resources import vocab_dir
+    from syfis.io.resources import vocab_dir
 
     if phrases_file is not None:
         beside = Path(phrases_file).parent / SPATIAL_FILE

@@ -18,9 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from syfis.atomicfile import write_text_atomic
 from syfis.errors import DataError
-from syfis.hashing import sha256_file
+from syfis.io.atomicfile import write_text_atomic
+from syfis.io.hashing import sha256_file
 from syfis.motion.phrasing import PREPOSITIONS, TRANSITIVE_VERBS
 from syfis.motion.spatial import (
     DEFAULT_KIND,
@@ -52,7 +52,7 @@ class SpatialCuration:
 
     @classmethod
     def read(cls, path: str | Path) -> SpatialCuration:
-        from syfis.jsonio import read_json
+        from syfis.io.jsonio import read_json
 
         path = Path(path)
         if not path.is_file():
@@ -130,12 +130,12 @@ def build_spatial_vocab(instruction_file: str | Path, model: str | None, curatio
                         on_start: Callable[[int], None] | None = None,
                         progress: Callable[[int], None] | None = None) -> dict:
     """The document of ``vocab/landmark_spatial.json`` from an R2R-schema instruction file."""
+    from syfis.io.resources import read_stoplist
     from syfis.motion.extract import load_motion_pipeline
+    from syfis.motion.nlp import pipeline_provenance, resolve_spacy_model
     from syfis.motion.phrasebook import default_vocab_dir
     from syfis.motion.spatial_extract import count_relations
     from syfis.motion.vocab import read_instructions
-    from syfis.nlp import pipeline_provenance, resolve_spacy_model
-    from syfis.resources import read_stoplist
 
     if min_count < 1 or not 0.0 <= min_share < 1.0 or learn_min < 1:
         raise DataError(instruction_file, "", "--min-count and --learn-min must be at least 1, "

@@ -6,14 +6,14 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
-from syfis.atomicfile import write_text_atomic
-from syfis.episodes import read_episodes
 from syfis.errors import DataError
-from syfis.hashing import sha256_file
+from syfis.io.atomicfile import write_text_atomic
+from syfis.io.hashing import sha256_file
 from syfis.motion.extract import extract_phrases, load_motion_pipeline
 from syfis.motion.phrasebook import SCHEMA, default_vocab_dir
 from syfis.motion.phrasing import CURATION_FILE, Curation, phrase_entries
 from syfis.motion.rules import CATEGORIES
+from syfis.world.episodes import read_episodes
 
 # Category sizes of the paper's dictionary (VLN-Trans, §3.2), for comparison.
 PAPER_SIZES = {"FORWARD": 131, "LEFT": 28, "RIGHT": 23, "UP": 11, "DOWN": 11, "STOP": 26}
@@ -41,7 +41,7 @@ def build_motion_vocab(instruction_file: str | Path, model: str | None, min_coun
     the rule drop are listed under ``dropped`` with the reason. ``on_start`` gets the number of
     instructions before parsing starts; ``progress`` the number done.
     """
-    from syfis.nlp import pipeline_provenance, resolve_spacy_model
+    from syfis.motion.nlp import pipeline_provenance, resolve_spacy_model
 
     if min_count < 1:
         raise DataError(instruction_file, "", f"--min-count must be at least 1, got {min_count}")

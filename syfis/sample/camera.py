@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from syfis import geometry
+from syfis.world import geometry
 
 WIDTH = geometry.IMAGE_WIDTH
 HEIGHT = geometry.IMAGE_HEIGHT

@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from syfis.errors import SyfisError
-from syfis.graph import agent_views
 from syfis.motion.rules import MotionRule, category_from_angles
 from syfis.sample.cues import Cue
+from syfis.world.graph import agent_views
 
 
 @dataclass(frozen=True)
@@ -114,8 +114,8 @@ def move_chunk(chunks: Sequence[tuple[int, int]], move: int) -> int | None:
 
 def world_cases(root: str | Path, split: str, rule: MotionRule | None = None) -> Iterator[MoveCase]:
     """The cases of one split of a sample world built with features (``--features``)."""
-    from syfis.datadir import DataDir
-    from syfis.features import open_features
+    from syfis.data.datadir import DataDir
+    from syfis.features.stores import open_features
     from syfis.sample.annotations import house_annotations
     from syfis.sample.episodes import path_instructions
     from syfis.sample.features import unit_vector

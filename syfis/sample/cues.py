@@ -20,9 +20,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from syfis import geometry
-from syfis.graph import Candidate
 from syfis.sample.camera import FOCAL, HEIGHT, WIDTH
+from syfis.world import geometry
+from syfis.world.graph import Candidate
 
 SECTOR_HALF_PX = FOCAL * math.tan(geometry.VIEW_STEP / 2)  # 111 px: ±15° about the image centre
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from syfis.datadir import DataDir
+from syfis.data.datadir import DataDir
 from syfis.derive.fg import fg_r4r_records, write_fg_r4r
 from syfis.derive.r2r_last import derive_r2r_last, write_r2r_last
 from syfis.derive.r4r import derive_r4r, read_r2r_for_r4r, write_r4r
-from syfis.episodes import read_fgr2r
-from syfis.jsonio import read_json
+from syfis.io.jsonio import read_json
+from syfis.world.episodes import read_fgr2r
 
 R4R_SPLITS = ("train", "val_seen", "val_unseen")  # the test split has no full paths to join
 

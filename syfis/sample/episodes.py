@@ -5,12 +5,12 @@ from __future__ import annotations
 import math
 import random
 
-from syfis.determinism import stable_seed
 from syfis.errors import ProblemSink
-from syfis.graph import NavGraph, parse_connectivity
+from syfis.runtime.determinism import stable_seed
 from syfis.sample.cues import ViewEvidence
 from syfis.sample.house import House
 from syfis.sample.instructions import Instruction, lemma_tokens, make_instruction, path_facts
+from syfis.world.graph import NavGraph, parse_connectivity
 
 MIN_MOVES = 4
 MAX_MOVES = 7
@@ -52,7 +52,7 @@ def connectivity_records(house: House) -> list[dict]:
 
 
 def house_graph(house: House, records: list[dict]) -> NavGraph:
-    """The graph exactly as :func:`syfis.graph.load_graph` would read the written file."""
+    """The graph exactly as :func:`syfis.world.graph.load_graph` would read the written file."""
     graph = parse_connectivity(
         records, house.scan, f"{house.scan}_connectivity.json", ProblemSink(strict=True)
     )

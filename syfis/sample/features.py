@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from syfis import geometry
-from syfis.determinism import stable_seed
+from syfis.runtime.determinism import stable_seed
 from syfis.sample.camera import HEIGHT, WIDTH
 from syfis.sample.cues import ViewEvidence
 from syfis.sample.house import House
+from syfis.world import geometry
 
 ROOM_WEIGHT = 0.3
 NOISE_STD = 0.05

@@ -15,8 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from syfis import geometry
-from syfis.determinism import stable_seed
+from syfis.runtime.determinism import stable_seed
 from syfis.sample.floorplan import (
     CAMERA_HEIGHT,
     FLOOR_HEIGHT,
@@ -26,6 +25,7 @@ from syfis.sample.floorplan import (
     generate_floorplan,
 )
 from syfis.sample.furniture import SceneObject, furnish_house
+from syfis.world import geometry
 
 MAX_EDGE = 3.4
 MAX_VISIBLE = 10.0

@@ -21,10 +21,10 @@ import random
 import re
 from dataclasses import dataclass, field
 
-from syfis.graph import NavGraph, agent_views
 from syfis.sample.cues import Cue, ViewEvidence, is_ambiguous, move_cues
 from syfis.sample.furniture import SceneObject
 from syfis.sample.house import House, Viewpoint
+from syfis.world.graph import NavGraph, agent_views
 
 TURN_THRESHOLD = math.radians(30.0)  # the paper's θh
 STAIR_THRESHOLD = math.radians(20.0)  # stair moves climb 34–37°, level moves stay below ~14°

@@ -12,9 +12,9 @@ import math
 import os
 from pathlib import Path
 
-from syfis import geometry
 from syfis.sample.camera import FOCAL, HEIGHT, WIDTH
 from syfis.sample.house import House
+from syfis.world import geometry
 
 
 def class_colour(name: str) -> tuple[int, int, int]:

@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 
-from syfis import geometry
 from syfis.sample.floorplan import CAMERA_HEIGHT
 from syfis.sample.house import House, Viewpoint
+from syfis.world import geometry
 
 RAYS_PER_VIEW = 5  # 6° apart across the view's 30° sector
 RAY_STEP = 0.4  # metres between the points tested along a ray (sight is lost once, so only the end is coarse)

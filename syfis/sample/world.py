@@ -24,9 +24,9 @@ import tempfile
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
-from syfis.datadir import DataDir
-from syfis.determinism import stable_seed
+from syfis.data.datadir import DataDir
 from syfis.errors import SyfisError
+from syfis.runtime.determinism import stable_seed
 from syfis.sample.annotations import house_annotations, reverie_json
 from syfis.sample.cues import ViewEvidence, sector_weights
 from syfis.sample.derived import write_derived

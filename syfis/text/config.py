@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import ClassVar
 
-from syfis.configfile import DataclassConfig
+from syfis.io.configfile import DataclassConfig
 
 
 @dataclass(frozen=True)

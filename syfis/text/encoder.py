@@ -21,8 +21,8 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from syfis.checkpointing import read_weights, state_digest
 from syfis.errors import DataError
+from syfis.runtime.checkpointing import read_weights, state_digest
 from syfis.text.bert import BertEmbeddings, BertLayer, extended_mask
 from syfis.text.config import TextConfig
 from syfis.text.pretrained import PRETRAINED_HINT, is_agent_checkpoint, map_pretrained_keys, unwrap_state_dict

@@ -9,8 +9,13 @@ from pathlib import Path
 
 import torch
 
-from syfis.checkpointing import load_checkpoint_file, load_state_checked, save_checkpoint_file, training_state
 from syfis.errors import DataError
+from syfis.runtime.checkpointing import (
+    load_checkpoint_file,
+    load_state_checked,
+    save_checkpoint_file,
+    training_state,
+)
 from syfis.text.encoder import TextCodec, text_encoder_from_info
 from syfis.text.tokenizer import tokenizer_from_dict
 from syfis.text.vocab import Vocab

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from syfis.configfile import DataclassConfig, check_budget, load_preset_config
+from syfis.io.configfile import DataclassConfig, check_budget, load_preset_config
 
 GENERATOR_INPUTS = ("attended", "attended+text")
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from syfis.counts import Counts
 from syfis.errors import DataError
-from syfis.features import FeatureStore, feature_key, view_angle_table
+from syfis.features.stores import FeatureStore, feature_key, view_angle_table
 from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID
 
 REQUIRED_COLUMNS = ("scan", "viewpoint", "step", "agent_view", "target_view", "verb", "landmark",
@@ -295,9 +295,9 @@ def make_loader(dataset: TranslatorDataset, sampler, num_workers: int, seed: int
 def source_instructions(data_dir: str | Path, split: str = "val_unseen") -> tuple[Path, list[str]] | None:
     """The R2R instructions of ``split`` in the data dir a SyFiS dataset was built from (its
     ``meta/info.json``), or None when that is not known or not there."""
-    from syfis.datadir import DataDir
+    from syfis.data.datadir import DataDir
     from syfis.dataset import load_info
-    from syfis.episodes import read_episodes
+    from syfis.world.episodes import read_episodes
 
     try:
         info = load_info(data_dir, missing_ok=True)

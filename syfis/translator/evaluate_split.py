@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from syfis.episodes import read_episodes
 from syfis.errors import DataError
-from syfis.features import open_features
+from syfis.features.stores import open_features
 from syfis.text.encoder import unknown_rate
 from syfis.translator.checkpoint import build_model, load_checkpoint
 from syfis.translator.data import (
@@ -18,6 +17,7 @@ from syfis.translator.data import (
     source_instructions,
 )
 from syfis.translator.evaluate import evaluate_dataset
+from syfis.world.episodes import read_episodes
 
 
 def open_checkpoint_features(ckpt: dict, ckpt_path: str | Path, features: str | Path | None):

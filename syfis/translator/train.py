@@ -18,14 +18,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from syfis.checkpointing import load_state_checked, set_rng_state
-from syfis.determinism import stable_seed
-from syfis.devices import resolve_device
-from syfis.distributed import barrier, gather_rng_states, init_distributed
 from syfis.errors import DataError, SyfisError
-from syfis.features import open_features
-from syfis.interrupts import StopOnSignal, resume_command
-from syfis.progress import JobProgress
+from syfis.features.stores import open_features
+from syfis.runtime.checkpointing import load_state_checked, set_rng_state
+from syfis.runtime.determinism import stable_seed
+from syfis.runtime.devices import resolve_device
+from syfis.runtime.distributed import barrier, gather_rng_states, init_distributed
+from syfis.runtime.interrupts import StopOnSignal, resume_command
+from syfis.runtime.progress import JobProgress
+from syfis.runtime.tracking import Tracker
 from syfis.text.encoder import (
     TextCodec,
     load_text_encoder,
@@ -33,7 +34,6 @@ from syfis.text.encoder import (
     unknown_rate,
 )
 from syfis.text.vocab import Vocab
-from syfis.tracking import Tracker
 from syfis.translator.checkpoint import checkpoint_vocab, load_checkpoint, save_checkpoint
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.data import (
@@ -123,7 +123,7 @@ def train(data_dir: str | Path, features_path: str | Path, out_dir: str | Path, 
     ``text_encoder``: an agent checkpoint or PREVALENT ``pytorch_model.bin`` (+ ``vocab_txt``) whose
     frozen language branch encodes every text; the translator's LSTM reads those token states, as it
     reads the agent's X inside the agent (``syfis.text.encoder``). ``wandb``: also log to Weights & Biases
-    (``syfis.tracking``; TensorBoard event files are always written)."""
+    (``syfis.runtime.tracking``; TensorBoard event files are always written)."""
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     torch_device = resolve_device(device)
     dist_info = init_distributed(torch_device.type)

@@ -11,7 +11,7 @@ from syfis.errors import DataError
 def vocab_dir() -> Path:
     """The ``vocab/`` folder: the source checkout's (editable installs), else the copy a wheel puts
     under ``<prefix>/share/syfis/vocab``."""
-    checkout = Path(__file__).resolve().parent.parent / "vocab"
+    checkout = Path(__file__).resolve().parents[2] / "vocab"  # syfis/io/resources.py -> the checkout
     if checkout.is_dir():
         return checkout
     return Path(sys.prefix) / "share" / "syfis" / "vocab"

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from syfis import geometry
 from syfis.errors import DataError, ProblemSink
-from syfis.jsonio import read_json
+from syfis.io.jsonio import read_json
+from syfis.world import geometry
 
 CONNECTIVITY_SUFFIX = "_connectivity.json"
 

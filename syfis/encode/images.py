@@ -77,7 +77,7 @@ def resnet152_encoder(weights: str, device: str, image_size: tuple[int, int] = R
     """torchvision's ResNet-152 up to its global average pool (2048-d), ImageNet-normalised input."""
     import torch
 
-    from syfis.vision_stack import import_checked
+    from syfis.features.vision_stack import import_checked
 
     torchvision = import_checked("torchvision")  # a pair that cannot load: one line and the fix
     from torchvision import transforms
@@ -140,8 +140,8 @@ def make_features(views_dir: str | Path, out: str | Path, encoder: Encoder, *, b
     from syfis.landmarks.distributed import dist_context
     from syfis.landmarks.embeddings import EmbeddingWriter
     from syfis.landmarks.images import image_loader
-    from syfis.progress import JobProgress
-    from syfis.views import viewpoints_with_images
+    from syfis.runtime.progress import JobProgress
+    from syfis.world.views import viewpoints_with_images
 
     out = Path(out)
     views_dir = Path(views_dir)
@@ -196,7 +196,7 @@ def write_tsv(h5_path: str | Path, tsv_path: str | Path) -> int:
     import h5py
     import numpy as np
 
-    from syfis.features import write_tsv_features
+    from syfis.features.stores import write_tsv_features
 
     with h5py.File(h5_path, "r") as f:
         features = {key: np.asarray(f[key], dtype=np.float32) for key in f}

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import torch
 
-from syfis.checkpointing import rng_state
+from syfis.runtime.checkpointing import rng_state
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from syfis.errors import DataError
-from syfis.graph import GraphStore
+from syfis.world.graph import GraphStore
 
 R2R_SPLITS = ("train", "val_seen", "val_unseen", "test")
 # the navigation benchmarks of the paper (Tables 2-3): R2R and the two derived from it

@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from syfis.errors import DataError, Problem, ProblemSink
-from syfis.graph import GraphStore, NavGraph
-from syfis.jsonio import read_json
+from syfis.io.jsonio import read_json
+from syfis.world.graph import GraphStore, NavGraph
 
 # R2R's recorded distances equal the camera-position path length within this many metres.
 DISTANCE_TOLERANCE = 0.005

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from syfis.errors import DataError
-from syfis.geometry import NUM_VIEWS, angle_feature, view_elevation, view_heading, wrap_angle
+from syfis.world.geometry import NUM_VIEWS, angle_feature, view_elevation, view_heading, wrap_angle
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 TSV_FIELDS = ("scanId", "viewpointId", "image_w", "image_h", "vfov", "features")

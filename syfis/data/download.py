@@ -1,6 +1,6 @@
 """``syfis download``: fetch the public R2R data into the data-dir layout, verified and resumable.
 
-Every file of the manifest (:mod:`syfis.download_manifest`) is fetched from
+Every file of the manifest (:mod:`syfis.data.manifest`) is fetched from
 ``<base-url>/<repo>/<commit>/<path>`` (raw GitHub by default) into ``<dest>.part``; an interrupted
 transfer resumes from the bytes already there with an HTTP Range request; a file gets its final name
 (``os.replace``) only after its size and sha256 match. A file already present with the right checksum
@@ -18,11 +18,11 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from syfis.atomicfile import write_text_atomic
-from syfis.datadir import R2R_SPLITS
-from syfis.download_manifest import MANIFEST_TSV
+from syfis.data.datadir import R2R_SPLITS
+from syfis.data.manifest import MANIFEST_TSV
 from syfis.errors import SyfisError
-from syfis.hashing import sha256_file
+from syfis.io.atomicfile import write_text_atomic
+from syfis.io.hashing import sha256_file
 
 DEFAULT_BASE_URL = "https://raw.githubusercontent.com"
 DATASETS = ("r2r", "fgr2r")
@@ -71,7 +71,7 @@ def parse_manifest(text: str, source: str = "manifest") -> list[RemoteFile]:
 
 
 def default_manifest() -> list[RemoteFile]:
-    return parse_manifest(MANIFEST_TSV, "syfis/download_manifest.py")
+    return parse_manifest(MANIFEST_TSV, "syfis/data/manifest.py")
 
 
 DERIVED = {

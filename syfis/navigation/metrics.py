@@ -25,10 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
-from syfis.episodes import Episode
 from syfis.errors import DataError
-from syfis.graph import NavGraph
-from syfis.jsonio import read_json
+from syfis.io.jsonio import read_json
+from syfis.world.episodes import Episode
+from syfis.world.graph import NavGraph
 
 SUCCESS_DISTANCE = 3.0
 DTW_THRESHOLD = 3.0

@@ -14,20 +14,20 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from syfis import geometry
-from syfis.atomicfile import write_text_atomic
-from syfis.datadir import DataDir
-from syfis.episodes import (
+from syfis.data.datadir import DataDir
+from syfis.errors import DataError, Problem, ProblemSink
+from syfis.io.atomicfile import write_text_atomic
+from syfis.io.jsonio import read_json
+from syfis.world import geometry
+from syfis.world.episodes import (
     Episode,
     check_distances,
     check_episodes_against_graphs,
     parse_episodes,
     read_fgr2r,
 )
-from syfis.errors import DataError, Problem, ProblemSink
-from syfis.graph import CONNECTIVITY_SUFFIX, NavGraph, load_graph, scan_of_connectivity_file
-from syfis.jsonio import read_json
-from syfis.views import view_image_path, viewpoints_with_images
+from syfis.world.graph import CONNECTIVITY_SUFFIX, NavGraph, load_graph, scan_of_connectivity_file
+from syfis.world.views import view_image_path, viewpoints_with_images
 
 # progress(group, done, total) — the CLI draws it with rich; the library stays free of terminal code.
 Progress = Callable[[str, int, int], None]
@@ -356,7 +356,7 @@ def check_features(dd: DataDir, graphs: dict[str, NavGraph], broken: set[str], s
         if dd.features_dir.is_dir() else []
     if not files:
         return None
-    from syfis.features import open_features
+    from syfis.features.stores import open_features
 
     counter = _Counter(sink)
     group = GroupReport("features", files=len(files))
