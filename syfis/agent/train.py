@@ -1,8 +1,9 @@
 """Train the navigation agent: imitation + A2C, with SIG and SS through the translator (paper §3.4).
 
-Reads top to bottom: data -> tokenizer -> model (+ pre-trained translator, + optional PREVALENT weights)
--> optimizer -> (resume) -> loop {teacher rollout, sampled rollout, one optimizer step, log, evaluate,
-checkpoint}. Everything that defines a run is in ``AgentConfig``, saved in every checkpoint.
+Reads top to bottom: ``start_run`` (resume or refuse -> data -> tokenizer and model, + pre-trained
+translator, + optional PREVALENT weights -> optimizer -> resumed state), then ``train_step`` (teacher
+rollout, sampled rollout, one optimizer step), ``evaluate_run``, ``save``, and ``train``, the loop that
+calls them. Everything that defines a run is in ``AgentConfig``, saved in every checkpoint.
 
 Data order is a pure function of (seed, iteration, rank), and checkpoints hold model, optimizer and RNG
 states, so ``--resume`` continues exactly where a run stopped.
@@ -26,6 +27,7 @@ import torch
 from torch import nn
 
 from syfis.agent.checkpoint import (
+    TranslatorInfo,
     build_agent,
     check_language_branch,
     load_checkpoint,
@@ -40,7 +42,7 @@ from syfis.agent.rollout import EpisodeEncoder, sample_rollout, teacher_rollout
 from syfis.agent.split_stats import SplitWindow
 from syfis.data.datadir import DataDir
 from syfis.errors import DataError, SyfisError
-from syfis.features.stores import open_features
+from syfis.features.stores import FeatureStore, open_features
 from syfis.io.jsonio import dumps_finite
 from syfis.navigation.env import NavEnv
 from syfis.navigation.episodes import NavEpisode, SkipReport, load_split
@@ -192,37 +194,73 @@ def _log(out_dir: Path, record: dict) -> None:
         fh.write(dumps_finite(record) + "\n")
 
 
-def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict:
-    """Run (or resume) a training run; returns a summary (final metrics, skips, paths)."""
-    device = resolve_device(setup.device)
-    dist = init_distributed(device.type)
-    out_dir = Path(setup.out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+# --- setup: resume or refuse, data, model, optimizer -------------------------------------------------
 
-    # resume: the checkpoint's config wins (iters may be raised to continue a finished run)
-    resume_ckpt = None
-    if setup.resume:
-        latest = out_dir / LATEST
-        if not latest.is_file():
-            raise SyfisError(f"--resume: no {LATEST} in {out_dir}; start a run without --resume")
-        resume_ckpt = load_checkpoint(latest)
-        config = AgentConfig.from_dict(
-            {**resume_ckpt["config"], "iters": max(config.iters, resume_ckpt["config"]["iters"])}
-        )
-    elif (out_dir / LATEST).exists():
-        raise SyfisError(
-            f"{out_dir} already holds a run ({LATEST}); pass --resume to continue it or choose another --out"
-        )
 
-    # data
+@dataclass
+class TrainData:
+    """The episodes a run trains and evaluates on, the world they walk in, and what was skipped."""
+
+    graphs: dict
+    features: FeatureStore
+    feature_path: Path
+    train: list[NavEpisode]
+    val: list[NavEpisode]
+    skips: SkipReport
+
+
+@dataclass
+class AgentRun:
+    """One run's live objects, made by ``start_run``; the loop moves ``best_spl``, ``history`` and
+    ``last_metrics``."""
+
+    config: AgentConfig
+    setup: TrainSetup
+    out_dir: Path
+    device: torch.device
+    dist: Dist
+    data: TrainData
+    agent: NavigationAgent
+    tokenizer: AgentTokenizer
+    translator_info: TranslatorInfo | None
+    optimizer: torch.optim.Optimizer
+    loss_module: nn.Module
+    env: NavEnv
+    encoder: EpisodeEncoder
+    start_iter: int = 0
+    best_spl: float = -1.0
+    history: list[dict] = field(default_factory=list)
+    last_metrics: dict = field(default_factory=dict)
+
+
+def resume_or_refuse(
+    config: AgentConfig, setup: TrainSetup, out_dir: Path
+) -> tuple[AgentConfig, dict | None]:
+    """On ``--resume``, the checkpoint's config (``iters`` may be raised to continue a finished run) and
+    the checkpoint; else ``config`` and None, refusing an ``out_dir`` that already holds a run."""
+    latest = out_dir / LATEST
+    if not setup.resume:
+        if latest.exists():
+            raise SyfisError(f"{out_dir} already holds a run ({LATEST}); pass --resume to continue it or "
+                             "choose another --out")
+        return config, None
+    if not latest.is_file():
+        raise SyfisError(f"--resume: no {LATEST} in {out_dir}; start a run without --resume")
+    ckpt = load_checkpoint(latest)
+    config = AgentConfig.from_dict({**ckpt["config"], "iters": max(config.iters, ckpt["config"]["iters"])})
+    return config, ckpt
+
+
+def load_data(config: AgentConfig, setup: TrainSetup) -> TrainData:
+    """The training episodes of every ``--train`` file (one that adds none is an error), then the
+    validation split's, cut to ``eval_max_episodes``."""
     data = DataDir.open(setup.data_dir)
     graphs = data.graphs()
     feature_path = setup.features or default_features(data)
     features = open_features(feature_path)
     skips = SkipReport()
-    train_files = setup.train_files or [data.episodes_file(config.dataset, "train")]
     train_eps: list[NavEpisode] = []
-    for f in train_files:
+    for f in setup.train_files or [data.episodes_file(config.dataset, "train")]:
         file_skips = SkipReport()
         added = load_split(data, "train", features, file_skips, graphs, config.dataset, Path(f))
         if not added:  # a file that adds nothing is a mistake (wrong file, paths without instructions)
@@ -232,169 +270,217 @@ def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict
     val_eps = load_split(data, setup.val_split, features, skips, graphs, config.dataset, setup.val_file)
     if config.eval_max_episodes:
         val_eps = val_eps[: config.eval_max_episodes]
+    return TrainData(graphs, features, feature_path, train_eps, val_eps, skips)
 
-    # model
+
+def pretrained_translator(
+    setup: TrainSetup, data: TrainData
+) -> tuple[nn.Module, TranslatorInfo, AgentTokenizer]:
+    """The ``--translator`` checkpoint's translator, its info and tokenizer; it must have read features
+    of this run's dimension."""
+    if setup.translator is None:
+        raise SyfisError(
+            "this config uses the translator (use_translator: true): pass --translator CKPT "
+            "(from `syfis train-translator`) or --no-translator"
+        )
+    translator, info, tokenizer = load_pretrained_translator(setup.translator)
+    if info.feature_dim != data.features.dim:
+        raise DataError(
+            setup.translator,
+            "features",
+            f"the translator was trained on {info.feature_dim}-dimensional features but "
+            f"{data.feature_path} holds {data.features.dim}",
+            "use the feature file the translator was trained with",
+        )
+    return translator, info, tokenizer
+
+
+def new_agent(
+    config: AgentConfig, setup: TrainSetup, data: TrainData, dist: Dist
+) -> tuple[NavigationAgent, AgentTokenizer, TranslatorInfo | None]:
+    """A fresh agent: the pre-trained translator (when the config uses one), the tokenizer it and
+    ``--pretrained`` agree on, and the ``--pretrained`` weights."""
+    translator = translator_info = translator_tokenizer = None
+    if config.use_translator:
+        translator, translator_info, translator_tokenizer = pretrained_translator(setup, data)
+    # read once: the tokenizer and the weights both come from it
+    pretrained = (read_weights(setup.pretrained, PRETRAINED_HINT, "pretrained weights")
+                  if setup.pretrained is not None else None)
+    tokenizer = make_tokenizer(setup, data.train, pretrained)
+    if translator_tokenizer is not None and translator_tokenizer.digest() != tokenizer.digest():
+        if setup.pretrained is not None or setup.vocab_txt is not None:
+            raise SyfisError(
+                f"the translator {setup.translator} was pre-trained on the token states of another "
+                "tokenizer than this run's (--pretrained / --vocab): pre-train it with "
+                "--text-encoder set to the agent checkpoint (or weights) you initialise from"
+            )
+        tokenizer = translator_tokenizer  # its generation vocabulary is the agent's
+    agent = NavigationAgent(config, len(tokenizer), data.features.dim + config.angle_dim, translator)
+    if setup.pretrained is not None:
+        load_pretrained_weights(
+            agent,
+            setup.pretrained,
+            tokenizer,
+            strict=setup.strict_pretrained,
+            report=(lambda line: print(line, flush=True)) if dist.main else (lambda line: None),
+            raw=pretrained,
+        )
+    if translator_info is not None:  # not on --resume: fine-tuning moves the branch on purpose
+        check_language_branch(agent, translator_info, setup.pretrained, setup.allow_encoder_mismatch,
+                              warn=_warn if dist.main else (lambda line: None))
+    return agent, tokenizer, translator_info
+
+
+def start_run(config: AgentConfig, setup: TrainSetup) -> AgentRun:
+    """Everything before the first iteration: device and ranks, resume, data, seeded model, optimizer
+    (with its state, the iteration and RNG states on resume), environment and encoder."""
+    device = resolve_device(setup.device)
+    dist = init_distributed(device.type)
+    out_dir = Path(setup.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    config, resume_ckpt = resume_or_refuse(config, setup, out_dir)
+    data = load_data(config, setup)
     torch.manual_seed(config.seed + dist.rank)
     np.random.seed((config.seed + dist.rank) % 2**32)
-    feature_dim = features.dim + config.angle_dim
-    translator_info = None
     if resume_ckpt is not None:
         agent, tokenizer, translator_info = build_agent(resume_ckpt, str(out_dir / LATEST))
     else:
-        translator = translator_tokenizer = None
-        if config.use_translator:
-            if setup.translator is None:
-                raise SyfisError(
-                    "this config uses the translator (use_translator: true): pass --translator CKPT "
-                    "(from `syfis train-translator`) or --no-translator"
-                )
-            translator, translator_info, translator_tokenizer = load_pretrained_translator(setup.translator)
-            if translator_info.feature_dim != features.dim:
-                raise DataError(
-                    setup.translator,
-                    "features",
-                    f"the translator was trained on "
-                    f"{translator_info.feature_dim}-dimensional features but {feature_path} holds "
-                    f"{features.dim}",
-                    "use the feature file the translator was trained with",
-                )
-        # read once: the tokenizer and the weights both come from it
-        pretrained = (read_weights(setup.pretrained, PRETRAINED_HINT, "pretrained weights")
-                      if setup.pretrained is not None else None)
-        tokenizer = make_tokenizer(setup, train_eps, pretrained)
-        if translator_tokenizer is not None and translator_tokenizer.digest() != tokenizer.digest():
-            if setup.pretrained is not None or setup.vocab_txt is not None:
-                raise SyfisError(
-                    f"the translator {setup.translator} was pre-trained on the token states of another "
-                    "tokenizer than this run's (--pretrained / --vocab): pre-train it with "
-                    "--text-encoder set to the agent checkpoint (or weights) you initialise from"
-                )
-            tokenizer = translator_tokenizer  # its generation vocabulary is the agent's
-        agent = NavigationAgent(config, len(tokenizer), feature_dim, translator)
-        if setup.pretrained is not None:
-            load_pretrained_weights(
-                agent,
-                setup.pretrained,
-                tokenizer,
-                strict=setup.strict_pretrained,
-                report=(lambda line: print(line, flush=True)) if dist.main else (lambda line: None),
-                raw=pretrained,
-            )
-        if translator_info is not None:  # not on --resume: fine-tuning moves the branch on purpose
-            check_language_branch(agent, translator_info, setup.pretrained, setup.allow_encoder_mismatch,
-                                  warn=_warn if dist.main else (lambda line: None))
+        agent, tokenizer, translator_info = new_agent(config, setup, data, dist)
     if config.freeze_translator:
         agent.freeze_translator()
     agent.to(device)
-    if agent.feature_dim != feature_dim:
+    if agent.feature_dim != data.features.dim + config.angle_dim:
         raise DataError(
-            feature_path,
+            data.feature_path,
             "",
-            f"features are {features.dim}-dimensional but the checkpoint expects "
+            f"features are {data.features.dim}-dimensional but the checkpoint expects "
             f"{agent.feature_dim - config.angle_dim}",
         )
     # a frozen translator's tensors are not optimised at all
-    optimizer = torch.optim.AdamW(
-        parameter_groups(agent), lr=config.lr, weight_decay=config.weight_decay
-    )
-    start_iter, best_spl, history = 0, -1.0, []
+    optimizer = torch.optim.AdamW(parameter_groups(agent), lr=config.lr, weight_decay=config.weight_decay)
+    run = AgentRun(config, setup, out_dir, device, dist, data, agent, tokenizer, translator_info, optimizer,
+                   loss_module=NavigationLoss(agent),
+                   env=NavEnv(data.graphs, data.features, config.max_actions),
+                   encoder=EpisodeEncoder(tokenizer, config.max_instr_len, config.blank_instructions))
     if resume_ckpt is not None:
         optimizer.load_state_dict(resume_ckpt["optimizer"])
-        start_iter = resume_ckpt["iteration"]
-        best_spl = resume_ckpt["extra"].get("best_spl", -1.0)
+        run.start_iter = resume_ckpt["iteration"]
+        run.best_spl = resume_ckpt["extra"].get("best_spl", -1.0)
         rngs = resume_ckpt["rng"]
         set_rng_state(rngs[dist.rank] if dist.rank < len(rngs) else rngs[0])
-    loss_module: nn.Module = NavigationLoss(agent)
     if dist.world > 1:
-        loss_module = nn.parallel.DistributedDataParallel(loss_module, find_unused_parameters=True)
+        run.loss_module = nn.parallel.DistributedDataParallel(run.loss_module, find_unused_parameters=True)
+    return run
 
-    env = NavEnv(graphs, features, config.max_actions)
-    encoder = EpisodeEncoder(tokenizer, config.max_instr_len, config.blank_instructions)
-    features_meta = {"dim": features.dim, "file_dim": features.file_dim, "path": str(feature_path)}
 
-    def checkpoint(path: Path, iteration: int, gather: bool = True) -> None:
-        rng = gather_rng_states(dist) if gather else [rng_state()]
-        if dist.main:
-            save_checkpoint(
-                path,
-                model=agent,
-                optimizer=optimizer,
-                tokenizer=tokenizer,
-                iteration=iteration,
-                features=features_meta,
-                translator=translator_info,
-                rng=rng,
-                extra={"best_spl": best_spl, "val_split": setup.val_split, "skipped": dict(skips.counts)},
-            )
+# --- one step, evaluate, save -----------------------------------------------------------------------
 
-    def run_eval(iteration: int) -> dict:
-        saved = rng_state()
-        metrics, preds = evaluate(agent, val_eps, env, encoder, config.batch_size, device)
-        set_rng_state(saved)
-        if config.eval_predictions:
-            write_predictions(out_dir / "predictions" / f"{setup.val_split}_{iteration}.json", preds)
-        record = {"iter": iteration, "split": setup.val_split, **metrics}
-        _log(out_dir, {"eval": record})
-        tracker.log(f"eval/{setup.val_split}", iteration, metrics)
-        tracker.flush()
-        history.append(record)
-        return metrics
 
+def train_step(run: AgentRun, iteration: int) -> dict[str, float]:
+    """One optimizer step on this rank's batch of ``iteration``; returns its logged losses and stats."""
+    config, optimizer = run.config, run.optimizer
+    run.agent.train()
+    batch = [run.data.train[i]
+             for i in batch_indices(len(run.data.train), iteration, config.batch_size, run.dist, config.seed)]
+    loss, logs = run.loss_module(run.env, batch, run.encoder, run.device)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if config.grad_clip > 0:
+        nn.utils.clip_grad_norm_(clipped_parameters(run.agent), config.grad_clip)
+    for group in optimizer.param_groups:
+        # the schedule, times the group's own scale (the split head's split_lr_scale)
+        group["lr"] = learning_rate(config, iteration) * group.get("lr_scale", 1.0)
+    optimizer.step()
+    return logs
+
+
+def log_train(run: AgentRun, tracker: Tracker, done: int, logs: dict, window: dict, seconds: float) -> None:
+    """The training record of iteration ``done``: its losses and the window's ss / ss_prior."""
+    _log(run.out_dir, {"train": {"iter": done, "time": round(seconds, 2), **logs, **window}})
+    tracker.log("train", done, {**logs, **window, "lr": run.optimizer.param_groups[0]["lr"]},
+                rate="iterations")
+
+
+def evaluate_run(run: AgentRun, tracker: Tracker, iteration: int) -> dict:
+    """Evaluate on the validation split without moving the training RNGs; log the metrics (and write
+    the predictions when ``eval_predictions``) and keep ``best.pt`` at the best SPL."""
+    setup = run.setup
+    saved = rng_state()
+    metrics, preds = evaluate(run.agent, run.data.val, run.env, run.encoder, run.config.batch_size,
+                              run.device)
+    set_rng_state(saved)
+    if run.config.eval_predictions:
+        write_predictions(run.out_dir / "predictions" / f"{setup.val_split}_{iteration}.json", preds)
+    record = {"iter": iteration, "split": setup.val_split, **metrics}
+    _log(run.out_dir, {"eval": record})
+    tracker.log(f"eval/{setup.val_split}", iteration, metrics)
+    tracker.flush()
+    run.history.append(record)
+    run.last_metrics = metrics
+    if metrics["SPL"] > run.best_spl:
+        run.best_spl = metrics["SPL"]
+        save(run, run.out_dir / BEST, iteration, gather=False)
+    return metrics
+
+
+def save(run: AgentRun, path: Path, iteration: int, gather: bool = True) -> None:
+    """Checkpoint model, optimizer, tokenizer and RNG states (every rank's when ``gather``); rank 0 writes."""
+    rng = gather_rng_states(run.dist) if gather else [rng_state()]
+    if run.dist.main:
+        features, skips = run.data.features, run.data.skips
+        save_checkpoint(
+            path,
+            model=run.agent,
+            optimizer=run.optimizer,
+            tokenizer=run.tokenizer,
+            iteration=iteration,
+            features={"dim": features.dim, "file_dim": features.file_dim, "path": str(run.data.feature_path)},
+            translator=run.translator_info,
+            rng=rng,
+            extra={"best_spl": run.best_spl, "val_split": run.setup.val_split, "skipped": dict(skips.counts)},
+        )
+
+
+# --- the loop ---------------------------------------------------------------------------------------
+
+
+def train(config: AgentConfig, setup: TrainSetup, progress: bool = True) -> dict:
+    """Run (or resume) a training run; returns a summary (final metrics, skips, paths)."""
+    run = start_run(config, setup)
+    config, out_dir, dist = run.config, run.out_dir, run.dist
     tracker = Tracker(out_dir, enabled=dist.main, wandb=setup.wandb, config=config.to_dict(),
-                      start_step=start_iter, job="train-agent")
-    bar = JobProgress("train-agent", config.iters, completed=start_iter, unit="iterations",
+                      start_step=run.start_iter, job="train-agent")
+    bar = JobProgress("train-agent", config.iters, completed=run.start_iter, unit="iterations",
                       enabled=progress and dist.main)
     t0 = time.time()
-    last_metrics: dict = {}
     split_window = SplitWindow()  # ss / ss_prior over each logging window (not one iteration's)
     with StopOnSignal() as stop, bar, tracker:
-        for it in range(start_iter, config.iters):
-            agent.train()
-            batch = [
-                train_eps[i] for i in batch_indices(len(train_eps), it, config.batch_size, dist, config.seed)
-            ]
-            loss, logs = loss_module(env, batch, encoder, device)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if config.grad_clip > 0:
-                nn.utils.clip_grad_norm_(clipped_parameters(agent), config.grad_clip)
-            for group in optimizer.param_groups:
-                # the schedule, times the group's own scale (the split head's split_lr_scale)
-                group["lr"] = learning_rate(config, it) * group.get("lr_scale", 1.0)
-            optimizer.step()
+        for it in range(run.start_iter, config.iters):
+            logs = train_step(run, it)
             done = it + 1
             split_window.add(logs)
             if dist.main and (done % config.log_every == 0 or done == config.iters):
-                window = split_window.take()
-                _log(out_dir, {"train": {"iter": done, "time": round(time.time() - t0, 2), **logs,
-                                         **window}})
-                tracker.log("train", done, {**logs, **window, "lr": optimizer.param_groups[0]["lr"]},
-                            rate="iterations")
+                log_train(run, tracker, done, logs, split_window.take(), time.time() - t0)
             bar.update(done, info=f"loss {logs['loss']:.3f}")
-            is_eval = config.eval_every and (done % config.eval_every == 0 or done == config.iters)
-            if is_eval and dist.main:
-                last_metrics = run_eval(done)
-                if last_metrics["SPL"] > best_spl:
-                    best_spl = last_metrics["SPL"]
-                    checkpoint(out_dir / BEST, done, gather=False)
-                sr = last_metrics["SR"]
+            if config.eval_every and (done % config.eval_every == 0 or done == config.iters) and dist.main:
+                sr = evaluate_run(run, tracker, done)["SR"]
                 bar.update(done, info=f"loss {logs['loss']:.3f} {setup.val_split} SR {sr:.3f}")
             # Ctrl-C or pre-emption: checkpoint every iteration done so far, then stop
             stopping = done < config.iters and stop.requested(dist.world)
             if stopping or done % config.checkpoint_every == 0 or done == config.iters:
-                checkpoint(out_dir / LATEST, done)
+                save(run, out_dir / LATEST, done)
             if stopping:
                 raise stop.interrupted(f"{out_dir / LATEST} (iteration {done} of {config.iters})",
                                        resume_command())
     barrier(dist)
     return {
         "iterations": config.iters,
-        "train_episodes": len(train_eps),
-        "val_episodes": len(val_eps),
-        "skipped": skips.lines(),
-        "final": last_metrics,
-        "history": history,
+        "train_episodes": len(run.data.train),
+        "val_episodes": len(run.data.val),
+        "skipped": run.data.skips.lines(),
+        "final": run.last_metrics,
+        "history": run.history,
         "out": str(out_dir),
         "seconds": time.time() - t0,
-        "model": agent,
+        "model": run.agent,
     }
