@@ -102,136 +102,189 @@ def _rebuild_lines(dataset: BuiltDataset, problems: list, request: InspectReques
             if info.splits[s].config]
 
 
-def run_inspect(request: InspectRequest, console, err_console) -> bool:
-    """Run the requested parts; False when validation found problems."""
+@dataclass
+class Inspection:
+    """One `syfis inspect` run: the request, the consoles, and what each part made so far; ``result``
+    is the JSON the run writes (--json), filled part by part in this order."""
+
+    request: InspectRequest
+    console: Any
+    err_console: Any
+    dataset: BuiltDataset
+    result: dict[str, Any]
+    info: DatasetInfo | None = None
+    table: Any = None  # the pyarrow table of the rows the parts read
+    index: InstructionIndex | None = None
+    title: str = ""
+    summary: dict[str, Any] = field(default_factory=dict)
+    mentions: dict[str, Any] | None = None
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    contexts: list[StepContext | None] = field(default_factory=list)
+
+
+def validate_part(run: Inspection) -> bool:
+    """--validate: check every shard against meta/info.json; print ``valid`` or the problems with the
+    command that rebuilds each split they touch. False when there are problems."""
     from syfis.inspect import tables
+    from syfis.inspect.validate import validate_dataset
 
-    started = time.perf_counter()
-    dataset = BuiltDataset(request.out)
-    # --validate lists a malformed info.json among its problems; every other part stops on it
-    info = None if request.validate else dataset.info_or_none()
-    result: dict[str, Any] = {"dataset": str(request.out), "split": request.split}
-    ok = True
+    request, console, err_console = run.request, run.console, run.err_console
+    report = validate_dataset(run.dataset)
+    run.result["validation"] = {
+        "ok": report.ok,
+        "shards_checked": report.shards_checked,
+        "rows_checked": report.rows_checked,
+        "problems": [
+            {"file": p.file, "where": p.record, "what": p.reason, "hint": p.hint} for p in report.problems
+        ],
+    }
+    if report.ok:
+        console.print(
+            f"[green]valid:[/] {report.shards_checked} shards, {report.rows_checked:,} rows match "
+            "meta/info.json (checksums, counts, types, values)"
+        )
+        return True
+    # soft_wrap: one problem is one line also in a pipe (rich would fold it at 80 columns)
+    err_console.print(tables.problems_renderable(report.problems, str(request.out)), soft_wrap=True)
+    for line in _rebuild_lines(run.dataset, report.problems, request):
+        err_console.print(line, highlight=False, markup=False)
+    err_console.print(f"[bold red]invalid:[/] {len(report.problems)} problem(s) in {request.out}")
+    return False
 
-    if request.validate:
-        from syfis.inspect.validate import validate_dataset
 
-        report = validate_dataset(dataset)
-        result["validation"] = {
-            "ok": report.ok,
-            "shards_checked": report.shards_checked,
-            "rows_checked": report.rows_checked,
-            "problems": [
-                {"file": p.file, "where": p.record, "what": p.reason, "hint": p.hint} for p in report.problems
-            ],
-        }
-        if report.ok:
-            console.print(
-                f"[green]valid:[/] {report.shards_checked} shards, {report.rows_checked:,} rows match "
-                "meta/info.json (checksums, counts, types, values)"
-            )
-        else:
-            # soft_wrap: one problem is one line also in a pipe (rich would fold it at 80 columns)
-            err_console.print(tables.problems_renderable(report.problems, str(request.out)), soft_wrap=True)
-            for line in _rebuild_lines(dataset, report.problems, request):
-                err_console.print(line, highlight=False, markup=False)
-            err_console.print(f"[bold red]invalid:[/] {len(report.problems)} problem(s) in {request.out}")
-            ok = False
-            _write_json(request.json_file, result)
-            return ok
-
-    if request.validate:
-        info = dataset.info_or_none()
-    if info is not None:  # validate reports this itself; every other part needs a format it reads
-        info.check_readable(dataset.info_path)
-    table = dataset.read(
+def read_table(run: Inspection) -> None:
+    """The rows the requested parts read: every column for samples or a report, else the summary's."""
+    request = run.request
+    if run.info is not None:  # validate reports this itself; every other part needs a format it reads
+        run.info.check_readable(run.dataset.info_path)
+    run.table = run.dataset.read(
         columns=None if (request.samples or request.html) else _summary_columns(request), split=request.split
     )
+
+
+def select_steps(request: InspectRequest, table) -> tuple[int, Any]:
+    """How many steps to sample (--samples, or HTML_DEFAULT_SAMPLES for a report) and the rows --where
+    selects among; (0, None) when nothing is sampled, where --where / --viewpoint are refused."""
     n_samples = request.samples or (HTML_DEFAULT_SAMPLES if request.html else 0)
-    selected = None
     if n_samples:
         from syfis.inspect.where import apply_where
 
-        selected = apply_where(table, request.where)  # a bad --where fails before any output
-    elif request.where or request.viewpoint:
+        return n_samples, apply_where(table, request.where)  # a bad --where fails before any output
+    if request.where or request.viewpoint:
         option = "--where" if request.where else "--viewpoint"
         raise SyfisError(f"{option} chooses the sampled steps: add --samples N or --html FILE")
-    drops = info.drop_reasons if info is not None else None
+    return 0, None
+
+
+def summary_part(run: Inspection) -> None:
+    """The summary table (the split's drop reasons only, when --split names one)."""
+    from syfis.inspect import tables
+
+    request = run.request
+    drops = run.info.drop_reasons if run.info is not None else None
     if request.split and drops:
         drops = {k: v for k, v in drops.items() if k == request.split}
-    summary = summarize(table, top=request.top, drop_reasons=drops)
-    result["summary"] = summary
-    title = f"SyFiS · {request.out.name}" + (f" · {request.split}" if request.split else "")
-    console.print(tables.summary_renderable(summary, title))
+    run.summary = summarize(run.table, top=request.top, drop_reasons=drops)
+    run.result["summary"] = run.summary
+    run.title = f"SyFiS · {request.out.name}" + (f" · {request.split}" if request.split else "")
+    run.console.print(tables.summary_renderable(run.summary, run.title))
 
-    index = instruction_index(request, info)
-    mentions = None
-    if request.mentions:
-        from syfis.inspect.context import rows_mentioning
-        from syfis.inspect.samples import mention_analysis
 
-        mask = rows_mentioning(table, request.mentions, index)
-        mentions = mention_analysis(table, mask, request.mentions, top=request.top)
-        result["mentions"] = mentions
-        console.print(tables.mentions_renderable(mentions))
+def mentions_part(run: Inspection) -> None:
+    """--mentions: the steps whose instruction mentions the word, against all steps."""
+    from syfis.inspect import tables
+    from syfis.inspect.context import rows_mentioning
+    from syfis.inspect.samples import mention_analysis
 
-    rows: list[dict[str, Any]] = []
-    contexts: list[StepContext | None] = []
-    if selected is not None:
-        from syfis.inspect.samples import sample_rows
+    request = run.request
+    mask = rows_mentioning(run.table, request.mentions, run.index)
+    run.mentions = mention_analysis(run.table, mask, request.mentions, top=request.top)
+    run.result["mentions"] = run.mentions
+    run.console.print(tables.mentions_renderable(run.mentions))
 
-        if request.viewpoint and request.viewpoint not in set(selected.column("viewpoint").to_pylist()):
-            err_console.print(f"[yellow]note:[/] no selected step is at viewpoint {request.viewpoint}")
-        rows = sample_rows(selected, n_samples, request.seed, request.viewpoint)
-        contexts = [
-            index.context(r["split"], str(r["path_id"]), int(r["step"]), r.get("instructions")) for r in rows
-        ]
-        result["samples"] = {
-            "where": request.where,
-            "seed": request.seed,
-            "matching_rows": selected.num_rows,
-            "steps": [{"split": r["split"], "traj_id": r["traj_id"], "step": r["step"]} for r in rows],
-        }
-        if request.samples:
-            console.print(tables.samples_renderable(rows, contexts))
-            if not index.available() and "instructions" not in table.column_names:
-                console.print("[dim]instruction context: pass --data-dir to show the R2R instructions[/]")
 
-    _write_json(request.json_file, result)
-    if request.json_file:
-        console.print(f"numbers written to {request.json_file}")
-    if request.html:
-        from syfis.inspect.html import ReportImages, ReportInputs, write_report
+def samples_part(run: Inspection, selected, n_samples: int) -> None:
+    """Sample ``n_samples`` of the ``selected`` steps (seeded) with their instruction context; print
+    them when --samples asked for them (a report alone only shows them in the HTML)."""
+    from syfis.inspect import tables
+    from syfis.inspect.samples import sample_rows
 
-        dirs = views_dirs(request, index)
-        notes = []
-        if request.where:
-            notes.append(f"Steps matching: {request.where} ({result['samples']['matching_rows']:,} rows).")
-        if not dirs:
-            notes.append(
-                "No view images: pass --views DIR (or --data-dir with views/) to see each step's views."
-            )
-        panel = None
-        viewpoint = request.viewpoint or _where_viewpoint(request.where)
-        if viewpoint:
-            from syfis.inspect.viewpoint import build_panel
+    request = run.request
+    if request.viewpoint and request.viewpoint not in set(selected.column("viewpoint").to_pylist()):
+        run.err_console.print(f"[yellow]note:[/] no selected step is at viewpoint {request.viewpoint}")
+    run.rows = sample_rows(selected, n_samples, request.seed, request.viewpoint)
+    run.contexts = [run.index.context(r["split"], str(r["path_id"]), int(r["step"]), r.get("instructions"))
+                    for r in run.rows]
+    run.result["samples"] = {
+        "where": request.where,
+        "seed": request.seed,
+        "matching_rows": selected.num_rows,
+        "steps": [{"split": r["split"], "traj_id": r["traj_id"], "step": r["step"]} for r in run.rows],
+    }
+    if request.samples:
+        run.console.print(tables.samples_renderable(run.rows, run.contexts))
+        if not run.index.available() and "instructions" not in run.table.column_names:
+            run.console.print("[dim]instruction context: pass --data-dir to show the R2R instructions[/]")
 
-            panel = build_panel(table, dirs, viewpoint, info, request.out)
-            if panel is None:
-                notes.append(f"Viewpoint {viewpoint}: no step of the dataset and no view folder names it.")
-        inputs = ReportInputs(title, summary, rows, contexts, dirs, mentions, notes, panel)
-        images = ReportImages()
-        path = write_report(request.html, inputs, images)
-        size = os.path.getsize(path)
-        console.print(f"report written to {path} ({size / 1e6:.2f} MB, {len(rows)} step cards)")
-        if images.unreadable:
-            first = next(iter(sorted(images.unreadable)))
-            err_console.print(f"[yellow]warning:[/] {len(images.unreadable)} view image(s) could not be "
+
+def html_part(run: Inspection) -> None:
+    """--html: the report (summary, mentions, step cards with their views, a viewpoint's panorama),
+    with notes on what it could not show; warns about view images that could not be decoded."""
+    from syfis.inspect.html import ReportImages, ReportInputs, write_report
+
+    request = run.request
+    dirs = views_dirs(request, run.index)
+    notes = []
+    if request.where:
+        notes.append(f"Steps matching: {request.where} ({run.result['samples']['matching_rows']:,} rows).")
+    if not dirs:
+        notes.append("No view images: pass --views DIR (or --data-dir with views/) to see each step's views.")
+    panel = None
+    viewpoint = request.viewpoint or _where_viewpoint(request.where)
+    if viewpoint:
+        from syfis.inspect.viewpoint import build_panel
+
+        panel = build_panel(run.table, dirs, viewpoint, run.info, request.out)
+        if panel is None:
+            notes.append(f"Viewpoint {viewpoint}: no step of the dataset and no view folder names it.")
+    inputs = ReportInputs(run.title, run.summary, run.rows, run.contexts, dirs, run.mentions, notes, panel)
+    images = ReportImages()
+    path = write_report(request.html, inputs, images)
+    size = os.path.getsize(path)
+    run.console.print(f"report written to {path} ({size / 1e6:.2f} MB, {len(run.rows)} step cards)")
+    if images.unreadable:
+        first = next(iter(sorted(images.unreadable)))
+        run.err_console.print(f"[yellow]warning:[/] {len(images.unreadable)} view image(s) could not be "
                               f"decoded (e.g. {escape(first)}), shown as \"unreadable image\" and listed in "
                               "the report's summary; check them with `syfis validate --images`",
                               highlight=False, soft_wrap=True)
-    console.print(f"[dim]inspected {table.num_rows:,} rows in {time.perf_counter() - started:.1f} s[/]")
-    return ok
+
+
+def run_inspect(request: InspectRequest, console, err_console) -> bool:
+    """Run the requested parts; False when validation found problems."""
+    started = time.perf_counter()
+    run = Inspection(request, console, err_console, BuiltDataset(request.out),
+                     result={"dataset": str(request.out), "split": request.split})
+    # --validate lists a malformed info.json among its problems; every other part stops on it
+    if request.validate and not validate_part(run):
+        _write_json(request.json_file, run.result)
+        return False
+    run.info = run.dataset.info_or_none()
+    read_table(run)
+    n_samples, selected = select_steps(request, run.table)
+    summary_part(run)
+    run.index = instruction_index(request, run.info)
+    if request.mentions:
+        mentions_part(run)
+    if selected is not None:
+        samples_part(run, selected, n_samples)
+    _write_json(request.json_file, run.result)
+    if request.json_file:
+        console.print(f"numbers written to {request.json_file}")
+    if request.html:
+        html_part(run)
+    console.print(f"[dim]inspected {run.table.num_rows:,} rows in {time.perf_counter() - started:.1f} s[/]")
+    return True
 
 
 def _where_viewpoint(where: str | None) -> str | None:
