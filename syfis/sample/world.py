@@ -21,7 +21,7 @@ import os
 import random
 import shutil
 import tempfile
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 from syfis.data.datadir import DataDir
@@ -32,7 +32,8 @@ from syfis.sample.cues import ViewEvidence, sector_weights
 from syfis.sample.derived import write_derived
 from syfis.sample.episodes import connectivity_records, episode_record, house_graph, sample_paths
 from syfis.sample.house import House, generate_house
-from syfis.sample.presets import world_preset
+from syfis.sample.presets import WorldPreset, world_preset
+from syfis.world.graph import NavGraph
 
 SAMPLE_WORLD_VERSION = 4  # bump whenever the generated files change, so cached worlds are rebuilt
 MARKER = "sample_world.json"
@@ -108,111 +109,158 @@ def build_sample_world(
     what the features and instructions show: ``default`` or ``ablation``.
     """
     p = world_preset(preset)
-    num_train_houses = p.num_train_houses if num_train_houses is None else num_train_houses
-    num_unseen_houses = p.num_unseen_houses if num_unseen_houses is None else num_unseen_houses
-    num_test_houses = p.num_test_houses if num_test_houses is None else num_test_houses
-    paths_per_house = p.paths_per_house if paths_per_house is None else paths_per_house
-    if val_seen_paths_per_house is None:
-        val_seen_paths_per_house = p.val_seen_paths_per_house
     cfg = SampleWorldConfig(
         seed,
-        num_train_houses,
-        num_unseen_houses,
-        num_test_houses,
-        paths_per_house,
-        val_seen_paths_per_house,
+        p.num_train_houses if num_train_houses is None else num_train_houses,
+        p.num_unseen_houses if num_unseen_houses is None else num_unseen_houses,
+        p.num_test_houses if num_test_houses is None else num_test_houses,
+        p.paths_per_house if paths_per_house is None else paths_per_house,
+        p.val_seen_paths_per_house if val_seen_paths_per_house is None else val_seen_paths_per_house,
         images,
         features,
         feature_dim,
         plans,
         preset=preset,
     )
-    if min(num_train_houses, num_unseen_houses) < 1 or num_test_houses < 0 or paths_per_house < 1:
-        raise SyfisError(
-            "the sample world needs at least one train and one unseen house and one path per house"
-        )
-    if features and feature_dim < 1:
-        raise SyfisError(f"feature_dim must be a positive number of dimensions, got {feature_dim}")
+    _check(cfg)
     root = Path(out_dir)
     _prepare(root)
     for sub in ("connectivity", "r2r", "fgr2r", "reverie_bbox"):
         (root / sub).mkdir(parents=True, exist_ok=True)
-
-    n_houses = num_train_houses + num_unseen_houses + num_test_houses
+    n_houses = cfg.num_train_houses + cfg.num_unseen_houses + cfg.num_test_houses
     houses = [generate_house(seed, i, p.one_edge_per_view) for i in range(n_houses)]
-    split_houses = {
-        "train": houses[:num_train_houses],
-        "val_unseen": houses[num_train_houses : num_train_houses + num_unseen_houses],
-        "test": houses[num_train_houses + num_unseen_houses :],
-    }
-    r2r: dict[str, list[dict]] = {s: [] for s in ("train", "val_seen", "val_unseen", "test")}
-    fg: dict[str, list[dict]] = {s: [] for s in ("train", "val_seen")}
-    path_id = 0
+    by_split = split_houses(houses, cfg)
+    episodes = _Episodes()
     annotations: dict[str, dict] = {}
     room_evidence: dict[str, ViewEvidence] = {}  # ablation: per house, what each view's sector shows
     for house in houses:
-        records = connectivity_records(house)
-        _dump(root / "connectivity" / f"{house.scan}_connectivity.json", records, "compact")
-        graph = house_graph(house, records)
-        ann = house_annotations(house, p.annotation_range)
-        annotations[house.scan] = ann
-        for vp, objs in ann.items():
-            _write_text(root / "reverie_bbox" / f"{house.scan}_{vp}.json", reverie_json(vp, objs))
-        evidence = None
-        if p.view_rooms or p.landmark_moves:
-            evidence = house_evidence(house, ann)
+        graph, annotations[house.scan], evidence = write_house(root, house, p)
+        if evidence is not None:
             room_evidence[house.scan] = evidence
-        rng = random.Random(stable_seed("syfis-sample-paths", seed, house.scan))
-        taken: set[tuple[str, str]] = set()
-        if house in split_houses["train"]:
-            plan = [("train", paths_per_house), ("val_seen", val_seen_paths_per_house)]
-        elif house in split_houses["val_unseen"]:
-            plan = [("val_unseen", paths_per_house)]
-        else:
-            plan = [("test", paths_per_house)]
-        for split, count in plan:
-            for path, heading in sample_paths(house, graph, count, rng, taken):
-                path_id += 1
-                rec, fg_rec = episode_record(
-                    house, graph, path, heading, path_id, seed, test=split == "test",
-                    evidence=evidence if p.landmark_moves else None,
-                )
-                r2r[split].append(rec)
-                if split in fg:
-                    fg[split].append(fg_rec)
+        add_episodes(episodes, house, graph, house_plan(house, by_split, cfg), cfg.seed,
+                     evidence if p.landmark_moves else None)
+    write_episode_files(root, episodes, houses, by_split, cfg)
+    write_derived(DataDir.open(root))  # R4R and R2R-Last, new files beside the R2R ones
+    write_optional_files(root, cfg, houses, annotations, room_evidence, progress)
+    _dump(root / MARKER, cfg.marker(), "2")
+    return DataDir.open(root)
+
+
+def _check(cfg: SampleWorldConfig) -> None:
+    """Refuse a world without a train or unseen house or paths, or features of no dimension."""
+    if (min(cfg.num_train_houses, cfg.num_unseen_houses) < 1 or cfg.num_test_houses < 0
+            or cfg.paths_per_house < 1):
+        raise SyfisError(
+            "the sample world needs at least one train and one unseen house and one path per house"
+        )
+    if cfg.features and cfg.feature_dim < 1:
+        raise SyfisError(f"feature_dim must be a positive number of dimensions, got {cfg.feature_dim}")
+
+
+def split_houses(houses: list[House], cfg: SampleWorldConfig) -> dict[str, list[House]]:
+    """The houses of each split, in generation order: train (also val_seen's), then val_unseen, then test."""
+    n_train, n_unseen = cfg.num_train_houses, cfg.num_unseen_houses
+    return {
+        "train": houses[:n_train],
+        "val_unseen": houses[n_train : n_train + n_unseen],
+        "test": houses[n_train + n_unseen :],
+    }
+
+
+def house_plan(
+    house: House, by_split: dict[str, list[House]], cfg: SampleWorldConfig
+) -> list[tuple[str, int]]:
+    """(split, number of paths) to sample in ``house``, in sampling order."""
+    if house in by_split["train"]:
+        return [("train", cfg.paths_per_house), ("val_seen", cfg.val_seen_paths_per_house)]
+    if house in by_split["val_unseen"]:
+        return [("val_unseen", cfg.paths_per_house)]
+    return [("test", cfg.paths_per_house)]
+
+
+def write_house(
+    root: Path, house: House, p: WorldPreset
+) -> tuple[NavGraph, dict[str, dict], ViewEvidence | None]:
+    """A house's connectivity and REVERIE box files; returns its graph, its annotations and (when the
+    preset needs it) what each of its views shows."""
+    records = connectivity_records(house)
+    _dump(root / "connectivity" / f"{house.scan}_connectivity.json", records, "compact")
+    graph = house_graph(house, records)
+    ann = house_annotations(house, p.annotation_range)
+    for vp, objs in ann.items():
+        _write_text(root / "reverie_bbox" / f"{house.scan}_{vp}.json", reverie_json(vp, objs))
+    evidence = house_evidence(house, ann) if p.view_rooms or p.landmark_moves else None
+    return graph, ann, evidence
+
+
+@dataclass
+class _Episodes:
+    """The R2R and FG-R2R records of every split; path ids run on across houses from 1."""
+
+    r2r: dict[str, list[dict]] = field(
+        default_factory=lambda: {s: [] for s in ("train", "val_seen", "val_unseen", "test")}
+    )
+    fg: dict[str, list[dict]] = field(default_factory=lambda: {s: [] for s in ("train", "val_seen")})
+    path_id: int = 0
+
+
+def add_episodes(episodes: _Episodes, house: House, graph: NavGraph, plan: list[tuple[str, int]], seed: int,
+                 evidence: ViewEvidence | None) -> None:
+    """Sample the ``plan``'s paths in ``house`` (one seeded RNG per house; no path twice) and add their
+    records; ``evidence`` lets the instructions name what the views show (ablation)."""
+    rng = random.Random(stable_seed("syfis-sample-paths", seed, house.scan))
+    taken: set[tuple[str, str]] = set()
+    for split, count in plan:
+        for path, heading in sample_paths(house, graph, count, rng, taken):
+            episodes.path_id += 1
+            rec, fg_rec = episode_record(
+                house, graph, path, heading, episodes.path_id, seed, test=split == "test", evidence=evidence,
+            )
+            episodes.r2r[split].append(rec)
+            if split in episodes.fg:
+                episodes.fg[split].append(fg_rec)
+
+
+def write_episode_files(root: Path, episodes: _Episodes, houses: list[House],
+                        by_split: dict[str, list[House]], cfg: SampleWorldConfig) -> None:
+    """connectivity/scans.txt, the R2R and FG-R2R files of each split, and r2r/split_scans.json."""
     _write_text(root / "connectivity" / "scans.txt", "\n".join(sorted(h.scan for h in houses)))
-    for split, recs in r2r.items():
-        if split != "test" or num_test_houses:  # no test houses: no test file, rather than an empty one
+    for split, recs in episodes.r2r.items():
+        if split != "test" or cfg.num_test_houses:  # no test houses: no test file, rather than an empty one
             _dump(root / "r2r" / f"R2R_{split}.json", recs, "r2r")
-    for split, recs in fg.items():
+    for split, recs in episodes.fg.items():
         _dump(root / "fgr2r" / f"FGR2R_{split}.json", recs, "4")
     split_scans = {
-        "train": [h.scan for h in split_houses["train"]],
-        "val_seen": [h.scan for h in split_houses["train"]],
-        "val_unseen": [h.scan for h in split_houses["val_unseen"]],
-        "test": [h.scan for h in split_houses["test"]],
+        "train": [h.scan for h in by_split["train"]],
+        "val_seen": [h.scan for h in by_split["train"]],
+        "val_unseen": [h.scan for h in by_split["val_unseen"]],
+        "test": [h.scan for h in by_split["test"]],
     }
     _dump(root / "r2r" / "split_scans.json", split_scans, "1")
-    write_derived(DataDir.open(root))  # R4R and R2R-Last, new files beside the R2R ones
-    if images:
+
+
+def write_optional_files(root: Path, cfg: SampleWorldConfig, houses: list[House],
+                         annotations: dict[str, dict], room_evidence: dict[str, ViewEvidence],
+                         progress: bool) -> None:
+    """The view images, the feature file and the floor plans, each when the config asks for it."""
+    p = world_preset(cfg.preset)
+    if cfg.images:
         from syfis.sample.render import write_view_images
 
         write_view_images(root / "views", houses, annotations, progress=progress)
-    if features:
+    if cfg.features:
         from syfis.sample.features import write_features
 
         write_features(
-            root / "features" / "sample_features.h5", houses, annotations, seed, feature_dim,
+            root / "features" / "sample_features.h5", houses, annotations, cfg.seed, cfg.feature_dim,
             evidence=room_evidence if p.view_rooms else None,
             room_weight=p.room_weight,
             noise_std=p.noise_std,
         )
-    if plans:
+    if cfg.plans:
         from syfis.sample.plans import write_floor_plans
 
         write_floor_plans(root / "plans", houses)
-    _dump(root / MARKER, cfg.marker(), "2")
-    return DataDir.open(root)
 
 
 def house_evidence(house: House, annotations: dict[str, dict[str, dict]]) -> ViewEvidence:
