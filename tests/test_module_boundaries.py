@@ -85,3 +85,19 @@ def test_evaluation_importing_training_indirectly_breaks_its_contract(tmp_path):
                                encoding="utf-8") + "\nimport syfis.agent.helper\n"})
     assert "evaluation-not-training" in _broken(out)
     assert "syfis.agent.helper -> syfis.agent.train" in out
+
+
+def test_the_world_importing_navigation_or_features_importing_the_data_dir_breaks_the_layers(tmp_path):
+    """The layers of the grouped packages: syfis.world is the bottom of the domain (navigation and the
+    data dir stand on it) and the feature readers sit below syfis.data, so neither may look up."""
+    graph = (REPO / "syfis" / "world" / "graph.py").read_text(encoding="utf-8")
+    out = _lint(tmp_path, {
+        "syfis/world/graph.py": graph + "\n\ndef _probe():\n    import syfis.navigation.env\n",
+        "syfis/features/probe.py": "from syfis.data.datadir import DataDir\n",
+    })
+    assert "syfis.world is not allowed to import syfis.navigation" in out
+    assert "syfis.world.graph -> syfis.navigation.env" in out
+    assert "syfis.features is not allowed to import syfis.data" in out
+    assert "syfis.features.probe -> syfis.data.datadir" in out
+    # both packages already import the ones they now reach (navigation.env the world, data the readers)
+    assert _broken(out) == {"layers", "no-circles"}
