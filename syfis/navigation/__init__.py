@@ -3,6 +3,7 @@ follows, read and checked, with their FG-R2R sub-instruction alignment; ``load_s
 environment: candidates, teacher actions, STOP) and ``metrics`` (SR, SPL, nDTW, CLS, ... one function per
 definition).
 
-Imports the world, the data dir, the feature readers, the text vocabulary and the utilities; never a model or
-a training loop, so evaluation can stand on it alone.
+May import the data dir and everything below it; imports the world, the data dir (``load_split``), the
+feature readers, ``syfis.text.vocab`` (instruction words) and the utilities. Never a model or a training
+loop (they are layers above), so evaluation can stand on it alone.
 """
