@@ -145,7 +145,7 @@ class NavigationLoss(nn.Module):
 # --- evaluation: syfis.agent.evaluate (it stands on its own; training imports it, never the reverse) ---
 
 
-# --- setup ------------------------------------------------------------------------------------------
+# --- setup: resume or refuse, data, tokenizer, model, optimizer -------------------------------------
 
 
 def make_tokenizer(setup: TrainSetup, train: list[NavEpisode], pretrained: dict | None) -> AgentTokenizer:
@@ -192,9 +192,6 @@ def _warn(line: str) -> None:
 def _log(out_dir: Path, record: dict) -> None:
     with open(out_dir / LOG, "a", encoding="utf-8") as fh:
         fh.write(dumps_finite(record) + "\n")
-
-
-# --- setup: resume or refuse, data, model, optimizer -------------------------------------------------
 
 
 @dataclass

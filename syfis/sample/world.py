@@ -141,7 +141,7 @@ def build_sample_world(
                      evidence if p.landmark_moves else None)
     write_episode_files(root, episodes, houses, by_split, cfg)
     write_derived(DataDir.open(root))  # R4R and R2R-Last, new files beside the R2R ones
-    write_optional_files(root, cfg, houses, annotations, room_evidence, progress)
+    write_optional_files(root, cfg, p, houses, annotations, room_evidence, progress)
     _dump(root / MARKER, cfg.marker(), "2")
     return DataDir.open(root)
 
@@ -239,11 +239,10 @@ def write_episode_files(root: Path, episodes: _Episodes, houses: list[House],
     _dump(root / "r2r" / "split_scans.json", split_scans, "1")
 
 
-def write_optional_files(root: Path, cfg: SampleWorldConfig, houses: list[House],
+def write_optional_files(root: Path, cfg: SampleWorldConfig, p: WorldPreset, houses: list[House],
                          annotations: dict[str, dict], room_evidence: dict[str, ViewEvidence],
                          progress: bool) -> None:
     """The view images, the feature file and the floor plans, each when the config asks for it."""
-    p = world_preset(cfg.preset)
     if cfg.images:
         from syfis.sample.render import write_view_images
 
