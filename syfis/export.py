@@ -17,6 +17,7 @@ The layouts, as those projects' loaders define them (read from their code; nothi
 
 A SyFiS split becomes one instruction per trajectory: its steps' ``positive`` sub-instructions in step
 order. A step without a row (dropped by the build) is covered by the previous sub-instruction's chunk.
+Its records are named ``syfis-<path_id>`` (:func:`syfis_path_id`), never R2R's own ids.
 """
 
 from __future__ import annotations
@@ -94,6 +95,15 @@ def _sentence(text: str) -> str:
     return text[:1].upper() + text[1:] + ("" if text.endswith((".", "!", "?")) else ".")
 
 
+def syfis_path_id(source_path_id: object) -> str:
+    """The ``path_id`` of an exported SyFiS record: ``syfis-<source path_id>``. HAMT and DUET name
+    instruction j of a record ``f"{path_id}_{j}"``, so a SyFiS file that kept R2R's path ids would
+    replace R2R's instructions when the two are merged (``--aug``); R2R's ids are integers, and the dash
+    leaves ``instr_id.split("_")`` two parts as those loaders expect. The source id stays in
+    ``source_path_id``."""
+    return f"syfis-{source_path_id}"
+
+
 def syfis_trajectories(rows: Sequence[dict], trajectories: Sequence[dict]) -> SyfisTrajectories:
     """``rows`` (``traj_id``, ``step``, ``positive``) grouped into the ``trajectories`` records they came
     from (path, heading and scan are the file's; ``instructions`` becomes the one synthetic text)."""
@@ -117,7 +127,8 @@ def syfis_trajectories(rows: Sequence[dict], trajectories: Sequence[dict]) -> Sy
         out.uncovered_steps += len(rec["path"]) - len(present)
         text = " ".join(_sentence(t) for t in subs)
         record = {k: v for k, v in rec.items() if k != "instructions"}
-        out.records.append({**record, "instructions": [text]})
+        out.records.append({**record, "path_id": syfis_path_id(rec["path_id"]),
+                            "source_path_id": rec["path_id"], "instructions": [text]})
         out.subs.append([subs])
         out.chunks.append([chunks])
     return out

@@ -56,12 +56,44 @@ def test_syfis_steps_become_one_instruction_with_chunks():
     trajs = [{"scan": "s", "path_id": 7, "path": list("abcdef"), "heading": 1.5, "instructions": ["x"]},
              {"scan": "s", "path_id": 8, "path": list("ab"), "heading": 0.0, "instructions": []}]
     out = syfis_trajectories(rows, trajs)
-    assert out.records == [{"scan": "s", "path_id": 7, "path": list("abcdef"), "heading": 1.5,
+    assert out.records == [{"scan": "s", "path_id": "syfis-7", "source_path_id": 7, "path": list("abcdef"),
+                            "heading": 1.5,
                             "instructions": ["Walk forward. Go up the stairs. Turn left. Stop at the bed."]}]
     assert out.subs == [[["walk forward", "go up the stairs", "turn left", "stop at the bed"]]]
     # steps 2 and 4 have no row: the sub-instruction before each covers them (neighbours share a viewpoint)
     assert out.chunks == [[[(0, 1), (1, 3), (3, 5), (5, 5)]]]
     assert (out.no_rows, out.uncovered_steps) == (1, 2)
+
+
+def test_exported_syfis_ids_never_collide_with_r2r_under_the_loaders_id_rule(built, vocab, shared_data,
+                                                                            tmp_path):
+    """Issue 28 item 6: HAMT and DUET name instruction j of a record f"{path_id}_{j}"; a SyFiS export
+    merged with the R2R file it was built from (as --aug) must not reuse one of R2R's ids."""
+    proc = syfis("build", "--split", "val_seen", "--data-dir", shared_data, "--out", tmp_path / "real")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r2r_file = shared_data / "r2r" / "R2R_val_seen.json"
+    for data, r2r in ((built, None), (tmp_path / "real", r2r_file)):
+        out = tmp_path / f"hamt-{data.name}"
+        proc = syfis("export", "hamt", "--data", data, "--split", "val_seen", "--vocab", vocab, "--out", out)
+        assert proc.returncode == 0, proc.stderr
+        exported = json.loads((out / "SyFiS_val_seen_enc.json").read_text())
+        source = json.loads((r2r or _built_from(data)).read_text())
+        merged = _hamt_ids(source) + _hamt_ids(exported)
+        assert len(merged) == len(set(merged)), "an exported SyFiS instr_id is one of R2R's"
+        by_id = {str(r["path_id"]): r for r in source}
+        for rec in exported:  # the source path id kept in its own field, and the path is that path's
+            assert rec["path"] == by_id[str(rec["source_path_id"])]["path"]
+            assert rec["path_id"] == f"syfis-{rec['source_path_id']}"
+
+
+def _hamt_ids(records: list[dict]) -> list[str]:
+    return [f"{r['path_id']}_{j}" for r in records for j in range(len(r["instructions"]))]
+
+
+def _built_from(data):
+    from syfis.dataset import load_info
+
+    return load_info(data).splits["val_seen"].input_path("trajectories", data)
 
 
 def _hamt_items(path):
