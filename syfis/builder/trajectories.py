@@ -24,6 +24,7 @@ import pyarrow as pa
 
 from syfis.builder.ids import numeric_ids, plain_numbers
 from syfis.errors import DataError
+from syfis.io.jsonio import Utf8Reader
 
 _CHUNK = 1 << 22
 CHUNK_RECORDS = 16_384  # records per chunk of the record-by-record reader
@@ -35,7 +36,7 @@ def iter_json_array(path: Path) -> Iterator[object]:
     decoder = json.JSONDecoder()
     consumed = 0  # characters dropped from the front of the buffer, for error positions
     try:
-        f = path.open(encoding="utf-8")
+        raw = path.open("rb")
     except OSError as e:
         raise DataError(
             path,
@@ -43,15 +44,16 @@ def iter_json_array(path: Path) -> Iterator[object]:
             f"cannot read trajectory file: {e.strerror}",
             "check the path given to --trajectories / --data-dir",
         ) from None
-    with f:
+    with raw:
+        f = Utf8Reader(raw, path)  # as read_json decodes: a BOM accepted, a byte that is not UTF-8 named
         buf = f.read(_CHUNK)
-        eof = len(buf) < _CHUNK
+        eof = f.eof
         pos = 0
 
         def fill() -> None:
             nonlocal buf, pos, eof, consumed
             more = f.read(_CHUNK)
-            eof = len(more) < _CHUNK
+            eof = f.eof
             consumed += pos
             buf = buf[pos:] + more
             pos = 0
@@ -338,6 +340,8 @@ def _line_chunks(blocks: Iterator[bytearray], threads: int = 1) -> Iterator[Traj
                                unexpected_field_behavior="ignore") for id_type in (pa.int64(), pa.string())]
 
     def parse(block: bytearray) -> Trajectories | None:
+        if not _is_utf8(block):  # Arrow would take it: the record reader names the byte instead
+            return None
         block = _drop_record_commas(block)
         try:
             for option in options:
@@ -354,6 +358,17 @@ def _line_chunks(blocks: Iterator[bytearray], threads: int = 1) -> Iterator[Traj
         yield chunk
         if chunk is None:
             return
+
+
+def _is_utf8(block: bytearray) -> bool:
+    """Whether ``block`` is UTF-8 text; an ASCII block (R2R's are) is told by one numpy pass."""
+    if not block or int(np.frombuffer(block, dtype=np.uint8).max()) < 0x80:
+        return True
+    try:
+        block.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    return True
 
 
 def _line_chunk(pa, pc, pj, block: bytearray, options) -> Trajectories | None:
