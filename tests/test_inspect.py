@@ -274,6 +274,42 @@ def test_where_errors(clean, expr, message):
         apply_where(_table(clean), expr) if expr else parse_where(expr)
 
 
+@pytest.mark.parametrize(
+    "expr, message",
+    [  # issue 28 item 5: a value no row can have is a typo, said with the values there are
+        ("category=UPP", "--where category=UPP: no row can have category 'UPP' (category values: FORWARD, "
+                         "LEFT, RIGHT, UP, DOWN, STOP)"),
+        ("category!=LEFT|RIHGT", "no row can have category 'RIHGT'"),
+        ("split=valseen", "--where split=valseen: no row can have split 'valseen' (split values in this "
+                          "dataset: train, val_seen)"),
+        ("verb=jump", "no row can have verb 'jump' (verb values in this dataset: go down, go forward, go up, "
+                      "stop at, turn left, turn right)"),
+        ("negative_kind=medium", "no row can have negative_kind 'medium' (negative_kind values: hard, easy)"),
+    ],
+)
+def test_where_on_a_value_no_row_can_have_lists_the_known_values(clean, expr, message):
+    with pytest.raises(SyfisError) as e:
+        apply_where(_table(clean), expr)
+    assert message in str(e.value)
+
+
+def test_where_on_a_known_value_without_rows_still_selects_none(clean):
+    # UP is a category even where no row has it: 0 rows, not an error
+    import pyarrow.compute as pc
+
+    table = _table(clean)
+    no_up = table.filter(pc.not_equal(table.column("category"), "UP"))
+    assert apply_where(no_up, "category=UP").num_rows == 0 < apply_where(table, "category=UP").num_rows
+
+
+def test_cli_where_category_typo_is_one_line(clean):
+    result = run_cli("inspect", clean, "--samples", "2", "--where", "category=UPP")
+    assert result.exit_code == 1, result.output
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("error: --where category=UPP: no row can have"), result.stderr
+
+
 def test_samples_are_deterministic_and_independent_of_sharding(clean, tmp_path):
     resharded = write_fake_dataset(tmp_path / "other", layout={"train": (10, 3), "val_seen": (5, 2)})
     keys = [

@@ -19,6 +19,7 @@ import re
 from dataclasses import dataclass
 
 from syfis.errors import SyfisError
+from syfis.inspect.stats import CATEGORIES, NEGATIVE_KINDS
 
 OPERATORS = ("!=", "<=", ">=", "!~", "=", "<", ">", "~")
 _CONDITION = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_.]*)\s*(!=|<=|>=|!~|=|<|>|~)\s*(.*?)\s*$")
@@ -91,6 +92,7 @@ def _condition_mask(table, cond: Condition):
             f"also negative, negative_text, negative_kind)"
         )
     column = table.column(name).combine_chunks()
+    _check_known(column, cond)
     if pa.types.is_list(column.type) or pa.types.is_large_list(column.type):
         values = pc.list_flatten(column)
         parents = pc.list_parent_indices(column).to_numpy()
@@ -109,6 +111,33 @@ def _condition_mask(table, cond: Condition):
         raise SyfisError(f"--where {cond}: column {name} is not a list of negatives")
     hit = _match_mask(column, cond)
     return ~hit if cond.op in ("!=", "!~") else hit
+
+
+# Columns of a closed set of values: a value outside it is a typo, not a filter that matches no row.
+# None: the set is the values the dataset holds (its splits, its motion phrases).
+CLOSED = {"category": CATEGORIES, "negative_kind": NEGATIVE_KINDS, "split": None, "verb": None}
+
+
+def _check_known(column, cond: Condition) -> None:
+    """An ``=`` / ``!=`` value of a closed column that no row can have is an error listing the known
+    values (``category=UPP`` would otherwise select 0 rows and end well)."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    if cond.column not in CLOSED or cond.op not in ("=", "!="):
+        return
+    known = CLOSED[cond.column]
+    where = "" if known is not None else " in this dataset"
+    if known is None:
+        values = pc.list_flatten(column) if pa.types.is_list(column.type) else column
+        known = tuple(sorted(v for v in pc.unique(values).to_pylist() if v is not None))
+    fold = str.upper if cond.column == "category" else str.lower if cond.column == "negative_kind" else str
+    allowed = {fold(k) for k in known}
+    unknown = [v for v in cond.values if v.lower() not in ("null", "none") and fold(v) not in allowed]
+    if unknown:
+        shown = ", ".join(known[:30]) + (f", … ({len(known)} in all)" if len(known) > 30 else "")
+        raise SyfisError(f"--where {cond}: no row can have {cond.column} {unknown[0]!r} ({cond.column} "
+                         f"values{where}: {shown or 'none'})")
 
 
 def _match_mask(values, cond: Condition):
