@@ -49,7 +49,16 @@ def _print_summary(entry: dict, split: str, out: Path) -> None:
     state = (
         "complete" if entry["complete"] else f"{len(entry['shards'])} of {entry['num_shards']} shards present"
     )
-    console.print(f"wrote {out}/data/{split}-*.parquet ({state}), {out}/meta/info.json, {out}/README.md")
+    console.print(f"wrote {out}/data/{split}-*.parquet ({state}), {out}/meta/info.json, {_card(out)}")
+
+
+def _card(out: Path) -> str:
+    from syfis.builder.output import OutputDir
+
+    card = out / "README.md"
+    if OutputDir(out).owns(card.name):
+        return str(card)
+    return f"no dataset card ({card} is not the build's: kept)"
 
 
 def register(app: typer.Typer) -> None:

@@ -68,6 +68,7 @@ class SyfisGroup(TyperGroup):
 
     def invoke(self, ctx: click.Context):
         try:
+            _refuse_empty_paths(self, ctx)
             return super().invoke(ctx)
         except SyfisError as e:
             # escape: "[record 3]" in a message is text, not rich markup
@@ -92,6 +93,32 @@ class SyfisGroup(TyperGroup):
     def format_help(self, ctx: click.Context, formatter) -> None:
         tidy_help(self, ctx)
         return super().format_help(ctx, formatter)
+
+
+def _path_options(command) -> set[str]:
+    """The option names (``--out``, ``--json`` ...) of ``command`` that take a file or folder."""
+    names = set()
+    for param in getattr(command, "params", []):
+        annotation = getattr(getattr(param, "type_descriptor", None), "annotation", None)
+        if annotation is Path or Path in getattr(annotation, "__args__", ()):
+            names.update(o for o in param.opts if o.startswith("--"))
+    return names
+
+
+def _refuse_empty_paths(group: click.Group, ctx: click.Context) -> None:
+    """``--out ""`` is an error, not the current folder (which is what an empty path means to the OS):
+    checked on the raw arguments, since the parsed value is already ``Path(".")``."""
+    names = getattr(ctx, "_protected_args", None) or getattr(ctx, "protected_args", None) or []
+    command = group.get_command(ctx, names[0]) if names else None
+    if command is None or hasattr(command, "commands"):
+        return  # a nested group (derive, vocab) checks its own verbs
+    paths, args = _path_options(command), list(ctx.args)
+    for i, arg in enumerate(args):
+        option, eq, value = arg.partition("=")
+        if option in paths and ((eq and not value.strip()) or (not eq and i + 1 < len(args)
+                                                              and not args[i + 1].strip())):
+            raise SyfisError(f"{option} is empty: name a file or folder (an empty path would mean the "
+                             "current folder)")
 
 
 # --- options every compute verb shares (documented once, in docs/cli.md) -------------------------------

@@ -19,6 +19,22 @@ def _open(data_dir: Path | None):
     return data
 
 
+def _check_files(*options: tuple[str, Path | None]) -> None:
+    from syfis.io.owners import file_target
+
+    for option, path in options:
+        if path is not None:
+            file_target(path, option, "R2R.json")
+
+
+def _where(target: Path, out: Path | None, name: str, dataset: str) -> str:
+    """Where a derived file went, in full: without --out that is inside the data dir, and it says so."""
+    if out is not None:
+        return str(target.resolve())
+    return (f"{target.resolve()} (the data dir's {name} file, where --dataset {dataset} reads it; --out FILE "
+            "writes elsewhere)")
+
+
 def register(app: typer.Typer) -> None:
     derive_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                              help="Derive R4R and R2R-Last from R2R (neither is downloaded: docs/data.md).")
@@ -47,16 +63,18 @@ def register(app: typer.Typer) -> None:
         from syfis.derive.r4r import derive_r4r, read_r2r_for_r4r, write_r4r
         from syfis.world.episodes import read_fgr2r
 
+        _check_files(("--out", out), ("--fg-out", fg_out))
         data = _open(data_dir)
         graphs = data.graphs()
         source = data.r2r_file(split)
         r2r = read_r2r_for_r4r(source, graphs)
         result = derive_r4r(r2r, graphs, distance_threshold, heading_threshold, None if clean_join else "")
-        out = out or data.r4r_file(split)
-        write_r4r(result.records, out)
+        target = out or data.r4r_file(split)
+        write_r4r(result.records, target)
         s = result.summary()
         console.print(
-            f"{source.name}: {s['instructions']:,} instructions, {s['paths']:,} paths -> {out}\n"
+            f"{source.name}: {s['instructions']:,} instructions, {s['paths']:,} paths -> "
+            f"{_where(target, out, 'R4R', 'r4r')}\n"
             f"mean distance {s['mean_distance']:.2f} m (shortest {s['mean_shortest_path_distance']:.2f} m), "
             f"mean steps {s['mean_path_steps']:.2f} (shortest {s['mean_shortest_path_steps']:.2f}); pairs "
             f"filtered: {s['distance_filtered']:,} by distance, {s['heading_filtered']:,} by heading, "
@@ -67,9 +85,10 @@ def register(app: typer.Typer) -> None:
         if fg_file.is_file():
             fg, _problems = read_fgr2r(fg_file)
             records = fg_r4r_records(result.records, fg, {str(r["path_id"]): r["path"] for r in r2r})
-            target = fg_out or out.with_name(f"FG{out.name}")
-            write_fg_r4r(records, target)
-            console.print(f"FG-R2R chunks carried onto {len(records):,} paths -> {target}", highlight=False)
+            fg_target = fg_out or target.with_name(f"FG{target.name}")
+            write_fg_r4r(records, fg_target)
+            console.print(f"FG-R2R chunks carried onto {len(records):,} paths -> {fg_target.resolve()}",
+                          highlight=False)
 
     @derive_app.command("r2r-last")
     def r2r_last(
@@ -85,16 +104,17 @@ def register(app: typer.Typer) -> None:
         from syfis.io.jsonio import read_json
         from syfis.world.episodes import parse_episodes
 
+        _check_files(("--out", out))
         data = _open(data_dir)
         source = data.r2r_file(split)
         r2r = read_json(source)
         parse_episodes(r2r, source, ProblemSink(strict=True))
         records = derive_r2r_last(r2r)
-        out = out or data.r2r_last_file(split)
-        write_r2r_last(records, out)
+        target = out or data.r2r_last_file(split)
+        write_r2r_last(records, target)
         n = sum(len(r["instructions"]) for r in records)
         short = sum(len(t.split()) < 3 for r in records for t in r["instructions"])
-        console.print(f"{source.name}: {n:,} instructions ({short:,} last sentences under 3 words) -> {out}",
-                      highlight=False, soft_wrap=True)
+        console.print(f"{source.name}: {n:,} instructions ({short:,} last sentences under 3 words) -> "
+                      f"{_where(target, out, 'R2R-Last', 'r2r-last')}", highlight=False, soft_wrap=True)
 
     app.add_typer(derive_app, name="derive")

@@ -22,7 +22,8 @@ def register(app: typer.Typer) -> None:
             None, "--data-dir", help="Data dir whose --dataset file to export (default: the sample world)."
         ),
         dataset: str = typer.Option(
-            "r2r", "--dataset", help="r2r, r4r or r2r-last: the episode file of --data-dir (not with --data)."
+            None, "--dataset", show_default=False,
+            help="r2r (default), r4r or r2r-last: the episode file of --data-dir (not with --data).",
         ),
         episodes: Path = typer.Option(
             None, "--episodes", help="An R2R-schema file to export in --dataset's place (its layout name)."
@@ -36,16 +37,22 @@ def register(app: typer.Typer) -> None:
         """Write the layout another agent's loader reads (docs/data.md "Export")."""
         from syfis.errors import SyfisError
         from syfis.export import FORMATS, SOURCES, out_name
+        from syfis.io.owners import check_replaceable, record_owners
 
         fmt = fmt.lower()
         if fmt not in FORMATS:
             raise SyfisError(f"FORMAT {fmt!r}: use {', '.join(FORMATS)}")
         if data is not None and (data_dir is not None or episodes is not None):
             raise SyfisError("--data (a SyFiS build) exports its own split: drop --data-dir / --episodes")
+        if data is not None and dataset is not None:
+            raise SyfisError(f"--dataset {dataset} chooses the episode file of --data-dir; --data (a SyFiS "
+                             "build) exports its own split: drop one of them")
+        dataset = dataset or "r2r"
         source = "syfis" if data is not None else dataset
         if source not in SOURCES:
             raise SyfisError(f"--dataset {dataset!r}: use r2r, r4r or r2r-last")
-        target = out / out_name(fmt, source, split)  # an impossible pair fails before any reading
+        name = out_name(fmt, source, split)  # an impossible pair fails before any reading
+        target = check_replaceable(out, name, "export")
         if fmt != "fgr2r" and vocab is None:
             raise SyfisError(f"{fmt} reads BERT token ids (instr_encodings): pass --vocab vocab.txt of "
                              "bert-base-uncased (the one that comes with PREVALENT's weights)")
@@ -62,6 +69,7 @@ def register(app: typer.Typer) -> None:
         from syfis.export import write_records
 
         write_records(records, target)
+        record_owners(out, "export", [name])
         n = sum(len(r["instructions"]) for r in records)
         console.print(f"{len(records):,} paths, {n:,} instructions -> {target}", highlight=False)
 
@@ -79,7 +87,10 @@ def _read(source: str, split: str, data: Path | None, data_dir: Path | None, dat
 
         info = load_info(data, missing_ok=True)
         entry = info.splits.get(split) if info is not None else None
-        file = entry.input_path("trajectories", data) if entry is not None else None
+        if entry is None:
+            raise DataError(data, split, f"no split {split!r} in this SyFiS build (splits: "
+                            f"{', '.join(info.splits) if info is not None else 'none: no meta/info.json'})")
+        file = entry.input_path("trajectories", data)
         if file is None or not file.is_file():
             raise DataError(data, split, f"the trajectory file the split was built from is missing ({file})",
                             "export on the machine that built it, or rebuild the split")
@@ -92,9 +103,22 @@ def _read(source: str, split: str, data: Path | None, data_dir: Path | None, dat
                               "sub-instruction[/]", highlight=False)
         check_records(built.records, file)
         return built.records, (built.subs, built.chunks)
-    file = episodes if episodes is not None else open_data_dir(data_dir).episodes_file(dataset, split)
+    file = episodes if episodes is not None else _episodes_file(open_data_dir(data_dir), dataset, split)
     records = read_json(file)
     if not isinstance(records, list):
         raise DataError(file, "", "not an R2R-schema list of records")
     check_records(records, file)
     return records, (r2r_last_fg(records) if source == "r2r-last" else None)
+
+
+def _episodes_file(data, dataset: str, split: str) -> Path:
+    """The data dir's ``dataset`` file of ``split``; a missing one names the splits that have one."""
+    from syfis.errors import DataError
+
+    file = data.episodes_file(dataset, split)
+    if not file.is_file():
+        have = [s for s in data.splits() if data.episodes_file(dataset, s).is_file()]
+        derive = "" if dataset == "r2r" else f"; make it with `syfis derive {dataset} --split {split}`"
+        raise DataError(file, "", f"no {dataset} file for split {split!r} (splits with one: "
+                        f"{', '.join(have) or 'none'}{derive})")
+    return file

@@ -43,8 +43,12 @@ def register(app: typer.Typer) -> None:
         """
         from syfis.encode.images import ENCODERS, clip_encoder, make_features, resnet152_encoder, write_tsv
         from syfis.errors import SyfisError
+        from syfis.io.owners import file_target
         from syfis.runtime.devices import resolve_device
 
+        file_target(out, "--out", "features.h5")
+        if tsv is not None:
+            file_target(tsv, "--tsv", "features.tsv")
         if encoder not in ENCODERS:
             raise SyfisError(f"--encoder {encoder!r}: use {' or '.join(ENCODERS)}")
         if views is None:

@@ -61,6 +61,11 @@ def register(app: typer.Typer) -> None:
         """
         from syfis.builder.rebuild import rebuild_command
         from syfis.inspect.run import InspectRequest, run_inspect
+        from syfis.io.owners import file_target
+
+        for option, target in (("--json", json_file), ("--html", html)):
+            if target is not None:  # before any work, so that nothing is left half done
+                file_target(target, option, f"report.{option[2:]}")
 
         request = InspectRequest(
             out=out,

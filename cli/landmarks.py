@@ -97,13 +97,15 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Detect landmarks per view into the cached landmark table (views already there are reused)."""
         setup_compute(threads, progress_every, torch_verb=False)
+        from syfis.io.owners import file_target
         from syfis.landmarks import detect, make_detector
         from syfis.landmarks.clip import default_vocabulary_path
         from syfis.landmarks.distributed import dist_context
 
+        table_path = file_target(table or Path("landmarks") / f"{detector}.parquet", "--table",
+                                 "landmarks.parquet")
         data = open_data_dir(data_dir)
         wanted, what = _views(data, split, trajectories, all_views)
-        table_path = table or Path("landmarks") / f"{detector}.parquet"
         if detector == "annotations":
             options = {"annotations": annotations or data.annotations_dir, "mapping": mapping, "top_k": top_k}
         elif detector == "clip":

@@ -26,9 +26,11 @@ def register(app: typer.Typer) -> None:
         from syfis.builder.augment import check_counts, sample_paths, train_scans, write_r2r
         from syfis.data.datadir import DataDir
         from syfis.errors import SyfisError
+        from syfis.io.owners import file_target
         from syfis.runtime.progress import JobProgress
 
         check_counts(num, min_moves, max_moves)  # before any output
+        file_target(out, "--out", "paths.json")
         if data_dir is None:
             from syfis.sample import default_sample_world
 

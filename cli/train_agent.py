@@ -40,6 +40,9 @@ def register(app: typer.Typer) -> None:
         resume: bool = typer.Option(
             False, "--resume", help="Continue the run in --out exactly, from OUT/latest.pt."
         ),
+        overwrite: bool = typer.Option(
+            False, "--overwrite", help="Replace the earlier agent run in --out (its files only)."
+        ),
         blank_instructions: bool = typer.Option(
             False, "--blank-instructions", help="Replace every instruction by an empty one (ablation)."
         ),
@@ -83,6 +86,7 @@ def register(app: typer.Typer) -> None:
         from syfis.agent.config import load_config
         from syfis.agent.train import TrainSetup, train
         from syfis.cli.eval_agent import print_metrics
+        from syfis.cli.runs import run_folder
         from syfis.runtime.devices import default_preset, resolve_device
 
         if wandb:
@@ -92,6 +96,7 @@ def register(app: typer.Typer) -> None:
         setup_compute(threads, progress_every)
         torch_device = resolve_device(device)
         preset = default_preset(preset, torch_device)
+        folder = run_folder(out, "train-agent", resume=resume, overwrite=overwrite)  # refused before any work
         data = open_data_dir(data_dir, features=True)
         if not resume:  # a resumed run keeps its checkpoint's config
             console.print(f"preset {preset} on {torch_device}", highlight=False)
@@ -113,7 +118,8 @@ def register(app: typer.Typer) -> None:
             val_file=val_episodes, strict_pretrained=strict_pretrained, device=device,
             wandb=wandb, allow_encoder_mismatch=allow_encoder_mismatch,
         )
-        summary = train(config, setup)
+        with folder:
+            summary = train(config, setup)
         for line in summary["skipped"]:
             err_console.print(f"[yellow]{line}[/]", highlight=False)
         if summary["final"]:

@@ -52,6 +52,8 @@ def register(app: typer.Typer) -> None:
         steps: int = typer.Option(None, "--steps", help="Train until this global step."),
         resume: bool = typer.Option(False, "--resume",
                                     help="Continue the run in --out exactly, from OUT/checkpoint.pt."),
+        overwrite: bool = typer.Option(False, "--overwrite",
+                                       help="Replace the earlier translator run in --out (its files only)."),
         blind_vision: bool = typer.Option(False, "--blind-vision",
                                           help="Zero the visual features: the language-only baseline."),
         workers: int = typer.Option(None, "--workers", help="DataLoader worker processes."),
@@ -71,6 +73,7 @@ def register(app: typer.Typer) -> None:
         Multi-process: torchrun --nproc_per_node N -m syfis.cli.app train-translator --data OUT --features F
         --out RUN (the same options).
         """
+        from syfis.cli.runs import run_folder
         from syfis.runtime.devices import default_preset, resolve_device
         from syfis.runtime.distributed import cleanup
         from syfis.translator.config import load_config
@@ -83,23 +86,25 @@ def register(app: typer.Typer) -> None:
         setup_compute(threads, progress_every)
         torch_device = resolve_device(device)
         preset = default_preset(preset, torch_device)
-        resume_from = None
-        if resume:
-            from syfis.errors import SyfisError
+        with run_folder(out, "train-translator", resume=resume, overwrite=overwrite):
+            resume_from = None
+            if resume:
+                from syfis.errors import SyfisError
 
-            resume_from = out / CHECKPOINT_NAME
-            if not resume_from.is_file():
-                raise SyfisError(f"--resume: no {CHECKPOINT_NAME} in {out}; start a run without --resume")
-        feature_path = resolve_features(data, features, split)
-        if resume_from is None:  # a resumed run keeps its checkpoint's config
-            console.print(f"preset {preset} on {torch_device}", highlight=False)
-        config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
-                             num_workers=workers)
-        try:
-            ckpt = train(data, feature_path, out, config=config, split=split, val_splits=tuple(val_split),
-                         resume=resume_from, steps=steps, console=console, device=device, curve=not no_curve,
-                         text_encoder=text_encoder, vocab_txt=vocab, wandb=wandb)
-        finally:
-            cleanup()  # under torchrun: leave the process group, whatever happened
+                resume_from = out / CHECKPOINT_NAME
+                if not resume_from.is_file():
+                    raise SyfisError(f"--resume: no {CHECKPOINT_NAME} in {out}; start a run without --resume")
+            feature_path = resolve_features(data, features, split)
+            if resume_from is None:  # a resumed run keeps its checkpoint's config
+                console.print(f"preset {preset} on {torch_device}", highlight=False)
+            config = load_config(preset, config_file, blind_vision=True if blind_vision else None,
+                                 num_workers=workers)
+            try:
+                ckpt = train(data, feature_path, out, config=config, split=split,
+                             val_splits=tuple(val_split), resume=resume_from, steps=steps, console=console,
+                             device=device, curve=not no_curve, text_encoder=text_encoder, vocab_txt=vocab,
+                             wandb=wandb)
+            finally:
+                cleanup()  # under torchrun: leave the process group, whatever happened
         curve = "" if no_curve else f"\ncurve: {out / 'curve.png'}"
         console.print(f"checkpoint: {ckpt}\nlog: {out / 'log.jsonl'}{curve}")

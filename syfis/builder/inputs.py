@@ -11,8 +11,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from syfis.builder.config import DETECTOR_OPTIONS, BuildConfig
-from syfis.builder.output import OutputDir
+from syfis.builder.output import LANDMARKS_DIR, OutputDir
 from syfis.errors import DataError, SyfisError
+from syfis.io.owners import file_target
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,9 @@ def resolve_detector(config: BuildConfig, inputs: Inputs, out: OutputDir) -> Bui
 
     A given ``--landmark-table`` that exists, with no ``--detector``, is used as it is (detector None).
     """
-    table_path = Path(config.landmark_table) if config.landmark_table else None
+    table_path = None
+    if config.landmark_table:  # a folder given where the table goes is refused, not written beside
+        table_path = file_target(config.landmark_table, "--landmark-table", "landmarks.parquet")
     if (
         config.detector is None
         and table_path is not None
@@ -86,5 +89,5 @@ def resolve_detector(config: BuildConfig, inputs: Inputs, out: OutputDir) -> Bui
         dirs = data.views_dirs()
         if dirs:
             options = replace(options, views=str(dirs[0]))
-    table_path = table_path or out.root / "landmarks" / f"{name}.parquet"
+    table_path = table_path or out.root / LANDMARKS_DIR / f"{name}.parquet"
     return replace(config, detector=name, detector_options=options, landmark_table=str(table_path))

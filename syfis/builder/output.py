@@ -27,6 +27,7 @@ from pathlib import Path
 from syfis import dataset as ds
 from syfis.dataset import DatasetInfo, ShardCounts, shard_name, write_json_atomic
 from syfis.errors import SyfisError
+from syfis.io.owners import claim_folder, owner_of
 
 INFO_FORMAT = ds.INFO_FORMAT
 __all__ = ["INFO_FORMAT", "OutputDir", "BuildLocked", "dataset_card", "shard_name", "write_card",
@@ -50,12 +51,47 @@ def tree_bytes(folder: Path) -> int:
     return total
 
 
+BUILD_VERB = "build"
+LANDMARKS_DIR = "landmarks"  # the default landmark tables: OUT/landmarks/<detector>.parquet
+BUILD_ENTRIES = (ds.DATA_DIR, ds.META_DIR, LANDMARKS_DIR, ds.CARD_PATH)
+
+
+def _built_before_owners(folder: Path, name: str) -> bool:
+    """A folder built (or being built) by a syfis that kept no ownership record: meta/ with a build's
+    info.json, shard records or lock files; and a card that is the build's own (its YAML header and
+    first line), not a README the user put there."""
+    meta = folder / ds.META_DIR
+    built = ((folder / ds.INFO_PATH).is_file() or (folder / ds.RECORDS_DIR).is_dir()
+             or any(meta.glob(".build-*.lock")))
+    if name not in BUILD_ENTRIES or not built:
+        return False
+    if name != ds.CARD_PATH:
+        return True
+    try:
+        head = (folder / name).read_text(encoding="utf-8")[:2000]
+    except (OSError, UnicodeDecodeError):
+        return False
+    return head.startswith("---\nconfigs:\n") and "Built by `syfis build`" in head
+
+
+LEGACY = {BUILD_VERB: _built_before_owners}
+
+
 class OutputDir:
     def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
         self.data = self.root / ds.DATA_DIR
         self.meta = self.root / ds.META_DIR
         self.records = self.root / ds.RECORDS_DIR
+
+    def claim(self, overwrite: bool):
+        """The folder as the build's (:func:`syfis.io.owners.claim_folder`): one holding files no build
+        wrote is refused unless ``overwrite``, and those files are never replaced."""
+        return claim_folder(self.root, BUILD_VERB, BUILD_ENTRIES, overwrite=overwrite, legacy=LEGACY)
+
+    def owns(self, name: str) -> bool:
+        """Whether ``name`` (a top-level entry) is the build's to replace: its own, or not there yet."""
+        return not (self.root / name).exists() or owner_of(self.root, name, LEGACY) == BUILD_VERB
 
     def prepare(self) -> None:
         for d in (self.data, self.records):
@@ -220,13 +256,13 @@ class OutputDir:
         if not self.root.is_dir():
             return f"nothing is kept ({self.root} was removed: no shard or landmark table was complete)"
         shards = [p for p in self.data.glob(f"{split}-*-of-*.parquet")] if self.data.is_dir() else []
-        tables = sorted((self.root / "landmarks").glob("*.parquet"))
+        tables = sorted((self.root / LANDMARKS_DIR).glob("*.parquet"))
         parts = []
         if shards:
             parts.append(f"{len(shards)} complete shard(s) of {split}")
         if tables:
             parts.append(f"the landmark table {tables[0].relative_to(self.root)}" if len(tables) == 1
-                         else f"{len(tables)} landmark tables in {self.root / 'landmarks'}")
+                         else f"{len(tables)} landmark tables in {self.root / LANDMARKS_DIR}")
         return "kept: " + " and ".join(parts) if parts else "no shard or landmark table is kept yet"
 
 
@@ -292,6 +328,9 @@ def dataset_card(info: DatasetInfo) -> str:
 
 
 def write_card(out: OutputDir, info: DatasetInfo) -> None:
+    """OUT/README.md, unless a README.md the build did not write is there (the user's: kept)."""
+    if not out.owns(ds.CARD_PATH):
+        return
     tmp = out.root / f".{ds.CARD_PATH}.{os.getpid()}.tmp"
     try:
         tmp.write_text(dataset_card(info), encoding="utf-8")

@@ -194,21 +194,22 @@ class _FullBeforeShards(Exception):
 
 def _run_build(config: BuildConfig, out: OutputDir, say, progress_factory, allow_empty: bool) -> dict:
     started = time.perf_counter()
-    created = [d for d in (out.root, out.meta) if not d.exists()]
-    try:
-        with out.build_lock(config.split, config.shard_index):
-            try:
-                return _build_locked(config, out, started, say, progress_factory, allow_empty)
-            except KeyboardInterrupt:  # Ctrl-C mid-shard: under the lock, the temporaries are ours
-                _remove_interrupted(out, config.split, config.shard_index)
-                raise
-            finally:
-                if out.meta in created:
-                    out.drop_locks_if_unused()
-    finally:
-        for d in reversed(created):  # a build that failed before writing anything leaves no folder
-            if d.is_dir() and not any(d.iterdir()):
-                d.rmdir()
+    with out.claim(overwrite=bool(config.overwrite)):  # a folder of the user's files is refused first
+        created = [d for d in (out.root, out.meta) if not d.exists()]
+        try:
+            with out.build_lock(config.split, config.shard_index):
+                try:
+                    return _build_locked(config, out, started, say, progress_factory, allow_empty)
+                except KeyboardInterrupt:  # Ctrl-C mid-shard: under the lock, the temporaries are ours
+                    _remove_interrupted(out, config.split, config.shard_index)
+                    raise
+                finally:
+                    if out.meta in created:
+                        out.drop_locks_if_unused()
+        finally:
+            for d in reversed(created):  # a build that failed before writing anything leaves no folder
+                if d.is_dir() and not any(d.iterdir()):
+                    d.rmdir()
 
 
 def _remove_interrupted(out: OutputDir, split: str, shard_index: int | None) -> None:
