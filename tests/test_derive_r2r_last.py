@@ -127,3 +127,24 @@ def test_real_val_unseen_through_the_command(shared_data, tmp_path):
     assert last[1125][2] == "Go to the pool table."
     assert last[6007][1].endswith("and stop right before the rug.")
     assert not any("\n" in t or "\r" in t for texts in last.values() for t in texts)
+
+
+def test_derive_says_in_one_line_where_it_wrote(tmp_path, sample_world):
+    """Issue 28 item 7: by default the file goes into the data dir; the verb says so, with the full path."""
+    import shutil
+
+    data = tmp_path / "data"
+    for folder in ("r2r", "connectivity"):  # what the verb reads; no r2r_last/ yet
+        shutil.copytree(sample_world.root / folder, data / folder)
+    result = run_cli("derive", "r2r-last", "--split", "val_seen", "--data-dir", data)
+    assert result.exit_code == 0, result.output
+    target = (data / "r2r_last" / "R2R-Last_val_seen.json").resolve()
+    lines = [line for line in result.stdout.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stdout
+    assert lines[0].startswith("R2R_val_seen.json: ") and lines[0].endswith(
+        f"-> {target} (the data dir's R2R-Last file, where --dataset r2r-last reads it; --out FILE writes "
+        "elsewhere)"), lines[0]
+    assert json.loads(target.read_text())
+    out = tmp_path / "mine.json"
+    result = run_cli("derive", "r2r-last", "--split", "val_seen", "--data-dir", data, "--out", out)
+    assert result.stdout.strip().endswith(f"-> {out.resolve()}"), result.stdout

@@ -12,7 +12,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import REPO
+from conftest import REPO, run_cli
 
 from syfis.export import bert_words, syfis_trajectories, with_encodings
 from syfis.text.tokenizer import WordPieceTokenizer
@@ -184,3 +184,31 @@ def test_impossible_exports_are_one_line(vocab, tmp_path):
     assert proc.returncode == 1 and "FGR4R_<split>.json" in proc.stderr
     proc = syfis("export", "rxr", "--split", "val_seen", "--out", tmp_path)
     assert proc.returncode == 1 and "use hamt, duet, fgr2r" in proc.stderr
+
+
+def _one_line(result) -> str:
+    assert result.exit_code == 1, result.output
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    return lines[0]
+
+
+def test_an_unknown_split_lists_the_splits_there_are(built, sample_world, vocab, tmp_path):
+    """Issue 28 item 7: a mistyped --split names the splits that exist, for a build and a data dir."""
+    line = _one_line(run_cli("export", "fgr2r", "--data", built, "--split", "valseen", "--out", tmp_path))
+    assert line == (f"error: {built} [valseen]: no split 'valseen' in this SyFiS build (splits: val_seen)")
+    line = _one_line(run_cli("export", "hamt", "--split", "valseen", "--data-dir", sample_world.root,
+                             "--vocab", vocab, "--out", tmp_path))
+    assert line.startswith(f"error: {sample_world.r2r_file('valseen')}: no r2r file for split 'valseen' "
+                           "(splits with one: train, val_seen, val_unseen"), line
+    assert not any(tmp_path.iterdir())
+
+
+def test_data_with_dataset_is_refused(built, vocab, tmp_path):
+    """Issue 28 item 7: --dataset chooses a data dir's file; with --data (a SyFiS build) it is refused,
+    not ignored."""
+    line = _one_line(run_cli("export", "hamt", "--data", built, "--dataset", "r4r", "--split", "val_seen",
+                             "--vocab", vocab, "--out", tmp_path))
+    assert line == ("error: --dataset r4r chooses the episode file of --data-dir; --data (a SyFiS build) "
+                    "exports its own split: drop one of them")
+    assert not any(tmp_path.iterdir())
