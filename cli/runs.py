@@ -11,10 +11,10 @@ from pathlib import Path
 
 def run_folder(out: Path, verb: str, *, resume: bool, overwrite: bool) -> contextlib.AbstractContextManager:
     """The run folder check of the training verbs (:func:`syfis.io.owners.claim_run_folder`), made at
-    once; the returned context holds the folder for the run. Refused
-    when it holds another run or a finished one without ``--resume`` / ``--overwrite``. Runs of a syfis
-    older than the ownership record are known by their checkpoints. Under torchrun only rank 0 checks
-    (the others would see the files rank 0 has just begun to write)."""
+    once; the returned context holds the folder for the run. Refused when it holds another run, or a
+    finished one without ``--resume`` / ``--overwrite``. Runs of a syfis older than the ownership record
+    are known by their checkpoints. Under torchrun only rank 0 checks (the others would see the files
+    rank 0 has just begun to write)."""
     from syfis.agent.train import BEST, LATEST
     from syfis.io.owners import claim_run_folder
     from syfis.translator.train import CHECKPOINT_NAME
