@@ -139,11 +139,12 @@ def test_clip_feature_options_reach_the_detector(tmp_path):
     existing = tmp_path / "existing"
     existing.mkdir()
     (existing / "notes.txt").write_text("mine")
-    for out in (tmp_path / "o", existing):
+    for out in (tmp_path / "o", existing):  # --overwrite: write beside the user's notes.txt (issue 28)
         result = run_cli("build", "--split", "val_unseen", "--detector", "clip", "--image-embeddings",
                          features, "--clip-model", "ViT-B-32", "--clip-pretrained", "random",
-                         "--feature-stage", "nope", "--out", out)
+                         "--feature-stage", "nope", "--out", out, "--overwrite")
         assert result.exit_code == 1
         assert "--feature-stage 'nope': expected one of auto, joint, pre-ln-post, pre-proj" in result.output
     assert not (tmp_path / "o").exists()
-    assert [p.name for p in existing.iterdir()] == ["notes.txt"]  # its meta/ (with the locks) removed
+    # its meta/ (with the locks) and the ownership record removed
+    assert [p.name for p in existing.iterdir()] == ["notes.txt"]
