@@ -12,7 +12,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import REPO
+from conftest import REPO, run_cli
 
 from syfis.export import bert_words, syfis_trajectories, with_encodings
 from syfis.text.tokenizer import WordPieceTokenizer
@@ -56,12 +56,44 @@ def test_syfis_steps_become_one_instruction_with_chunks():
     trajs = [{"scan": "s", "path_id": 7, "path": list("abcdef"), "heading": 1.5, "instructions": ["x"]},
              {"scan": "s", "path_id": 8, "path": list("ab"), "heading": 0.0, "instructions": []}]
     out = syfis_trajectories(rows, trajs)
-    assert out.records == [{"scan": "s", "path_id": 7, "path": list("abcdef"), "heading": 1.5,
+    assert out.records == [{"scan": "s", "path_id": "syfis-7", "source_path_id": 7, "path": list("abcdef"),
+                            "heading": 1.5,
                             "instructions": ["Walk forward. Go up the stairs. Turn left. Stop at the bed."]}]
     assert out.subs == [[["walk forward", "go up the stairs", "turn left", "stop at the bed"]]]
     # steps 2 and 4 have no row: the sub-instruction before each covers them (neighbours share a viewpoint)
     assert out.chunks == [[[(0, 1), (1, 3), (3, 5), (5, 5)]]]
     assert (out.no_rows, out.uncovered_steps) == (1, 2)
+
+
+def test_exported_syfis_ids_never_collide_with_r2r_under_the_loaders_id_rule(built, vocab, shared_data,
+                                                                            tmp_path):
+    """Issue 28 item 6: HAMT and DUET name instruction j of a record f"{path_id}_{j}"; a SyFiS export
+    merged with the R2R file it was built from (as --aug) must not reuse one of R2R's ids."""
+    proc = syfis("build", "--split", "val_seen", "--data-dir", shared_data, "--out", tmp_path / "real")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r2r_file = shared_data / "r2r" / "R2R_val_seen.json"
+    for data, r2r in ((built, None), (tmp_path / "real", r2r_file)):
+        out = tmp_path / f"hamt-{data.name}"
+        proc = syfis("export", "hamt", "--data", data, "--split", "val_seen", "--vocab", vocab, "--out", out)
+        assert proc.returncode == 0, proc.stderr
+        exported = json.loads((out / "SyFiS_val_seen_enc.json").read_text())
+        source = json.loads((r2r or _built_from(data)).read_text())
+        merged = _hamt_ids(source) + _hamt_ids(exported)
+        assert len(merged) == len(set(merged)), "an exported SyFiS instr_id is one of R2R's"
+        by_id = {str(r["path_id"]): r for r in source}
+        for rec in exported:  # the source path id kept in its own field, and the path is that path's
+            assert rec["path"] == by_id[str(rec["source_path_id"])]["path"]
+            assert rec["path_id"] == f"syfis-{rec['source_path_id']}"
+
+
+def _hamt_ids(records: list[dict]) -> list[str]:
+    return [f"{r['path_id']}_{j}" for r in records for j in range(len(r["instructions"]))]
+
+
+def _built_from(data):
+    from syfis.dataset import load_info
+
+    return load_info(data).splits["val_seen"].input_path("trajectories", data)
 
 
 def _hamt_items(path):
@@ -152,3 +184,31 @@ def test_impossible_exports_are_one_line(vocab, tmp_path):
     assert proc.returncode == 1 and "FGR4R_<split>.json" in proc.stderr
     proc = syfis("export", "rxr", "--split", "val_seen", "--out", tmp_path)
     assert proc.returncode == 1 and "use hamt, duet, fgr2r" in proc.stderr
+
+
+def _one_line(result) -> str:
+    assert result.exit_code == 1, result.output
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    return lines[0]
+
+
+def test_an_unknown_split_lists_the_splits_there_are(built, sample_world, vocab, tmp_path):
+    """Issue 28 item 7: a mistyped --split names the splits that exist, for a build and a data dir."""
+    line = _one_line(run_cli("export", "fgr2r", "--data", built, "--split", "valseen", "--out", tmp_path))
+    assert line == (f"error: {built} [valseen]: no split 'valseen' in this SyFiS build (splits: val_seen)")
+    line = _one_line(run_cli("export", "hamt", "--split", "valseen", "--data-dir", sample_world.root,
+                             "--vocab", vocab, "--out", tmp_path))
+    assert line.startswith(f"error: {sample_world.r2r_file('valseen')}: no r2r file for split 'valseen' "
+                           "(splits with one: train, val_seen, val_unseen"), line
+    assert not any(tmp_path.iterdir())
+
+
+def test_data_with_dataset_is_refused(built, vocab, tmp_path):
+    """Issue 28 item 7: --dataset chooses a data dir's file; with --data (a SyFiS build) it is refused,
+    not ignored."""
+    line = _one_line(run_cli("export", "hamt", "--data", built, "--dataset", "r4r", "--split", "val_seen",
+                             "--vocab", vocab, "--out", tmp_path))
+    assert line == ("error: --dataset r4r chooses the episode file of --data-dir; --data (a SyFiS build) "
+                    "exports its own split: drop one of them")
+    assert not any(tmp_path.iterdir())
