@@ -12,6 +12,7 @@ from syfis.cli import (
     derive,
     download,
     eval_agent,
+    eval_landmarks,
     eval_motion,
     eval_translator,
     export,
@@ -42,7 +43,7 @@ vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                         help="Derive the vocabularies syfis ships in vocab/ (motion verbs, landmarks, "
                         "spatial words per landmark).")
 
-for module in (info, validate, download, eval_motion, landmarks, build, paths, inspect,
+for module in (info, validate, download, eval_motion, eval_landmarks, landmarks, build, paths, inspect,
                train_translator, eval_translator, train_agent, eval_agent, derive, export, features):
     module.register(app)
 for module in (vocab_motion, vocab_landmarks, vocab_spatial):
