@@ -7,7 +7,8 @@ docs/landmarks.md "Measuring landmarks").
   or the STOP (s = n−1). A sub-instruction whose chunk is (a, b) (0-based inclusive viewpoints) covers the
   moves a ≤ s < b, the single step a when a = b, and the STOP when b = n−1.
 - **Match.** A landmark is named by a sub-instruction when its head noun (its last word) is among the
-  sub-instruction's words, a plural s folded on both sides ("chairs" names "dining chair").
+  sub-instruction's words, a plural s (or es after ch, sh, x, ss) folded on both sides ("chairs" names
+  "dining chair", "couches" names "couch").
 - **Agreement** of one sub-instruction: at least one row of the steps it covers has a named landmark.
   Over covered = agreed / sub-instructions with ≥ 1 row; over all = agreed / all sub-instructions.
 - **Permuted**: the same with the landmarks shuffled across rows (seeded): what words that are not
@@ -51,9 +52,12 @@ class SubInstruction:
 
 
 def fold(word: str) -> str:
-    """The plural s folded ("chairs" → "chair"; short words like "bus" kept)."""
+    """The plural s folded: "chairs" → "chair", "couches" → "couch", "boxes" → "box"; "glass" and short
+    words ("bus") kept."""
     word = word.lower()
-    return word[:-1] if len(word) > 3 and word.endswith("s") and not word.endswith("ss") else word
+    if len(word) <= 3 or not word.endswith("s") or word.endswith("ss"):
+        return word
+    return word[:-2] if word.endswith(("ches", "shes", "xes", "sses")) else word[:-1]
 
 
 def head_noun(landmark: str) -> str:
