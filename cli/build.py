@@ -46,10 +46,20 @@ def _print_summary(entry: dict, split: str, out: Path) -> None:
         f"anchors missing {entry['anchor_missing']:,}, phrases not fitting their landmark "
         f"(fallback) {entry['phrase_fallback']:,}"
     )
+    _print_tiers(entry)
     state = (
         "complete" if entry["complete"] else f"{len(entry['shards'])} of {entry['num_shards']} shards present"
     )
     console.print(f"wrote {out}/data/{split}-*.parquet ({state}), {out}/meta/info.json, {out}/README.md")
+
+
+def _print_tiers(entry: dict) -> None:
+    """The rows of each landmark tier (--landmark-rule default): docs/build.md "Landmark tiers"."""
+    tiers = entry.get("tiers") or {}
+    if tiers:
+        reasons = ", ".join(f"{k} {v:,}" for k, v in (entry.get("motion_only_reasons") or {}).items())
+        console.print("landmark tiers: " + ", ".join(f"{k} {v:,}" for k, v in tiers.items())
+                      + (f" (motion only: {reasons})" if reasons else ""))
 
 
 def register(app: typer.Typer) -> None:
@@ -105,6 +115,7 @@ def register(app: typer.Typer) -> None:
             None, "--config", help="YAML/JSON file; keys are these flag names (- or _). CLI overrides it."
         ),
         motion_rule: str = typer.Option(None, "--motion-rule", help="paper | reference | goal."),
+        landmark_rule: str = typer.Option(None, "--landmark-rule", help="default (tiers) | paper."),
         theta_h: float = typer.Option(None, "--theta-h", help="paper rule: heading threshold, degrees."),
         theta_e: float = typer.Option(None, "--theta-e", help="paper rule: elevation threshold, degrees."),
         phrases: Path = typer.Option(
@@ -144,7 +155,7 @@ def register(app: typer.Typer) -> None:
             "split": split, "data_dir": data_dir, "trajectories": trajectories, "detector": detector,
             "annotations": annotations, "mapping": mapping, "views": views,
             "image_embeddings": image_embeddings, "feature_stage": feature_stage, "clip_model": clip_model,
-            "clip_pretrained": clip_pretrained,
+            "clip_pretrained": clip_pretrained, "landmark_rule": landmark_rule,
             "vocab": vocab, "prompt": prompt, "tau": tau, "top_k": top_k, "device": device,
             "landmark_table": landmark_table, "out": out, "workers": workers, "num_shards": num_shards,
             "shard_index": shard_index, "seed": seed, "motion_rule": motion_rule, "theta_h": theta_h,

@@ -92,6 +92,10 @@ SCHEMA = pa.schema(
         ("instructions", pa.list_(pa.string())),
     ]
 )
+# Builds of `--landmark-rule default` add one last column: the tier the row's landmark came from
+# (docs/build.md "Landmark tiers"); the paper's rule writes SCHEMA as it was, byte for byte.
+TIER_COLUMN = "tier"
+SCHEMA_WITH_TIER = SCHEMA.append(pa.field(TIER_COLUMN, pa.string()))
 
 # --- shard names ---------------------------------------------------------------------------------
 
@@ -217,6 +221,9 @@ class ShardCounts:
     dropped_steps: dict[str, int] = field(default_factory=dict)  # reason -> steps
     categories: dict[str, int] = field(default_factory=dict)  # category -> rows
     rows_by_num_negatives: dict[str, int] = field(default_factory=dict)  # "k" -> rows with k negatives
+    # --landmark-rule default: rows per landmark tier, motion-only rows per reason (empty under paper)
+    tiers: dict[str, int] = field(default_factory=dict)
+    motion_only_reasons: dict[str, int] = field(default_factory=dict)
 
     def add(self, other: ShardCounts) -> None:
         for f in fields(self):
@@ -305,6 +312,9 @@ class SplitEntry:
     negatives_per_row: float | None = None
     hard_negatives: int | None = None
     easy_negatives: int | None = None
+    tiers: dict[str, int] = field(default_factory=dict)  # landmark tier -> rows (--landmark-rule default)
+    motion_only_reasons: dict[str, int] = field(default_factory=dict)
+    landmark_selection: dict[str, Any] = field(default_factory=dict)  # rule, stairs threshold, vocabularies
     config: dict[str, Any] = field(default_factory=dict)  # the resolved build config
     detector_id: Any = None
     inputs: dict[str, Any] = field(default_factory=dict)  # checksums + portable paths
@@ -334,6 +344,8 @@ class SplitEntry:
             negatives_per_row=negatives / rows if rows else 0.0,
             hard_negatives=counts.hard_negatives,
             easy_negatives=counts.easy_negatives,
+            tiers=dict(sorted(counts.tiers.items())),
+            motion_only_reasons=dict(sorted(counts.motion_only_reasons.items())),
             **other,
         )
 
@@ -409,7 +421,7 @@ class DatasetInfo:
 
     format: str | None = INFO_FORMAT
     schema_version: str | None = SCHEMA_VERSION
-    columns: dict[str, str] = field(default_factory=lambda: {f.name: str(f.type) for f in SCHEMA})
+    columns: dict[str, str] = field(default_factory=lambda: {f.name: str(f.type) for f in SCHEMA_WITH_TIER})
     packages: dict[str, Any] = field(default_factory=dict)
     splits: dict[str, SplitEntry] = field(default_factory=dict)
 

@@ -45,7 +45,7 @@ def rows_digest(path) -> tuple[int, str]:
 @pytest.mark.parametrize("split", sorted(PINNED))
 def test_sample_world_rows_are_pinned(tmp_path, split):
     out = tmp_path / "out"
-    result = run_cli("build", "--split", split, "--out", out)
+    result = run_cli("build", "--split", split, "--out", out, "--landmark-rule", "paper")
     assert result.exit_code == 0, result.output
     shards = sorted((out / "data").glob(f"{split}-*.parquet"))
     assert [s.name for s in shards] == [f"{split}-00000-of-00001.parquet"]
@@ -59,7 +59,7 @@ def test_without_spatial_vocabulary_rows_are_the_previous_ones(tmp_path, monkeyp
 
     monkeypatch.setattr(spatial.SpatialVocab, "load", classmethod(lambda cls, path: None))
     out = tmp_path / "out"
-    result = run_cli("build", "--split", "val_unseen", "--out", out)
+    result = run_cli("build", "--split", "val_unseen", "--out", out, "--landmark-rule", "paper")
     assert result.exit_code == 0, result.output
     assert rows_digest(out / "data" / "val_unseen-00000-of-00001.parquet") == PINNED_WITHOUT_FIT["val_unseen"]
 
@@ -73,7 +73,8 @@ def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):
     monkeypatch.setattr(trajectories, "_FAST_BLOCK", 2000)  # line reader (a few records a block)
     monkeypatch.setattr(shards, "CHUNK_TRAJECTORIES", 5)
     out = tmp_path / "out"
-    result = run_cli("build", "--split", "train", "--out", out, "--num-shards", "3", "--workers", "2")
+    result = run_cli("build", "--split", "train", "--out", out, "--num-shards", "3", "--workers", "2",
+                     "--landmark-rule", "paper")
     assert result.exit_code == 0, result.output
     files = sorted((out / "data").glob("train-*.parquet"))
     assert len(files) == 3
@@ -88,6 +89,6 @@ def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):
     write_r2r(json.loads(default_sample_world().r2r_file("train").read_text()), lines)
     for workers in ("1", "3"):  # blocks parsed in this thread, or three at a time in threads
         result = run_cli("build", "--split", "train", "--trajectories", lines, "--out", tmp_path / workers,
-                         "--workers", workers)
+                         "--workers", workers, "--landmark-rule", "paper")
         assert result.exit_code == 0, result.output
         assert rows_digest(tmp_path / workers / "data" / "train-00000-of-00001.parquet") == PINNED["train"]

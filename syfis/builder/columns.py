@@ -18,13 +18,14 @@ import pyarrow.compute as pc
 from syfis.builder.assembly import NegativeDraws, VerbDraws
 from syfis.builder.fit import PhraseFit
 from syfis.builder.keyed import KeyedSets
+from syfis.builder.selection import MOTION_ONLY_LABEL, STAIRS_LABEL, TIERS
 from syfis.builder.steps import Steps, elevation_deg, rel_heading_deg
 from syfis.builder.trajectories import Trajectories
 from syfis.builder.verbs import PhraseIndex
 from syfis.builder.world import GraphIndex
 
 # The schema lives with the rest of the format; re-exported here for code written against this module.
-from syfis.dataset import NEGATIVE_TYPE, SCHEMA, SCHEMA_VERSION  # noqa: F401
+from syfis.dataset import NEGATIVE_TYPE, SCHEMA, SCHEMA_VERSION, SCHEMA_WITH_TIER, TIER_COLUMN  # noqa: F401
 from syfis.errors import SyfisError
 
 
@@ -88,6 +89,7 @@ def _dictionary_type(t: pa.DataType) -> pa.DataType:
 # get :data:`SCHEMA` back — while the writer stores our codes directly instead of hashing millions of
 # strings, and no string is materialised per row.
 WRITE_SCHEMA = pa.schema([pa.field(f.name, _dictionary_type(f.type)) for f in SCHEMA])
+WRITE_SCHEMA_WITH_TIER = pa.schema([pa.field(f.name, _dictionary_type(f.type)) for f in SCHEMA_WITH_TIER])
 
 
 def dictionary_array(codes: np.ndarray, dictionary: pa.Array, null: np.ndarray | None = None) -> pa.Array:
@@ -176,12 +178,37 @@ class Dictionaries:
         self.labels = pa.array(labels, pa.string())
         self.kinds = pa.array(["easy", "hard"], pa.string())
         self.keyed = {name: KeyedList(keyed.columns[name]) for name in KEYED_LIST_COLUMNS}
+        # The default rule: a motion-only row (empty landmark) says its phrase alone ("turn left"), and
+        # stairs climbed are said with the phrase's verb alone ("go up the stairs", not "go up towards").
+        self.motion_only = labels.index(MOTION_ONLY_LABEL) if MOTION_ONLY_LABEL in labels else -1
+        self.stairs = labels.index(STAIRS_LABEL) if self.motion_only >= 0 and STAIRS_LABEL in labels else -1
+        alone = [x if x is not None else p for x, p in zip(phrases.standalone, phrases.phrases, strict=True)]
+        self.alone = pa.array(alone or list(phrases.phrases), pa.string())
+        self.climbs = climbing_phrases(phrases)
+        only = {MOTION_ONLY_LABEL: np.array([x is not None for x in phrases.standalone], dtype=bool),
+                STAIRS_LABEL: self.climbs} if self.motion_only >= 0 and phrases.standalone else None
         # Which phrases each landmark label may take, per category (the draws of syfis.builder.assembly).
-        self.fit = PhraseFit.build(phrases, labels, phrases.spatial)
+        self.fit = PhraseFit.build(phrases, labels, phrases.spatial, only)
+
+    def says_alone(self, verb: np.ndarray, label: np.ndarray) -> np.ndarray:
+        """Rows (phrase, label) whose phrase is said in its standalone form (see above)."""
+        if self.motion_only < 0:
+            return np.zeros(len(verb), dtype=bool)
+        climbs = self.climbs[np.maximum(verb, 0)] if len(self.climbs) else np.zeros(len(verb), dtype=bool)
+        return (verb >= 0) & ((label == self.motion_only) | ((label == self.stairs) & climbs))
+
+
+def climbing_phrases(phrases: PhraseIndex) -> np.ndarray:
+    """UP and DOWN phrases whose standalone form takes "the stairs" as its object ("go up", "descend";
+    not "go upstairs")."""
+    category_of = np.repeat(np.array(phrases.categories, dtype=object), phrases.count)
+    return np.array([c in ("UP", "DOWN") and x is not None and not x.endswith(("upstairs", "downstairs"))
+                     for c, x in zip(category_of.tolist(), phrases.standalone, strict=True)], dtype=bool)
 
 
 def render_pairs(
-    template: Template, verb: np.ndarray, label: np.ndarray, phrases: pa.Array, labels: pa.Array
+    template: Template, verb: np.ndarray, label: np.ndarray, phrases: pa.Array, labels: pa.Array,
+    dicts: Dictionaries | None = None,
 ) -> pa.Array:
     """template(phrases[verb], labels[label]) per row as a DictionaryArray; null where a used field is −1.
 
@@ -206,9 +233,24 @@ def render_pairs(
         codes = np.full(len(pair), -1, dtype=np.int64)
         codes[~null] = inverse.reshape(-1)
     v, lab = np.divmod(distinct, width)
-    rendered = template.render(phrases.take(pa.array(v)), labels.take(pa.array(lab)))
+    said = phrases.take(pa.array(v))
+    if dicts is not None and dicts.motion_only >= 0:
+        alone = dicts.says_alone(v, lab)
+        said = pc.if_else(pa.array(alone), dicts.alone.take(pa.array(v)), said)
+    rendered = template.render(said, labels.take(pa.array(lab)))
+    if dicts is not None and dicts.motion_only >= 0 and (lab == dicts.motion_only).any():
+        rendered = pc.if_else(pa.array(lab == dicts.motion_only), said, rendered)  # no landmark: the phrase
     indices = pa.array(codes.astype(np.int32), mask=null if null.any() else None)
     return pa.DictionaryArray.from_arrays(indices, rendered)
+
+
+def _verb_column(verb: np.ndarray, label: np.ndarray, dicts: Dictionaries) -> pa.Array:
+    """The positive's phrase; a motion-only row's is the phrase it says alone (codes past the phrases)."""
+    alone = dicts.says_alone(verb, label)
+    if not alone.any():
+        return dictionary_array(verb, dicts.phrases)
+    codes = np.where(alone, verb + len(dicts.phrases), verb)
+    return dictionary_array(codes, pa.concat_arrays([dicts.phrases, dicts.alone]))
 
 
 def _arrow(values: list | pa.Array, type_: pa.DataType) -> pa.Array:
@@ -228,8 +270,10 @@ def chunk_table(
     negatives: NegativeDraws,
     dicts: Dictionaries,
     template: Template,
+    tiers: np.ndarray | None = None,
 ) -> pa.Table:
-    """The rows of ``steps`` (all kept) as a table with :data:`WRITE_SCHEMA` (strings dictionary-coded)."""
+    """The rows of ``steps`` (all kept) as a table with :data:`WRITE_SCHEMA` (strings dictionary-coded),
+    plus the ``tier`` column when ``tiers`` (tier ids of :data:`.selection.TIERS`) are given."""
     n = len(steps)
     traj_ids = dictionary_array(steps.traj, _arrow(trajs.traj_id, pa.string()))
     label = keyed.positive[key_rows]
@@ -238,7 +282,7 @@ def chunk_table(
     neg_labels = negatives.labels[valid]
     neg_struct = pa.StructArray.from_arrays(
         [
-            render_pairs(template, verbs.negatives[valid], neg_labels, dicts.phrases, dicts.labels),
+            render_pairs(template, verbs.negatives[valid], neg_labels, dicts.phrases, dicts.labels, dicts),
             dictionary_array(neg_labels, dicts.labels),
             dictionary_array(negatives.hard[valid].astype(np.int64), dicts.kinds),
         ],
@@ -265,10 +309,10 @@ def chunk_table(
         "rel_heading_deg": pa.array(rel.astype(np.float32), mask=np.isnan(rel)),
         "elevation_deg": pa.array(elev.astype(np.float32), mask=np.isnan(elev)),
         "category": dictionary_array(category, dicts.categories),
-        "verb": dictionary_array(verbs.positive, dicts.phrases),
+        "verb": _verb_column(verbs.positive, label, dicts),
         "landmark": dictionary_array(label, dicts.labels),
-        "positive": render_pairs(template, verbs.positive, label, dicts.phrases, dicts.labels),
-        "anchor": render_pairs(template, verbs.anchor, label, dicts.phrases, dicts.labels),
+        "positive": render_pairs(template, verbs.positive, label, dicts.phrases, dicts.labels, dicts),
+        "anchor": render_pairs(template, verbs.anchor, label, dicts.phrases, dicts.labels, dicts),
         "negatives": _list_array(neg_offsets, neg_struct),
         "num_negatives": pa.array(negatives.count.astype(np.int8)),
         **{name: dicts.keyed[name].take(key_rows) for name in KEYED_LIST_COLUMNS},
@@ -277,4 +321,8 @@ def chunk_table(
         "candidate_views": _list_array(cand_offsets, pa.array(dicts.cand_view[cand_flat])),
         "instructions": instr.take(steps.traj),
     }
-    return pa.Table.from_arrays([columns[f.name] for f in WRITE_SCHEMA], schema=WRITE_SCHEMA)
+    schema = WRITE_SCHEMA
+    if tiers is not None:
+        columns[TIER_COLUMN] = dictionary_array(tiers, pa.array(TIERS, pa.string()))
+        schema = WRITE_SCHEMA_WITH_TIER
+    return pa.Table.from_arrays([columns[f.name] for f in schema], schema=schema)

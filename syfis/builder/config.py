@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import ClassVar
 
+from syfis.builder.selection import check_rule
 from syfis.builder.sets import NO_DISTINCTIVE_POLICIES
 from syfis.dataset import DEFAULT_TEMPLATE
 from syfis.errors import DataError, SyfisError
@@ -126,6 +127,7 @@ class BuildConfig(DataclassConfig):
     trajectories_per_shard: int = DEFAULT_TRAJECTORIES_PER_SHARD
     seed: int = 0
     motion_rule: str = "paper"
+    landmark_rule: str = "default"
     theta_h: float | None = None
     theta_e: float | None = None
     phrases: str | None = None
@@ -152,6 +154,7 @@ class BuildConfig(DataclassConfig):
                 f"split name {self.split!r} may hold only letters, digits and '_' "
                 "(it names the shard files and the dataset split)"
             )
+        check_rule(self.landmark_rule)
         if self.no_distinctive not in NO_DISTINCTIVE_POLICIES:
             raise SyfisError(
                 f"--no-distinctive must be one of {', '.join(NO_DISTINCTIVE_POLICIES)}, "

@@ -40,8 +40,14 @@ class PhraseFit:
     anchor_fallbacks: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
     @classmethod
-    def build(cls, index: PhraseIndex, labels: list[str], vocab=None) -> PhraseFit:
-        """``vocab`` None: every phrase fits every label (the rows of a build without the vocabulary)."""
+    def build(cls, index: PhraseIndex, labels: list[str], vocab=None,
+              only: dict[str, np.ndarray] | None = None) -> PhraseFit:
+        """``vocab`` None: every phrase fits every label (the rows of a build without the vocabulary).
+
+        ``only`` {label: phrase mask}: in each category where the mask holds a phrase, the label fits
+        exactly those (the default rule: the empty landmark of a motion-only row takes the phrases that
+        say something alone, "stairs" in UP/DOWN the climbing verbs, "go up" the stairs)."""
+        only = {k: v for k, v in (only or {}).items() if k in labels}
         from syfis.motion.spatial import DEFAULT_KIND, OBJECT_SAFE, needs_a_place, relation
 
         n_labels, n_phrases, n_cats = max(len(labels), 1), len(index.phrases), len(index.categories)
@@ -52,6 +58,8 @@ class PhraseFit:
         is_object = np.zeros(n_labels, dtype=bool)
         if vocab is not None:
             for li, label in enumerate(labels):
+                if not label.strip():
+                    continue  # the empty landmark of a motion-only row: its phrases are given by ``only``
                 fitting = vocab.fitting(label)
                 fits_rel[li] = [r in fitting for r in relation_ids]
                 is_object[li] = vocab.kind(label) == DEFAULT_KIND
@@ -60,6 +68,13 @@ class PhraseFit:
         fit = fits_rel[:, rel_of] if n_phrases else np.zeros((n_labels, 0), dtype=bool)
         fit &= ~(is_object[:, None] & passage[None, :])  # "exit to the counter": see PASSAGE_VERBS
         safe = np.broadcast_to(safe_rel[rel_of] & ~passage, fit.shape)
+        if only:
+            safe = safe.copy()
+            category_of = np.repeat(np.arange(n_cats), index.count)
+            for label, mask in only.items():
+                li, given = labels.index(label), np.bincount(category_of[mask], minlength=n_cats) > 0
+                fit[li] = np.where(given[category_of], mask, fit[li])
+                safe[li] = np.where(given[category_of], mask, safe[li])
         category_of = np.repeat(np.arange(n_cats), index.count)
         level = np.zeros((n_labels, n_cats), dtype=np.int8)
         usable = np.zeros_like(fit)

@@ -53,7 +53,8 @@ def views_of_keys(set_keys: np.ndarray, index: GraphIndex) -> list[tuple[str, st
 
 
 def keyed_sets(
-    set_keys: np.ndarray, index: GraphIndex, lookup: Callable[[str, str, int], tuple | None], policy: str
+    set_keys: np.ndarray, index: GraphIndex, lookup: Callable[[str, str, int], tuple | None], policy: str,
+    group=None, salience=None,
 ) -> KeyedSets:
     """The sets and the positive of each distinct (viewpoint, target view), as :mod:`.sets` defines them.
 
@@ -67,4 +68,4 @@ def keyed_sets(
     g, t = np.divmod(keys, NUM_VIEWS)
     others = setarrays.other_views(g, t, index.cand_start, index.cand_count, index.edge_view)
     views = setarrays.ViewLabels.looked_up(keys, others, index, lookup)
-    return setarrays.key_sets(keys, others, views, policy)
+    return setarrays.key_sets(keys, others, views, policy, group, salience)

@@ -10,11 +10,12 @@ Each is a frozen dataclass, shared read-only by forked shard workers (:class:`.s
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from syfis.builder import selection
 from syfis.builder.config import BuildConfig
 from syfis.builder.keyed import OK, KeyedSets, keyed_sets, move_categories, views_of_keys
 from syfis.builder.reports import Reports
@@ -51,7 +52,25 @@ def _phrase_index(phrases_file: str | None) -> tuple[PhraseIndex, dict]:
     spatial = SpatialVocab.load(spatial_file)
     files[spatial_file.name] = sha256_file(spatial_file)  # which phrases fit which landmark decides rows
     # A build draws motion indicators: each phrase with its spatial indicator ("turn left towards").
-    return PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of, spatial), files
+    index = PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of, spatial)
+    return replace(index, standalone=_standalone(book, index)), files
+
+
+def _standalone(book, index: PhraseIndex) -> tuple:
+    """Per indicator, its most said phrase that had the indicator added ("turn left" + "towards"): a
+    whole motion text on its own; None where every phrase of it ends in its own indicator ("walk past")."""
+    best: dict[tuple[str, str], tuple[int, str]] = {}
+    for category in index.categories:
+        for phrase in book.phrases(category):
+            said = book.indicator(phrase, category)
+            if said != phrase:
+                count = book.counts.get(phrase, 0)
+                key = (category, said)
+                if key not in best or (-count, phrase) < (-best[key][0], best[key][1]):
+                    best[key] = (count, phrase)
+    cats = np.repeat(np.arange(len(index.categories)), index.count)
+    pairs = zip(cats.tolist(), index.phrases, strict=True)
+    return tuple(best.get((index.categories[c], p), (0, None))[1] for c, p in pairs)
 
 
 def categories_stage(config: BuildConfig, rule, index: GraphIndex, move_keys: np.ndarray,
@@ -84,6 +103,8 @@ def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray
 
     with reports.timed("landmarks") as r:
         views = views_of_keys(set_keys, index)
+        if config.landmark_rule == "default":  # the target's neighbours and the views that say the rooms
+            views = sorted(set(views) | selection.extra_views(set_keys, index))
         table_path = Path(config.landmark_table)
         detection: dict = {"needed": len(views)}
         if config.detector is None:
@@ -104,15 +125,43 @@ def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray
 
 @dataclass(frozen=True)
 class SetTables:
-    """Landmark sets of every distinct set key and the drop reason of each (0 = has a positive)."""
+    """Landmark sets of every distinct key and the drop reason of each (0 = has a positive).
+
+    Under the paper's rule the keys are set keys (viewpoint, target view); under the default rule they
+    are select keys (:mod:`.selection`), and ``selection`` holds each key's tier.
+    """
 
     keyed: KeyedSets
     reason_names: list[str]  # [OK, reasons of keyed sets..., REASON_NO_PHRASES]
     reason_code: np.ndarray  # per keyed row
+    selection: selection.Selection | None = None
+
+    def key_rows(self, steps) -> np.ndarray:
+        if self.selection is None:
+            return self.keyed.rows_of(steps.set_key)
+        return self.keyed.rows_of(selection.select_keys(steps, self.selection.num_edges))
+
+
+def _default_rule_sets(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray, move_keys: np.ndarray,
+                       landmarks: Landmarks, phrases: PhraseIndex) -> selection.Selection:
+    """The default rule: canonical labels, salience-ordered sets per (viewpoint, view), then the tiers."""
+    vocab = selection.Vocabularies.load()
+    lookup = selection.CanonicalLookup(landmarks.table.lookup, vocab.canon)
+    base = keyed_sets(set_keys, index, lookup, "top1", vocab.canon.group, vocab.salience)
+    edges = np.where(move_keys >= 0, move_keys // (2 * 36), -1)
+    return selection.select(base, index, edges, lookup, vocab, phrases.category_id("UP"),
+                            phrases.category_id("DOWN"))
 
 
 def landmark_sets_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray, landmarks: Landmarks,
-                        reports: Reports) -> SetTables:
+                        reports: Reports, move_keys: np.ndarray | None = None,
+                        phrases: PhraseIndex | None = None) -> SetTables:
+    if config.landmark_rule == "default":
+        with reports.timed("landmark_sets") as r:
+            chosen = _default_rule_sets(config, index, set_keys, move_keys, landmarks, phrases)
+            r.inputs = r.outputs = len(chosen.keyed.keys)
+        return SetTables(chosen.keyed, [OK, REASON_NO_PHRASES], np.zeros(len(chosen.keyed.keys), np.int64),
+                         chosen)
     with reports.timed("landmark_sets") as r:
         keyed = keyed_sets(set_keys, index, landmarks.table.lookup, config.no_distinctive)
         reason_names = [OK] + sorted(set(keyed.reason) - {OK}) + [REASON_NO_PHRASES]

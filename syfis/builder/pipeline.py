@@ -133,7 +133,7 @@ def prepare(config: BuildConfig, spill_dir: Path, say=print, progress: bool = Tr
     set_keys, move_keys = numbering.set_keys(scanned.set_keys), numbering.move_keys(scanned.move_keys)
     categories = categories_stage(config, rule, index, move_keys, reports)
     landmarks = landmarks_stage(config, index, set_keys, reports, say, progress)
-    sets = landmark_sets_stage(config, index, set_keys, landmarks, reports)
+    sets = landmark_sets_stage(config, index, set_keys, landmarks, reports, move_keys, categories.phrases)
     landmarks = replace(landmarks, table=None)  # every lookup is in ``sets`` now; forked workers need none
     dicts = Dictionaries(index, categories.phrases, sets.keyed.labels, sets.keyed)
     n = config.num_shards or max(1, math.ceil(scanned.trajectories / config.trajectories_per_shard))
@@ -318,6 +318,7 @@ def _split_entry(p: Prepared, written: list[dict], started: float) -> tuple[Spli
         detector_id=p.landmarks.detector_id,
         inputs=portable_inputs(p.inputs_record, out.root),
         landmark_detection=p.landmarks.detection,
+        landmark_selection=p.work.sets.selection.report if p.work.sets.selection is not None else {},
         pipeline=p.reports.as_list(),
         shards=[ShardRecord(rec["file"], split, rec["rows"], rec["sha256"], rec["bytes"]) for rec in present],
         seconds=round(time.perf_counter() - started, 3),

@@ -16,7 +16,14 @@ from pathlib import Path
 from syfis.builder.config import PATH_FLAGS
 from syfis.builder.output import OutputDir, write_card
 from syfis.builder.shards import DiskFull, shard_bounds
-from syfis.dataset import INFO_FORMAT, SCHEMA, SCHEMA_VERSION, ShardCounts, SplitEntry, portable_path
+from syfis.dataset import (
+    INFO_FORMAT,
+    SCHEMA_VERSION,
+    SCHEMA_WITH_TIER,
+    ShardCounts,
+    SplitEntry,
+    portable_path,
+)
 
 
 def package_versions() -> dict:
@@ -36,7 +43,7 @@ def write_split(out: OutputDir, entry: SplitEntry) -> None:
     with out.locked():
         info = out.read_info()
         info.format, info.schema_version = INFO_FORMAT, SCHEMA_VERSION
-        info.columns = {f.name: str(f.type) for f in SCHEMA}
+        info.columns = {f.name: str(f.type) for f in SCHEMA_WITH_TIER}  # tier: default-rule splits only
         info.packages = package_versions()
         info.splits[entry.name] = entry
         out.write_info(info)

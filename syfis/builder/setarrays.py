@@ -182,11 +182,31 @@ def _list_column(owner: np.ndarray, values, n: int, null: np.ndarray):
     return pa.ListArray.from_arrays(pa.array(offsets), values, mask=pa.array(null) if null.any() else None)
 
 
-def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: str) -> KeyedSets:
-    """The :class:`KeyedSets` of the sorted distinct ``keys``."""
+def label_arrays(names: list[str], group=None, salience=None) -> tuple[np.ndarray, np.ndarray]:
+    """Per label id: its synonym group's id (``group(label)``: equal = the same object; default: itself)
+    and its salience (``salience(label)``, higher first; default 0 for all: rank order decides)."""
+    if group is None:
+        group_id = np.arange(len(names), dtype=np.int64)
+    else:
+        ids: dict[str, int] = {}
+        group_id = np.array([ids.setdefault(group(x), len(ids)) for x in names], dtype=np.int64)
+    value = np.zeros(len(names)) if salience is None else np.array([salience(x) for x in names], dtype=float)
+    return group_id, value
+
+
+def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: str, group=None,
+             salience=None) -> KeyedSets:
+    """The :class:`KeyedSets` of the sorted distinct ``keys``.
+
+    ``group`` (label -> synonym group) makes set membership a matter of groups: a label is distinctive
+    when no other view shows its group, and no pool holds the positive's group. ``salience`` (label ->
+    prior) picks, among the distinctive labels (or T under ``top1``), the most salient one, rank order
+    breaking ties. Without them (the paper's rule) labels are their own groups and rank order decides.
+    """
     import pyarrow as pa
 
     n, width = len(keys), max(1, len(views.names))
+    gid, value = label_arrays(views.names, group, salience)
     g = keys // NUM_VIEWS
     target = views.row_of(keys)
     other = views.row_of(g[others.owner] * NUM_VIEWS + others.view)
@@ -197,21 +217,23 @@ def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: st
     # T: the target view's labels (deduplicated, rank order), for the keys whose views were all detected.
     t_key, t_pos = segments(views.start[target], np.where(has_sets, views.size[target], 0))
     t_label, t_score = views.label[t_pos], views.score[t_pos]
-    t_pair = t_key * width + t_label
-    # O: the other views' labels, as sorted distinct (key, label) pairs.
+    # O: the other views' labels, as sorted distinct (key, label) pairs; membership is by group.
     o_keep = has_sets[others.owner]
     o_key, o_pos = segments(views.start[other[o_keep]], views.size[other[o_keep]])
     o_pair = np.unique(others.owner[o_keep][o_key] * width + views.label[o_pos])
-    in_o = _contains(o_pair, t_pair)
-    easy_pair = o_pair[~_contains(np.sort(t_pair), o_pair)]
+    ok_key, ok_label = np.divmod(o_pair, width)
+    in_o = _contains(np.unique(ok_key * width + gid[ok_label]), t_key * width + gid[t_label])
+    easy_pair = o_pair[~_contains(np.sort(t_key * width + gid[t_label]), ok_key * width + gid[ok_label])]
     e_key, e_label = np.divmod(easy_pair, width)
 
     # The positive (sets.choose_positive): T ∖ O's first label, else under top1 T's first (a fallback).
     has_t = np.bincount(t_key, minlength=n) > 0
     d_key = t_key[~in_o]
     n_distinctive = np.bincount(d_key, minlength=n)
-    first_label = _first_per_key(t_key, t_label, n)
-    first_distinctive = _first_per_key(d_key, t_label[~in_o], n)
+    # Most salient first, rank order among equals (a stable sort of T by key, then −salience).
+    order = np.lexsort((-value[t_label], t_key)) if salience is not None else np.arange(len(t_key))
+    first_label = _first_per_key(t_key[order], t_label[order], n)
+    first_distinctive = _first_per_key(t_key[order][~in_o[order]], t_label[order][~in_o[order]], n)
     chosen = has_sets & has_t & ((n_distinctive > 0) | (policy == "top1"))
     fallback = chosen & (n_distinctive == 0)
     positive = np.where(chosen, np.where(fallback, first_label, first_distinctive), -1)
@@ -222,9 +244,10 @@ def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: st
     reason[~target_ok] = sets.REASON_VIEW_NOT_DETECTED
 
     # Pools: T ∩ O (less the fallback's own label) and O ∖ T, of the keys with a positive.
-    hard = in_o & chosen[t_key] & ~(fallback[t_key] & (t_label == positive[t_key]))
+    own = gid[np.maximum(positive, 0)]  # the positive's group: never among its negatives
+    hard = in_o & chosen[t_key] & (gid[t_label] != own[t_key])
     h_key, h_label = t_key[hard], t_label[hard]
-    easy = chosen[e_key]
+    easy = chosen[e_key] & (gid[e_label] != own[e_key])
     p_key = np.flatnonzero(chosen)
 
     # Label ids of the positives and pools in first-use order (key by key: positive, hard, easy).

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from syfis.builder import assembly, draws
-from syfis.builder.columns import WRITE_SCHEMA, Dictionaries, Template, chunk_table
+from syfis.builder.columns import WRITE_SCHEMA, WRITE_SCHEMA_WITH_TIER, Dictionaries, Template, chunk_table
 from syfis.builder.executor import Executor
 from syfis.builder.keytables import Categories, SetTables
 from syfis.builder.output import OutputDir, is_disk_full
@@ -52,6 +52,7 @@ DICTIONARY_COLUMNS = [
     "target_labels.list.element",
     "candidates.list.element",
     "instructions.list.element",
+    "tier",
 ]
 STATISTICS_COLUMNS = [
     "split",
@@ -110,7 +111,11 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     steps = expand(trajs, index)
     category = work.categories.of(steps.move_key)
     sets, phrases = work.sets, work.categories.phrases
-    key_rows = sets.keyed.rows_of(steps.set_key)
+    key_rows = sets.key_rows(steps)
+    chosen = sets.selection
+    if chosen is not None:  # stairs say which way: UP or DOWN whatever the motion rule made of the move
+        forced = chosen.category[key_rows]
+        category = np.where(forced >= 0, forced, category)
     code = sets.reason_code[key_rows]
     code = np.where((code == 0) & (phrases.count[category] == 0), len(sets.reason_names) - 1, code)
     keep = np.flatnonzero(code == 0)
@@ -143,13 +148,15 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
     kept = steps.take(keep)
     table = chunk_table(
         work.split, trajs, kept, index, k, kr, category[keep], kept_verbs, negatives, work.dicts,
-        work.template,
+        work.template, None if chosen is None else chosen.tier[kr],
     )
     stats.steps += len(steps)
     stats.rows += len(keep)
     stats.trajectories += len(trajs)
     stats.trajectories_with_rows += int(len(kept) and 1 + np.count_nonzero(np.diff(kept.traj)))
     stats.fallback += int(k.fallback[kr].sum())
+    if chosen is not None:
+        _count_tiers(stats, chosen, kr)
     stats.anchor_missing += int((kept_verbs.anchor < 0).sum())
     stats.phrase_fallback += kept_verbs.fallbacks()
     stats.hard_negatives += int(negatives.hard.sum())
@@ -163,6 +170,20 @@ def assemble_chunk(work: ShardWork, trajs: Trajectories, stats: ShardCounts):
         if count:
             by_k[str(c)] = by_k.get(str(c), 0) + count
     return table
+
+
+def _count_tiers(stats: ShardCounts, chosen, kr: np.ndarray) -> None:
+    """Rows per landmark tier and motion-only rows per reason (docs/build.md "Landmark tiers")."""
+    from syfis.builder.selection import MOTION_REASONS, TIERS
+
+    for c, count in enumerate(np.bincount(chosen.tier[kr], minlength=len(TIERS)).tolist()):
+        if count:
+            stats.tiers[TIERS[c]] = stats.tiers.get(TIERS[c], 0) + count
+    reasons = chosen.motion_reason[kr]
+    for c, count in enumerate(np.bincount(reasons, minlength=len(MOTION_REASONS)).tolist()):
+        if c and count:
+            name = MOTION_REASONS[c]
+            stats.motion_only_reasons[name] = stats.motion_only_reasons.get(name, 0) + count
 
 
 def shard_chunks(work: ShardWork, i: int):
@@ -183,7 +204,7 @@ def shard_chunks(work: ShardWork, i: int):
 PAGE_BYTES = 1 << 20
 
 
-def open_writer(path: Path, fingerprint: str):
+def open_writer(path: Path, fingerprint: str, with_tier: bool = False):
     """A Parquet writer for shards: dictionary arrays in, plain :data:`SCHEMA` types for readers.
 
     The Arrow schema is not stored (it would make readers return dictionary columns); Parquet's own
@@ -194,7 +215,7 @@ def open_writer(path: Path, fingerprint: str):
 
     writer = pq.ParquetWriter(
         path,
-        WRITE_SCHEMA,
+        WRITE_SCHEMA_WITH_TIER if with_tier else WRITE_SCHEMA,
         compression="zstd",
         compression_level=1,
         use_dictionary=DICTIONARY_COLUMNS,
@@ -237,7 +258,7 @@ def build_shard(work: ShardWork, i: int, on_chunk=None) -> dict:
     cpu = time.process_time()
     written = 0  # trajectories whose rows reached the file
     try:
-        with open_writer(tmp, work.fingerprint) as writer:
+        with open_writer(tmp, work.fingerprint, work.sets.selection is not None) as writer:
             for trajs in shard_chunks(work, i):
                 write_chunk(writer, assemble_chunk(work, trajs, stats))
                 written += len(trajs)

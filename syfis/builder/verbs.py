@@ -26,6 +26,9 @@ class PhraseIndex:
     other_verb_count: np.ndarray
     # Which spatial words fit which landmark (syfis.motion.spatial.SpatialVocab); None: every phrase fits.
     spatial: object = None
+    # Per phrase, the text it says without a landmark ("turn left" for "turn left towards"), or None when
+    # it needs one ("walk past"): what a motion-only row says (syfis.builder.selection).
+    standalone: tuple = ()
 
     def category_id(self, name: str) -> int:
         return self.categories.index(name)

@@ -119,6 +119,17 @@ class GraphIndex:
         self._edge_table: np.ndarray | None = None
         self._names: pa.Array | None = None
 
+    @property
+    def edge_rise(self) -> np.ndarray:
+        """Height gained along each edge, metres (camera z of the target minus the source's)."""
+        rise = self.__dict__.get("_edge_rise")
+        if rise is None:
+            heights = [self.graphs[s].positions[:, 2] for s in self.scans]
+            z = np.concatenate(heights) if heights else np.zeros(0)
+            rise = z[self.edge_dst] - z[self.edge_src]
+            self.__dict__["_edge_rise"] = rise
+        return rise
+
     def _edge_lookup(self) -> np.ndarray:
         """Edge id by (source, target's place in the source's scan): one dense int32 slot per pair.
 
