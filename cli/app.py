@@ -27,6 +27,7 @@ from syfis.cli import (
     vocab_landmarks,
     vocab_motion,
     vocab_nameability,
+    vocab_rooms,
     vocab_spatial,
 )
 from syfis.cli.common import SyfisGroup
@@ -47,7 +48,7 @@ vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
 for module in (info, validate, download, eval_motion, eval_landmarks, landmarks, build, paths, inspect,
                train_translator, eval_translator, train_agent, eval_agent, derive, export, features):
     module.register(app)
-for module in (vocab_motion, vocab_landmarks, vocab_spatial, vocab_nameability):
+for module in (vocab_motion, vocab_landmarks, vocab_spatial, vocab_nameability, vocab_rooms):
     module.register(vocab_app)
 app.add_typer(vocab_app, name="vocab")
 

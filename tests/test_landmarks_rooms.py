@@ -95,3 +95,55 @@ def test_the_shipped_map_reads_against_the_shipped_canonical_labels():
     assert rooms.infer({"toilet": 0.3, "towel": 0.1}) == "bathroom"
     assert rooms.infer({"bed": 0.4, "nightstand": 0.1, "lamp": 0.2}) == "bedroom"
     assert rooms.infer({"couch": 0.3, "coffee table": 0.1}) == "living room"
+
+
+def test_the_text_model_by_hand():
+    from syfis.landmarks.rooms import RoomModel
+
+    names = {"bathroom": ("bathroom",), "kitchen": ("kitchen",)}
+    labels = {"toilet": {"bathroom": 2}, "sink": {"bathroom": 1, "kitchen": 1}, "stove": {"kitchen": 1}}
+    model = RoomModel.from_counts(names, {"bathroom": 2, "kitchen": 1}, labels)
+    # V = 3 labels, α = 1: P(·|bathroom) = (n + 1) / 6, P(·|kitchen) = (n + 1) / 5
+    assert model.posterior({"toilet": 0.3})["bathroom"] == pytest.approx(
+        (2 / 3 * 3 / 6) / (2 / 3 * 3 / 6 + 1 / 3 * 1 / 5))
+    assert model.infer({"sink": 1.0}) == "bathroom"  # 0.625
+    assert model.posterior({"stove": 1.0, "sink": 1.0})["kitchen"] == pytest.approx(
+        (1 / 3 * 2 / 5 * 2 / 5) / (1 / 3 * 2 / 5 * 2 / 5 + 2 / 3 * 1 / 6 * 2 / 6))
+    assert model.infer({"stove": 1.0}) == "kitchen"  # 0.545
+    strict = RoomModel.from_counts(names, {"bathroom": 2, "kitchen": 1}, labels, min_posterior=0.6)
+    assert strict.infer({"stove": 1.0}) is None
+    assert model.infer({"piano": 1.0}) is None and model.infer({"toilet": 0.0}) is None
+
+
+def test_vocab_rooms_fits_the_model_on_a_tiny_world_byte_identically(tmp_path):
+    from conftest import run_cli
+    from connectivity_helpers import write_graph, write_json
+
+    from syfis.landmarks.rooms import load_room_model
+
+    root = tmp_path / "world"
+    write_graph(root / "connectivity", "s", {"a": (0, 0, 0), "b": (0, 2, 0)}, [("a", "b")])
+    write_json(root / "r2r" / "R2R_train.json", [{
+        "scan": "s", "path_id": 1, "path": ["a", "b"], "heading": 0.0, "distance": 2.0,
+        "instructions": ["Walk ahead. Stop in the bathroom.", "Go to the bathroom and the kitchen.",
+                         "Walk out of the kitchen; wait in the bathrooms"]}])
+    write_json(root / "reverie_bbox" / "s_b.json", {"b": {"1": {"name": "toilet", "visible_pos": [3],
+                                                                "bbox2d": [[0, 0, 10, 10]]}}})
+    out = tmp_path / "m.json"
+    result = run_cli("vocab", "rooms", "--data-dir", root, "--out", out)
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    # the second instruction's last sentence names two rooms: no example
+    assert data["rooms"] == {"bathroom": 2} and data["labels"] == {"toilet": {"bathroom": 2}}
+    assert run_cli("vocab", "rooms", "--data-dir", root, "--out", tmp_path / "n.json").exit_code == 0
+    assert (tmp_path / "n.json").read_bytes() == out.read_bytes()
+    assert load_room_model(out).infer({"toilet": 0.1}) == "bathroom"
+
+
+def test_the_shipped_model_reads_and_knows_rooms():
+    from syfis.landmarks.rooms import load_room_model
+
+    model = load_room_model()
+    assert model.infer({"toilet": 0.2, "bathtub": 0.1}) == "bathroom"
+    assert model.infer({"bed": 0.3, "nightstand": 0.1}) == "bedroom"
+    assert model.name("living room") == "living room"

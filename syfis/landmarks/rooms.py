@@ -7,14 +7,23 @@ weight is what the caller measures (the box areas of the label summed over the v
 :func:`viewpoint_label_weights`). No room (None) when the best type has less than ``min_evidence`` or
 less than ``min_share`` of all the evidence (a hallway, or a doorway showing two rooms).
 
+The other option, measured against the map (benchmarks/rooms_compare.py, docs/landmarks.md "Rooms"), and
+the build's default: :class:`RoomModel`, a naive Bayes model fit on R2R *train* text by
+``syfis vocab rooms`` (``vocab/room_model.json``): every train instruction whose last sentence names one
+room type ("... and stop in the kitchen") is an example (the labels at the path's last viewpoint, that
+room). It predicts the room with the highest posterior over the labels it knows (each label once,
+Laplace α = 1) and abstains below ``min_posterior``. Both have ``infer``, ``name`` and ``room_types``.
+
 Pure: labels in, room type out. Reading annotations stays in ``syfis.landmarks.annotations``.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
-from collections.abc import Iterable, Mapping
+from collections import Counter
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +34,9 @@ from syfis.landmarks.detector import Detection
 
 ROOM_FILE = "room_types.json"
 SCHEMA = "syfis.room_types/1"
+MODEL_FILE = "room_model.json"
+MODEL_SCHEMA = "syfis.room_model/1"
+MIN_POSTERIOR = 0.5
 TOP_KEYS = {"schema", "about", "min_evidence", "min_share", "rooms"}
 ROOM_KEYS = {"names", "evidence"}
 
@@ -190,3 +202,114 @@ def named_rooms(words: Iterable[str], room_map: RoomMap) -> set[str]:
             if any(tokens[i:i + len(parts)] == parts for i in range(len(tokens) - len(parts) + 1)):
                 found.add(room)
     return found
+
+
+# --- the model fit on R2R train text ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RoomModel:
+    """Naive Bayes over the labels of a viewpoint (see the module docstring); built from counts."""
+
+    names: Mapping[str, tuple[str, ...]]
+    log_prior: Mapping[str, float]
+    log_lik: Mapping[str, Mapping[str, float]]  # label -> room -> log P(label | room)
+    log_unseen: Mapping[str, float]  # room -> log P(a known label never seen with the room | room)
+    min_posterior: float = MIN_POSTERIOR
+    source: str = ""
+
+    @classmethod
+    def from_counts(cls, names: Mapping[str, tuple[str, ...]], rooms: Mapping[str, int],
+                    labels: Mapping[str, Mapping[str, int]], alpha: float = 1.0,
+                    min_posterior: float = MIN_POSTERIOR, source: str = "") -> RoomModel:
+        """``rooms``: examples per room; ``labels``: label -> room -> examples showing it."""
+        n = sum(rooms.values())
+        totals = {room: sum(c.get(room, 0) for c in labels.values()) for room in rooms}
+        denom = {room: totals[room] + alpha * len(labels) for room in rooms}
+        log_lik = {label: {room: math.log((c.get(room, 0) + alpha) / denom[room]) for room in rooms}
+                   for label, c in labels.items()}
+        return cls(names, {room: math.log(k / n) for room, k in rooms.items()}, log_lik,
+                   {room: math.log(alpha / denom[room]) for room in rooms}, min_posterior, source)
+
+    @property
+    def room_types(self) -> list[str]:
+        return list(self.names)
+
+    def posterior(self, labels_with_weights: Mapping[str, float]) -> dict[str, float]:
+        """P(room | the known labels with a weight > 0); empty when it knows none of them."""
+        known = [label for label, w in labels_with_weights.items() if w > 0 and label in self.log_lik]
+        if not known:
+            return {}
+        logp = {room: prior + sum(self.log_lik[label][room] for label in known)
+                for room, prior in self.log_prior.items()}
+        top = max(logp.values())
+        z = sum(math.exp(v - top) for v in logp.values())
+        return {room: math.exp(v - top) / z for room, v in logp.items()}
+
+    def infer(self, labels_with_weights: Mapping[str, float]) -> str | None:
+        """The most probable room type, or None when its posterior is below ``min_posterior``."""
+        post = self.posterior(labels_with_weights)
+        if not post:
+            return None
+        room = min(post, key=lambda r: (-post[r], r))
+        return room if post[room] >= self.min_posterior else None
+
+    def name(self, room: str) -> str:
+        return self.names[room][0]
+
+
+def last_sentence_words(text: str) -> list[str]:
+    """The words of an instruction's last sentence (where R2R says where to stop)."""
+    sentences = [s for s in re.split(r"[.!?;]+", text.lower()) if s.strip()]
+    return re.findall(r"[a-z]+", sentences[-1]) if sentences else []
+
+
+def room_examples(episodes: Iterable, labels_at: Callable[[str, str], Iterable[str]], room_map: RoomMap
+                  ) -> Iterator[tuple[frozenset[str], str]]:
+    """(labels at the last viewpoint, room) for every instruction whose last sentence names one room."""
+    for ep in episodes:
+        for text in ep.instructions:
+            rooms = named_rooms(last_sentence_words(text), room_map)
+            if len(rooms) == 1:
+                yield frozenset(labels_at(ep.scan, ep.path[-1])), next(iter(rooms))
+
+
+def count_examples(examples: Iterable[tuple[Iterable[str], str]]) -> tuple[dict[str, int], dict[str, dict]]:
+    """(examples per room, label -> room -> examples showing it), keys sorted (a stable file)."""
+    rooms: Counter = Counter()
+    labels: dict[str, Counter] = {}
+    for shown, room in examples:
+        rooms[room] += 1
+        for label in set(shown):
+            labels.setdefault(label, Counter())[room] += 1
+    return (dict(sorted(rooms.items())),
+            {label: dict(sorted(c.items())) for label, c in sorted(labels.items())})
+
+
+def load_room_model(path: str | Path | None = None, room_map: RoomMap | None = None) -> RoomModel:
+    """The model at ``path`` (default: the committed ``vocab/room_model.json``); room names from
+    ``room_map`` (default: the committed map)."""
+    path = Path(path) if path is not None else vocab_dir() / MODEL_FILE
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise DataError(path, "", f"cannot read the room model: {e}",
+                        "rebuild it with `syfis vocab rooms --data-dir DIR`") from None
+    if not isinstance(data, dict) or data.get("schema") != MODEL_SCHEMA:
+        raise DataError(path, "", f"not a room model (expected \"schema\": {MODEL_SCHEMA!r})",
+                        "rebuild it with `syfis vocab rooms --data-dir DIR`")
+    room_map = room_map if room_map is not None else load_room_map()
+    rooms, labels = data.get("rooms"), data.get("labels")
+    if not isinstance(rooms, dict) or not rooms or not isinstance(labels, dict):
+        raise DataError(path, "", "'rooms' and 'labels' must be objects of counts")
+    unknown = sorted(set(rooms) - set(room_map.names))
+    if unknown:
+        raise DataError(path, f"room {unknown[0]!r}", "unknown key: a room type the room map does not name",
+                        "rebuild the model with the same vocab/room_types.json")
+    for room, k in rooms.items():
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise DataError(path, f"room {room!r}",
+                            f"the example count must be a positive integer, got {k!r}")
+    return RoomModel.from_counts({r: room_map.names[r] for r in rooms}, rooms, labels,
+                                 float(data.get("alpha", 1.0)),
+                                 float(data.get("min_posterior", MIN_POSTERIOR)), str(path))
