@@ -37,8 +37,10 @@ from syfis.builder.world import GraphIndex
 from syfis.world.geometry import NUM_VIEWS, VIEWS_PER_ROW
 
 RULES = ("default", "paper")
-TIERS = ("stairs", "room", "target", "beside", "room_nondistinctive", "target_nondistinctive", "motion_only")
-STAIRS, ROOM, TARGET, BESIDE, ROOM_ND, TARGET_ND, MOTION_ONLY = range(len(TIERS))
+TIERS = ("stairs", "room", "target", "beside", "room_nondistinctive", "target_nondistinctive", "room_here",
+         "motion_only")
+STAIRS, ROOM, TARGET, BESIDE, ROOM_ND, TARGET_ND, ROOM_HERE, MOTION_ONLY = range(len(TIERS))
+ORDER = (STAIRS, ROOM, TARGET, ROOM_ND, BESIDE, TARGET_ND, ROOM_HERE)  # then MOTION_ONLY
 STAIRS_LABEL = "stairs"
 MOTION_ONLY_LABEL = ""  # the landmark column of a motion-only row
 REASON_NOT_DETECTED = "target_view_not_detected"
@@ -171,8 +173,10 @@ def extra_views(set_keys: np.ndarray, index: GraphIndex) -> set[tuple[str, str, 
         scan, vp = index.scans[index.vp_scan[g]], index.vp_names[g]
         views.update((scan, vp, v) for v in beside_views(t))
         vps.add(g)
-        s = index.cand_start[g]
-        vps.update(index.edge_dst[s : s + index.cand_count[g]].tolist())
+    for _hop in range(2):  # the candidates, and theirs: a viewpoint's room may come from its neighbours
+        for g in list(vps):
+            s = index.cand_start[g]
+            vps.update(index.edge_dst[s : s + index.cand_count[g]].tolist())
     for g in vps:  # every view: the room types, and the views ahead of any move into g
         scan, vp = index.scans[index.vp_scan[g]], index.vp_names[g]
         views.update((scan, vp, v) for v in range(NUM_VIEWS))
@@ -197,16 +201,29 @@ MOTION_REASONS = ("", REASON_NOT_DETECTED, REASON_NO_LABELS)
 
 def room_types(vps, index: GraphIndex, lookup: CanonicalLookup, rooms) -> dict[int, str | None]:
     """The room of each viewpoint (how a sentence names it, "living room"), from its 36 views' labels
-    weighted by their scores (:func:`syfis.landmarks.rooms.viewpoint_label_weights`); None: unknown."""
+    weighted by their scores (:func:`syfis.landmarks.rooms.viewpoint_label_weights`); a viewpoint whose
+    own views say nothing takes the room its navigable neighbours agree on (rooms are contiguous; REVERIE
+    leaves most views of a viewpoint empty). None: unknown."""
     if rooms is None:
         return {g: None for g in vps}
     from syfis.landmarks.rooms import viewpoint_label_weights
 
-    out: dict[int, str | None] = {}
-    for g in vps:
+    def own(g: int) -> str | None:
         scan, vp = index.scans[index.vp_scan[g]], index.vp_names[g]
         room = rooms.infer(viewpoint_label_weights({v: lookup(scan, vp, v) for v in range(NUM_VIEWS)}))
-        out[g] = None if room is None else rooms.name(room)
+        return None if room is None else rooms.name(room)
+
+    known: dict[int, str | None] = {}
+    out: dict[int, str | None] = {}
+    for g in vps:
+        room = known[g] if g in known else known.setdefault(g, own(g))
+        if room is None:
+            s = int(index.cand_start[g])
+            neighbours = index.edge_dst[s : s + int(index.cand_count[g])].tolist()
+            near = {known[n] if n in known else known.setdefault(n, own(n)) for n in neighbours}
+            near.discard(None)
+            room = near.pop() if len(near) == 1 else None
+        out[g] = room
     return out
 
 
@@ -235,39 +252,62 @@ class _Chooser:
         self.n_down = np.bincount(src[self.climbs < 0], minlength=index.num_vps)
 
     def choose(self, g: int, t: int, e: int, row: int) -> _Choice:
-        index, group = self.index, self.vocab.canon.group
-        way = int(self.climbs[e]) if e >= 0 else 0
-        if way:
+        """The first tier of :data:`ORDER` that has a landmark for this key."""
+        for tier in ORDER:
+            choice = self._candidate(tier, g, t, e, row)
+            if choice is not None:
+                return choice
+        scan, vp = self.index.scans[self.index.vp_scan[g]], self.index.vp_names[g]
+        missing = (scan, vp, t) in self.lookup.missing
+        return _Choice(MOTION_ONLY, MOTION_ONLY_LABEL, False, reason=1 if missing else 2)
+
+    def _candidate(self, tier: int, g: int, t: int, e: int, row: int) -> _Choice | None:
+        if tier == STAIRS:
+            way = int(self.climbs[e]) if e >= 0 else 0
             others = (self.n_up if way > 0 else self.n_down)[g] - 1
+            if not way:
+                return None
             return _Choice(STAIRS, STAIRS_LABEL, others == 0, self.up if way > 0 else self.down)
-        cands = range(int(index.cand_start[g]), int(index.cand_start[g] + index.cand_count[g]))
-        room = self.rooms.get(int(index.edge_dst[e])) if e >= 0 else self.rooms.get(g)
-        if e >= 0 and room == self.rooms.get(g):
-            room = None  # the move stays in a room of the same type
-        other_rooms = {self.rooms.get(int(index.edge_dst[c])) for c in cands if c != e} - {None}
-        if room is not None and room not in other_rooms:
-            return _Choice(ROOM, room, True, rooms=tuple(sorted(other_rooms)))
+        if tier in (ROOM, ROOM_ND, ROOM_HERE):
+            return self._room(tier, g, e)
         pos = int(self.base.positive[row])
-        if pos >= 0 and not self.base.fallback[row]:
-            return _Choice(TARGET, self.base.labels[pos], True)
+        if tier == TARGET:
+            distinct = pos >= 0 and not self.base.fallback[row]
+            return _Choice(TARGET, self.base.labels[pos], True) if distinct else None
+        if tier == TARGET_ND:
+            return _Choice(TARGET_ND, self.base.labels[pos], False) if pos >= 0 else None
+        return self._beside(g, t, e, row)
+
+    def _room(self, tier: int, g: int, e: int) -> _Choice | None:
+        """The room the move enters (of another type than here), or the STOP's; ROOM_HERE: the room the
+        move reaches even of the same type. Distinctive when no other candidate's room has its type."""
+        index = self.index
+        room = self.rooms.get(int(index.edge_dst[e])) if e >= 0 else self.rooms.get(g)
+        if room is None or (tier != ROOM_HERE and e >= 0 and room == self.rooms.get(g)):
+            return None
+        cands = range(int(index.cand_start[g]), int(index.cand_start[g] + index.cand_count[g]))
+        others = {self.rooms.get(int(index.edge_dst[c])) for c in cands if c != e} - {None}
+        distinct = room not in others
+        if (tier == ROOM) != distinct and tier != ROOM_HERE:
+            return None
+        return _Choice(tier, room, distinct, rooms=tuple(sorted(others - {room})))
+
+    def _beside(self, g: int, t: int, e: int, row: int) -> _Choice | None:
+        """The most nameable label beside the target view or ahead at the viewpoint reached that no view
+        of another candidate (nor T) shows."""
+        index, group = self.index, self.vocab.canon.group
         target = self.cols["target_labels"][row]
         seen = {group(x) for x in target + self.cols["hard"][row] + self.cols["easy"][row]}
         scan, vp = index.scans[index.vp_scan[g]], index.vp_names[g]
         beside = [x for v in beside_views(t) for x in self.lookup(scan, vp, v)[0] if group(x) not in seen]
         if e >= 0:  # what is ahead at the viewpoint the move reaches
-            dst = int(index.edge_dst[e])
-            there = index.vp_names[dst]
+            there = index.vp_names[int(index.edge_dst[e])]
             ahead = (x for v in ahead_views(t) for x in self.lookup(scan, there, v)[0])
             beside += [x for x in ahead if group(x) not in seen]
-        if beside:
-            best = max(range(len(beside)), key=lambda i: (self.vocab.salience(beside[i]), -i))
-            return _Choice(BESIDE, beside[best], True)
-        if room is not None:
-            return _Choice(ROOM_ND, room, False, rooms=tuple(sorted(other_rooms - {room})))
-        if pos >= 0:
-            return _Choice(TARGET_ND, self.base.labels[pos], False)
-        missing = (scan, vp, t) in self.lookup.missing
-        return _Choice(MOTION_ONLY, MOTION_ONLY_LABEL, False, reason=1 if missing else 2)
+        if not beside:
+            return None
+        best = max(range(len(beside)), key=lambda i: (self.vocab.salience(beside[i]), -i))
+        return _Choice(BESIDE, beside[best], True)
 
     def pools(self, choice: _Choice, row: int) -> tuple[list[str], list[str]]:
         """Hard (T ∩ O) and easy (O ∖ T, then other rooms) negatives, none of the positive's group."""
