@@ -43,7 +43,7 @@ app = typer.Typer(
 )
 vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                         help="Derive the vocabularies syfis ships in vocab/ (motion verbs, landmarks, "
-                        "spatial words per landmark).")
+                        "spatial words per landmark, nameability, room model).")
 
 for module in (info, validate, download, eval_motion, eval_landmarks, landmarks, build, paths, inspect,
                train_translator, eval_translator, train_agent, eval_agent, derive, export, features):
