@@ -29,6 +29,7 @@ from pathlib import Path
 
 from syfis.errors import DataError
 from syfis.io.resources import vocab_dir
+from syfis.landmarks.agreement import fold
 from syfis.landmarks.canonical import LabelCanon
 from syfis.landmarks.detector import Detection
 
@@ -193,12 +194,12 @@ def load_room_map(path: str | Path | None = None, canon: LabelCanon | None = Non
 
 def named_rooms(words: Iterable[str], room_map: RoomMap) -> set[str]:
     """The room types a sentence's words name (a name of several words counts as consecutive words;
-    plural s folded: "bedrooms" names bedroom)."""
-    tokens = [w.lower().removesuffix("s") if len(w) > 3 else w.lower() for w in words]
+    plurals folded as in ``agreement.fold``: "bedrooms" names bedroom)."""
+    tokens = [fold(w) for w in words]
     found: set[str] = set()
     for room, room_names in room_map.names.items():
         for name in room_names:
-            parts = [p.removesuffix("s") if len(p) > 3 else p for p in name.lower().split()]
+            parts = [fold(p) for p in name.split()]
             if any(tokens[i:i + len(parts)] == parts for i in range(len(tokens) - len(parts) + 1)):
                 found.add(room)
     return found
