@@ -95,6 +95,8 @@ SCHEMA = pa.schema(
 # Builds of `--landmark-rule default` add one last column: the tier the row's landmark came from
 # (docs/build.md "Landmark tiers"); the paper's rule writes SCHEMA as it was, byte for byte.
 TIER_COLUMN = "tier"
+LANDMARK_TIERS = ("stairs", "room", "target", "beside", "room_nondistinctive", "target_nondistinctive",
+                  "room_here", "motion_only")
 SCHEMA_WITH_TIER = SCHEMA.append(pa.field(TIER_COLUMN, pa.string()))
 
 # --- shard names ---------------------------------------------------------------------------------

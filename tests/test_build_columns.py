@@ -53,7 +53,8 @@ def hand_out(tmp_path_factory):
     root = write_world(tmp_path_factory.mktemp("colworld"))
     out = root / "out"
     table = root / "table.parquet"
-    result = run_cli("build", "--split", "train", "--data-dir", root, "--landmark-table", table, "--out", out)
+    result = run_cli("build", "--split", "train", "--data-dir", root, "--landmark-table", table, "--out", out,
+                     "--landmark-rule", "paper")
     assert result.exit_code == 0, result.output
     return out
 

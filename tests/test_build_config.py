@@ -91,18 +91,18 @@ def test_saved_config_is_the_resolved_one_and_can_be_passed_back(tmp_path, monke
 
 def test_moved_output_keeps_complete_shards_and_a_damaged_shard_is_rebuilt(tmp_path):
     out = tmp_path / "a"
-    assert run_cli("build", "--split", "train", "--out", out).exit_code == 0
+    assert run_cli("build", "--split", "train", "--out", out, "--landmark-rule", "paper").exit_code == 0
     shard = out / "data" / "train-00000-of-00001.parquet"
     original = shard.read_bytes()
     moved = tmp_path / "b"
     shutil.copytree(out, moved)
-    result = run_cli("build", "--split", "train", "--out", moved)
+    result = run_cli("build", "--split", "train", "--out", moved, "--landmark-rule", "paper")
     assert result.exit_code == 0 and "resuming: 1 of 1 shards" in result.output, result.output
     # inspect --validate's advice for a truncated shard: rerun the build with the same --out.
     damaged = moved / "data" / shard.name
     damaged.write_bytes(original[: len(original) // 2])
     assert "rerun `syfis build` with the same --out" in run_cli("inspect", moved, "--validate").output
-    result = run_cli("build", "--split", "train", "--out", moved)
+    result = run_cli("build", "--split", "train", "--out", moved, "--landmark-rule", "paper")
     assert result.exit_code == 0, result.output
     assert damaged.read_bytes() == original
     assert pq.read_table(damaged).num_rows == 1705

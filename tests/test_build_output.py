@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 from conftest import REPO, run_cli
 
-from syfis.builder.columns import SCHEMA
+from syfis.builder.columns import SCHEMA_WITH_TIER
 from syfis.io.hashing import sha256_file
 
 
@@ -37,7 +37,7 @@ def sample_out(tmp_path_factory):
 
 def test_schema_and_row_invariants(sample_out):
     table = read_rows(sample_out, "train")
-    assert table.schema.equals(SCHEMA)
+    assert table.schema.equals(SCHEMA_WITH_TIER)  # the default rule's rows say their tier
     rows = table.to_pylist()
     assert rows
     keys = [(int(r["traj_id"]), r["step"]) for r in rows]
@@ -46,14 +46,18 @@ def test_schema_and_row_invariants(sample_out):
         assert r["split"] == "train" and r["traj_id"] == r["path_id"]
         assert 0 <= r["agent_view"] < 36 and 0 <= r["target_view"] < 36
         assert (r["next_viewpoint"] is None) == (r["category"] == "STOP") == (r["step"] == r["num_steps"] - 1)
-        assert r["positive"] == f"{r['verb']} the {r['landmark']}"
-        assert r["anchor"].endswith(f" the {r['landmark']}")
+        said = "" if r["tier"] == "motion_only" else f" the {r['landmark']}"  # docs/build.md "Landmark tiers"
+        assert r["positive"] == f"{r['verb']}{said}" and r["anchor"].endswith(said)
         assert r["anchor"] != r["positive"]
-        assert r["landmark"] in (r["target_labels"][:1] if r["fallback"] else r["distinctive"][:1])
+        if r["tier"] == "target":
+            assert r["landmark"] in r["distinctive"] and not r["fallback"]
+        if r["tier"] == "target_nondistinctive":
+            assert r["landmark"] in r["hard"] and r["fallback"]
         texts = [n["text"] for n in r["negatives"]]
         assert len(texts) == r["num_negatives"] <= 3 and r["positive"] not in texts
         for n in r["negatives"]:
-            assert n["landmark"] in (r["hard"] if n["kind"] == "hard" else r["easy"])
+            rooms = r["tier"].startswith("room")  # a room's easy negatives include the other rooms
+            assert n["landmark"] in (r["hard"] if n["kind"] == "hard" else r["easy"]) or rooms
             assert n["landmark"] != r["landmark"]
         assert len(r["candidates"]) == len(r["candidate_views"])
         assert len(r["target_scores"]) == len(r["target_labels"])

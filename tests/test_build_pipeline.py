@@ -109,6 +109,8 @@ def hand_build(tmp_path_factory):
         root / "table.parquet",
         "--out",
         out,
+        "--landmark-rule",  # these rows are the paper's rule, worked out by hand
+        "paper",
     )
     assert result.exit_code == 0, result.output
     rows = pq.read_table(out / "data" / "train-00000-of-00001.parquet").to_pylist()
@@ -314,7 +316,7 @@ def test_config_file_cli_overrides_and_phrase_book(tmp_path):
                       f"phrases: {phrases}\nlandmark_table: {root / 'table.parquet'}\n")
     out = tmp_path / "o"
     result = run_cli("build", "--split", "train", "--data-dir", root, "--config", config, "--seed", "4",
-                     "--out", out)
+                     "--out", out, "--landmark-rule", "paper")
     assert result.exit_code == 0, result.output
     entry = json.loads((out / "meta" / "info.json").read_text())["splits"]["train"]
     cfg = entry["config"]

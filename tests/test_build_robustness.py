@@ -75,7 +75,8 @@ def test_inspect_after_paths_and_build_works_from_another_directory(tmp_path):
 def test_a_build_with_no_rows_fails_unless_allowed(tmp_path):
     """Item 9b: an annotations folder without a single box gives 0 rows: loud, exit 1, --allow-empty."""
     (tmp_path / "no_boxes").mkdir()
-    args = ["build", "--split", "val_seen", "--detector", "annotations", "--annotations", "no_boxes"]
+    args = ["build", "--split", "val_seen", "--detector", "annotations", "--annotations", "no_boxes",
+            "--landmark-rule", "paper"]
     proc = syfis(*args, "--out", "out", cwd=tmp_path)
     assert proc.returncode == 1
     [line] = error_lines(proc)

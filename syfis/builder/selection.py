@@ -34,11 +34,11 @@ import numpy as np
 
 from syfis.builder.setarrays import OK, KeyedSets
 from syfis.builder.world import GraphIndex
+from syfis.dataset import LANDMARK_TIERS
 from syfis.world.geometry import NUM_VIEWS, VIEWS_PER_ROW
 
 RULES = ("default", "paper")
-TIERS = ("stairs", "room", "target", "beside", "room_nondistinctive", "target_nondistinctive", "room_here",
-         "motion_only")
+TIERS = LANDMARK_TIERS  # the values of the rows' ``tier`` column (syfis.dataset)
 STAIRS, ROOM, TARGET, BESIDE, ROOM_ND, TARGET_ND, ROOM_HERE, MOTION_ONLY = range(len(TIERS))
 ORDER = (STAIRS, ROOM, TARGET, ROOM_ND, BESIDE, TARGET_ND, ROOM_HERE)  # then MOTION_ONLY
 STAIRS_LABEL = "stairs"

@@ -244,7 +244,7 @@ def key_sets(keys: np.ndarray, others: OtherViews, views: ViewLabels, policy: st
     reason[~target_ok] = sets.REASON_VIEW_NOT_DETECTED
 
     # Pools: T ∩ O (less the fallback's own label) and O ∖ T, of the keys with a positive.
-    own = gid[np.maximum(positive, 0)]  # the positive's group: never among its negatives
+    own = np.append(gid, -1)[np.where(positive >= 0, positive, -1)]  # the positive's group: no negative's
     hard = in_o & chosen[t_key] & (gid[t_label] != own[t_key])
     h_key, h_label = t_key[hard], t_label[hard]
     easy = chosen[e_key] & (gid[e_label] != own[e_key])

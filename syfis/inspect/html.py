@@ -63,6 +63,7 @@ figcaption{font-size:11px;color:#3b4252;margin-top:2px;max-width:160px}
 .pano td.target{border-color:#e03131} .pano td.candidate{border-color:#1c7ed6}
 .pano th{background:none;font-size:11px;color:#5b6475;white-space:nowrap}
 .neg-hard{color:#d9480f} .neg-easy{color:#495057} .fallback{color:#c92a2a;font-weight:600}
+.tier{color:#1864ab;font-weight:600}
 """
 
 
@@ -170,6 +171,8 @@ def _triplet(row: dict[str, Any]) -> str:
     fallback = (
         ' <span class="fallback">fallback (no distinctive landmark)</span>' if row.get("fallback") else ""
     )
+    if row.get("tier"):
+        fallback = f' <span class="tier">tier: {escape(str(row["tier"]))}</span>' + fallback
     rows = [
         f"<tr><td>positive</td><td class='pos'>{escape(str(row.get('positive')))}</td></tr>",
         f"<tr><td>anchor</td><td>{escape(str(row.get('anchor')))}</td></tr>",
@@ -248,6 +251,8 @@ def _summary_table(summary: dict[str, Any]) -> str:
         rows.append(("scans", f"{summary['scans']:,}"))
     if "fallback" in summary:
         rows.append(("fallback rate (no distinctive landmark)", f"{100 * summary['fallback']['rate']:.1f} %"))
+    for tier, count in (summary.get("tiers") or {}).items():
+        rows.append((f"landmark tier {tier}", f"{count:,} ({100 * summary['tier_share'][tier]:.1f} %)"))
     negatives = summary.get("negatives")
     if negatives:
         kinds = ", ".join(f"{k} {v['per_row']:.2f}" for k, v in negatives["by_kind"].items())
@@ -337,6 +342,8 @@ def render_report(inputs: ReportInputs, images: ReportImages | None = None) -> s
     panels = []
     if s.get("categories"):
         panels.append(charts.category_chart(s["categories"]))
+    if s.get("tiers"):
+        panels.append(charts.barh_chart(list(s["tiers"].items()), "Rows per landmark tier", "rows"))
     if s.get("top_landmarks"):
         panels.append(
             charts.barh_chart([tuple(p) for p in s["top_landmarks"]], "Most frequent positive landmarks")

@@ -25,6 +25,7 @@ SUMMARY_COLUMNS = [
     "distinctive",
     "hard",
     "easy",
+    "tier",
 ]
 
 
@@ -68,6 +69,12 @@ def _size_stats(lengths) -> dict[str, float | int]:
     }
 
 
+def _tier_rank(tier: str) -> tuple[int, str]:
+    from syfis.dataset import LANDMARK_TIERS
+
+    return (LANDMARK_TIERS.index(tier), "") if tier in LANDMARK_TIERS else (len(LANDMARK_TIERS), tier)
+
+
 def summarize(table, top: int = 15, drop_reasons: dict | None = None) -> dict[str, Any]:
     """Rows, trajectories, categories, fallback, negatives, frequent landmarks/verbs and set sizes."""
     import numpy as np
@@ -106,6 +113,11 @@ def summarize(table, top: int = 15, drop_reasons: dict | None = None) -> dict[st
     if "fallback" in names:
         fallback = int(pc.sum(pc.cast(table.column("fallback").fill_null(False), pa.int64())).as_py() or 0)
         out["fallback"] = {"rows": fallback, "rate": round(fallback / n, 6) if n else 0.0}
+
+    if "tier" in names:  # --landmark-rule default: where each row's landmark came from
+        tiers = _counts(table.column("tier"))
+        out["tiers"] = {t: tiers[t] for t in sorted(tiers, key=_tier_rank)}
+        out["tier_share"] = {t: round(k / n, 6) if n else 0.0 for t, k in out["tiers"].items()}
 
     if "negatives" in names:
         negatives = table.column("negatives").combine_chunks()
