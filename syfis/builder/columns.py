@@ -165,7 +165,8 @@ class KeyedList:
 class Dictionaries:
     """What row columns are built from: small Arrow dictionaries and per-key flat arrays, once per build."""
 
-    def __init__(self, index: GraphIndex, phrases: PhraseIndex, labels: list[str], keyed: KeyedSets) -> None:
+    def __init__(self, index: GraphIndex, phrases: PhraseIndex, labels: list[str], keyed: KeyedSets,
+                 rooms: tuple[str, ...] = ()) -> None:
         self.vp_names = pa.array(index.vp_names, pa.string())
         self.scans = pa.array(index.scans, pa.string())
         self.vp_scan = index.vp_scan
@@ -188,7 +189,8 @@ class Dictionaries:
         only = {MOTION_ONLY_LABEL: np.array([x is not None for x in phrases.standalone], dtype=bool),
                 STAIRS_LABEL: self.climbs} if self.motion_only >= 0 and phrases.standalone else None
         # Which phrases each landmark label may take, per category (the draws of syfis.builder.assembly).
-        self.fit = PhraseFit.build(phrases, labels, phrases.spatial, only)
+        entered = entering_phrases(phrases)
+        self.fit = PhraseFit.build(phrases, labels, phrases.spatial, only, {room: entered for room in rooms})
 
     def says_alone(self, verb: np.ndarray, label: np.ndarray) -> np.ndarray:
         """Rows (phrase, label) whose phrase is said in its standalone form (see above)."""
@@ -196,6 +198,17 @@ class Dictionaries:
             return np.zeros(len(verb), dtype=bool)
         climbs = self.climbs[np.maximum(verb, 0)] if len(self.climbs) else np.zeros(len(verb), dtype=bool)
         return (verb >= 0) & ((label == self.motion_only) | ((label == self.stairs) & climbs))
+
+
+# How a room is entered or stopped in (the default rule's room tiers): "walk into", "enter", "go through",
+# "stop in", "wait inside", "head towards" — not "exit", "leave", "walk past", "stop by".
+ENTERING_RELATIONS = frozenset({"into", "in", "inside", "enter", "through", "to", "towards", "toward"})
+
+
+def entering_phrases(phrases: PhraseIndex) -> np.ndarray:
+    from syfis.motion.spatial import relation
+
+    return np.array([relation(p) in ENTERING_RELATIONS for p in phrases.phrases], dtype=bool)
 
 
 def climbing_phrases(phrases: PhraseIndex) -> np.ndarray:

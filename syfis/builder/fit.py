@@ -41,13 +41,18 @@ class PhraseFit:
 
     @classmethod
     def build(cls, index: PhraseIndex, labels: list[str], vocab=None,
-              only: dict[str, np.ndarray] | None = None) -> PhraseFit:
+              only: dict[str, np.ndarray] | None = None,
+              narrow: dict[str, np.ndarray] | None = None) -> PhraseFit:
         """``vocab`` None: every phrase fits every label (the rows of a build without the vocabulary).
 
         ``only`` {label: phrase mask}: in each category where the mask holds a phrase, the label fits
         exactly those (the default rule: the empty landmark of a motion-only row takes the phrases that
-        say something alone, "stairs" in UP/DOWN the climbing verbs, "go up" the stairs)."""
+        say something alone, "stairs" in UP/DOWN the climbing verbs, "go up" the stairs).
+        ``narrow`` {label: phrase mask}: of the phrases that fit the label, keep those of the mask, in each
+        category where some are left (the default rule's rooms are entered or stopped in: "walk into the
+        kitchen", "stop in the bedroom", not "exit the kitchen" on a move that enters it)."""
         only = {k: v for k, v in (only or {}).items() if k in labels}
+        narrow = {k: v for k, v in (narrow or {}).items() if k in labels}
         from syfis.motion.spatial import DEFAULT_KIND, OBJECT_SAFE, needs_a_place, relation
 
         n_labels, n_phrases, n_cats = max(len(labels), 1), len(index.phrases), len(index.categories)
@@ -68,9 +73,14 @@ class PhraseFit:
         fit = fits_rel[:, rel_of] if n_phrases else np.zeros((n_labels, 0), dtype=bool)
         fit &= ~(is_object[:, None] & passage[None, :])  # "exit to the counter": see PASSAGE_VERBS
         safe = np.broadcast_to(safe_rel[rel_of] & ~passage, fit.shape)
+        category_of = np.repeat(np.arange(n_cats), index.count)
+        for label, mask in narrow.items():
+            li = labels.index(label)
+            kept = fit[li] & mask
+            left = np.bincount(category_of[kept], minlength=n_cats) > 0
+            fit[li] = np.where(left[category_of], kept, fit[li])
         if only:
             safe = safe.copy()
-            category_of = np.repeat(np.arange(n_cats), index.count)
             for label, mask in only.items():
                 li, given = labels.index(label), np.bincount(category_of[mask], minlength=n_cats) > 0
                 fit[li] = np.where(given[category_of], mask, fit[li])

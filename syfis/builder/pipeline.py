@@ -135,7 +135,8 @@ def prepare(config: BuildConfig, spill_dir: Path, say=print, progress: bool = Tr
     landmarks = landmarks_stage(config, index, set_keys, reports, say, progress)
     sets = landmark_sets_stage(config, index, set_keys, landmarks, reports, move_keys, categories.phrases)
     landmarks = replace(landmarks, table=None)  # every lookup is in ``sets`` now; forked workers need none
-    dicts = Dictionaries(index, categories.phrases, sets.keyed.labels, sets.keyed)
+    rooms = sets.selection.rooms if sets.selection is not None else ()
+    dicts = Dictionaries(index, categories.phrases, sets.keyed.labels, sets.keyed, rooms)
     n = config.num_shards or max(1, math.ceil(scanned.trajectories / config.trajectories_per_shard))
     config = replace(
         config,

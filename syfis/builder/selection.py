@@ -194,6 +194,7 @@ class Selection:
     motion_reason: np.ndarray  # 0 none, 1 REASON_NOT_DETECTED, 2 REASON_NO_LABELS
     category: np.ndarray  # category id forced on the step (stairs: UP / DOWN), −1 = the motion rule's
     report: dict  # for info.json: rule, threshold, vocabularies, label hygiene
+    rooms: tuple[str, ...] = ()  # the room names used as landmarks (their phrases: syfis.builder.columns)
 
 
 MOTION_REASONS = ("", REASON_NOT_DETECTED, REASON_NO_LABELS)
@@ -373,4 +374,5 @@ def select(base: KeyedSets, index: GraphIndex, move_edges: np.ndarray, lookup: C
         "viewpoints": len(rooms),
         "label_hygiene": dict(sorted(vocab.canon.report(lookup.raw).counts.items())),
     }
-    return Selection(keyed, n_edges, tier, reason, category, report)
+    room_names = tuple(sorted({r for r in rooms.values() if r is not None}))
+    return Selection(keyed, n_edges, tier, reason, category, report, room_names)
