@@ -208,7 +208,9 @@ ENTERING_RELATIONS = frozenset({"into", "in", "inside", "enter", "through", "to"
 def entering_phrases(phrases: PhraseIndex) -> np.ndarray:
     from syfis.motion.spatial import relation
 
-    return np.array([relation(p) in ENTERING_RELATIONS for p in phrases.phrases], dtype=bool)
+    leaving = {"exit", "leave"}  # "exit through the kitchen" leaves it
+    return np.array([relation(p) in ENTERING_RELATIONS and p.split()[0] not in leaving
+                     for p in phrases.phrases], dtype=bool)
 
 
 def climbing_phrases(phrases: PhraseIndex) -> np.ndarray:

@@ -56,6 +56,11 @@ def _phrase_index(phrases_file: str | None) -> tuple[PhraseIndex, dict]:
     return replace(index, standalone=_standalone(book, index)), files
 
 
+# Phrases that need their landmark although the dictionary adds the indicator ("step towards the door";
+# "step" alone is not an instruction). Judged by hand on 100 rows (benchmarks/results/issue25/).
+NOT_ALONE = frozenset({"step"})
+
+
 def _standalone(book, index: PhraseIndex) -> tuple:
     """Per indicator, its most said phrase that had the indicator added ("turn left" + "towards"): a
     whole motion text on its own; None where every phrase of it ends in its own indicator ("walk past")."""
@@ -63,7 +68,7 @@ def _standalone(book, index: PhraseIndex) -> tuple:
     for category in index.categories:
         for phrase in book.phrases(category):
             said = book.indicator(phrase, category)
-            if said != phrase:
+            if said != phrase and phrase not in NOT_ALONE:
                 count = book.counts.get(phrase, 0)
                 key = (category, said)
                 if key not in best or (-count, phrase) < (-best[key][0], best[key][1]):

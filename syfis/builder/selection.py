@@ -86,6 +86,9 @@ class Vocabularies:
         try:
             from syfis.landmarks.rooms import load_room_map
 
+            # The curated map, not the text model: end to end on val_seen both reach 16.0 % agreement,
+            # the model names "bedroom" in 20.6 % of rows (the map's most frequent room: 13.5 %) and
+            # lowers the distinctive share (49.8 % against 51.6 %); docs/build.md "Landmark tiers".
             rooms = load_room_map(canon=canon)
             files["room_types.json"] = _sha_if_there(vocab_dir() / "room_types.json")
         except ImportError:
