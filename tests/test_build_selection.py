@@ -136,3 +136,40 @@ def test_every_step_of_the_sample_world_gets_a_row(tmp_path):
             assert not r["fallback"]
         if r["tier"] in ("room_nondistinctive", "target_nondistinctive", "motion_only"):
             assert r["fallback"]
+
+
+def test_a_clip_shaped_table_every_view_labelled(tmp_path):
+    """CLIP top-5 labels on every view (a synthetic table of CLIP's shape, as benchmarks/bench_build_clip.py):
+    no step is motion-only, the labels are canonical ("chairs" -> "chair"), and paper rows are unchanged
+    in count (every view has labels: one row per step under both rules)."""
+    import random
+
+    from syfis.io.resources import vocab_dir
+    from syfis.landmarks import LandmarkTable
+    from syfis.sample import default_sample_world
+
+    world = default_sample_world()
+    vocab = [x for x in (vocab_dir() / "landmarks.txt").read_text().splitlines() if x and not x.startswith("#")]
+    table = LandmarkTable({"detector": "clip", "model": "synthetic", "k": 5})
+    rng = random.Random(0)
+    store = world.graphs()
+    for scan in store.scans():
+        for vp in store[scan].viewpoints:
+            for ix in range(NUM_VIEWS):
+                labels = rng.sample(vocab, 5)
+                table.add((scan, vp, ix), labels, sorted((rng.random() for _ in labels), reverse=True))
+    path = tmp_path / "clip.parquet"
+    pq.write_table(table.to_arrow(), path)
+    for rule in ("default", "paper"):
+        out = tmp_path / rule
+        result = run_cli("build", "--split", "val_unseen", "--data-dir", world.root, "--landmark-table", path,
+                         "--out", out, "--landmark-rule", rule)
+        assert result.exit_code == 0, result.output
+        entry = json.loads((out / "meta" / "info.json").read_text())["splits"]["val_unseen"]
+        assert entry["rows"] == entry["steps"]
+    assert entry["tiers"] == {}  # paper: no tiers
+    default = json.loads((tmp_path / "default" / "meta" / "info.json").read_text())["splits"]["val_unseen"]
+    assert "motion_only" not in default["tiers"] and default["tiers"]["target"] > 0
+    rows = pq.read_table(tmp_path / "default" / "data").to_pylist()
+    canon = load_canonical()
+    assert all(canon.canonical(r["landmark"]) == r["landmark"] for r in rows)
