@@ -149,7 +149,8 @@ def test_a_clip_shaped_table_every_view_labelled(tmp_path):
     from syfis.sample import default_sample_world
 
     world = default_sample_world()
-    vocab = [x for x in (vocab_dir() / "landmarks.txt").read_text().splitlines() if x and not x.startswith("#")]
+    lines = (vocab_dir() / "landmarks.txt").read_text().splitlines()
+    vocab = [x for x in lines if x and not x.startswith("#")]
     table = LandmarkTable({"detector": "clip", "model": "synthetic", "k": 5})
     rng = random.Random(0)
     store = world.graphs()
