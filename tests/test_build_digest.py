@@ -30,6 +30,17 @@ PINNED = {
     "train": (1705, "375cb78b727afba8d8d0f5704787495da17ba34223d242ed4b360eeaf2b47704"),
     "val_unseen": (642, "48f8152a75d69725bd81b3521d2038dafc2317850d540573fd8cb6ca1602c5d9"),
 }
+# Issue 25: these are the rows of `--landmark-rule paper`, byte-identical to the builder before it. The
+# default rule (landmark tiers, a row for every step) is pinned below; checked by hand when pinned on
+# val_unseen path 385 (8 steps): three climbing moves are "stairs" with UP phrases said alone ("ascend the
+# stairs", "go straight up the stairs") and no negative of the stairs group although T holds stairs; a
+# distinctive mirror, then stairs distinctive in T; "move into the bedroom" entering it with the other
+# candidate's room among the negatives ("pass through the bathroom"); "walk by the bed" from the view
+# ahead; the STOP "stand in the bedroom" (another candidate is in the bedroom too: fallback).
+PINNED_DEFAULT = {
+    "train": (2066, "28014e448d029b7dd739a62056503ca3c22aec2146e2aac453679f1623ae436d"),
+    "val_unseen": (784, "819c46021031c1b9980d6be274a9024cdbd666f3f13076aef5fd450390d8e9de"),
+}
 # The rows of the builder before issue 19 (every phrase of a category fitting every landmark).
 PINNED_WITHOUT_FIT = {
     "train": (1705, "35bd23feba240740db4cb47edeee43b00d826a93e99aaf01b3402cb82d6eab50"),
@@ -51,6 +62,14 @@ def test_sample_world_rows_are_pinned(tmp_path, split):
     assert [s.name for s in shards] == [f"{split}-00000-of-00001.parquet"]
     assert pq.read_schema(shards[0]).names[:3] == ["split", "scan", "path_id"]
     assert rows_digest(shards[0]) == PINNED[split]
+
+
+@pytest.mark.parametrize("split", sorted(PINNED_DEFAULT))
+def test_default_rule_rows_are_pinned(tmp_path, split):
+    out = tmp_path / "out"
+    result = run_cli("build", "--split", split, "--out", out)
+    assert result.exit_code == 0, result.output
+    assert rows_digest(out / "data" / f"{split}-00000-of-00001.parquet") == PINNED_DEFAULT[split]
 
 
 def test_without_spatial_vocabulary_rows_are_the_previous_ones(tmp_path, monkeypatch):

@@ -125,12 +125,15 @@ class CanonicalLookup:
 
     def __call__(self, scan: str, vp: str, ix: int) -> tuple:
         key = (scan, vp, ix)
-        if key in self._seen:
-            return self._seen[key]
+        out = self._seen.get(key)
+        if out is not None:
+            return out
         found = self.lookup(scan, vp, ix)
         if found is None:
             self.missing.add(key)
-            out: tuple = ((), ())
+            out = ((), ())
+        elif not found[0]:
+            out = found
         else:
             labels, scores = [], []
             for raw, score in zip(*found, strict=True):
@@ -254,6 +257,7 @@ class _Chooser:
         src = index.edge_src
         self.n_up = np.bincount(src[self.climbs > 0], minlength=index.num_vps)
         self.n_down = np.bincount(src[self.climbs < 0], minlength=index.num_vps)
+        self._by_vp: dict[int, list] = {}
 
     def choose(self, g: int, t: int, e: int, row: int) -> _Choice:
         """The first tier of :data:`ORDER` that has a landmark for this key."""
@@ -285,16 +289,24 @@ class _Chooser:
     def _room(self, tier: int, g: int, e: int) -> _Choice | None:
         """The room the move enters (of another type than here), or the STOP's; ROOM_HERE: the room the
         move reaches even of the same type. Distinctive when no other candidate's room has its type."""
-        index = self.index
-        room = self.rooms.get(int(index.edge_dst[e])) if e >= 0 else self.rooms.get(g)
+        cands = self._cand_rooms(g)
+        room = self.rooms.get(g) if e < 0 else next(r for c, r in cands if c == e)
         if room is None or (tier != ROOM_HERE and e >= 0 and room == self.rooms.get(g)):
             return None
-        cands = range(int(index.cand_start[g]), int(index.cand_start[g] + index.cand_count[g]))
-        others = {self.rooms.get(int(index.edge_dst[c])) for c in cands if c != e} - {None}
+        others = {r for c, r in cands if c != e} - {None}
         distinct = room not in others
         if (tier == ROOM) != distinct and tier != ROOM_HERE:
             return None
         return _Choice(tier, room, distinct, rooms=tuple(sorted(others - {room})))
+
+    def _cand_rooms(self, g: int) -> list[tuple[int, str | None]]:
+        """(edge, room of the candidate it reaches) of every candidate of g, computed once per g."""
+        out = self._by_vp.get(g)
+        if out is None:
+            s, n = int(self.index.cand_start[g]), int(self.index.cand_count[g])
+            dst = self.index.edge_dst[s : s + n].tolist()
+            out = self._by_vp[g] = [(s + i, self.rooms.get(d)) for i, d in enumerate(dst)]
+        return out
 
     def _beside(self, g: int, t: int, e: int, row: int) -> _Choice | None:
         """The most nameable label beside the target view or ahead at the viewpoint reached that no view
@@ -361,13 +373,18 @@ def select(base: KeyedSets, index: GraphIndex, move_edges: np.ndarray, lookup: C
         easy_flat.extend(ids.setdefault(x, len(ids)) for x in easy)
         hard_size[i], easy_size[i] = len(hard), len(easy)
     columns = {name: base.columns[name].take(pa.array(rows)) for name in base.columns}
-    digest = hashlib.sha256(repr((base.digest, sorted(lookup._seen.items()), sorted(rooms.items()),
-                                  sorted(vocab.files.items()), STAIRS_RISE_M)).encode()).hexdigest()
+    # What decides the rows beyond the base sets (whose digest covers their lookups): each key's choice,
+    # pools and labels, and the vocabularies — hashed as arrays, not lookup by lookup.
+    digest = hashlib.sha256()
+    digest.update(repr((base.digest, list(ids), sorted(vocab.files.items()), STAIRS_RISE_M)).encode())
+    for array in (keys, tier, positive, reason, category, distinct, hard_size, easy_size):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    digest.update(np.array(hard_flat + easy_flat, dtype=np.int64).tobytes())
     keyed = KeyedSets(
         keys, [OK] * n, positive, ~distinct,
         np.array(hard_flat, dtype=np.int64), np.cumsum(hard_size) - hard_size, hard_size,
         np.array(easy_flat, dtype=np.int64), np.cumsum(easy_size) - easy_size, easy_size,
-        list(ids), columns, digest,
+        list(ids), columns, digest.hexdigest(),
     )
     report = {
         "rule": "default",
