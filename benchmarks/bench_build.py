@@ -288,7 +288,8 @@ def profile_shard_stage(data_dir: Path, trajectories: Path, table: Path, out: Pa
     profiler = cProfile.Profile(time.process_time)
     start = time.process_time()
     profiler.enable()
-    with shards.open_writer(out / "profile.parquet", work.fingerprint) as writer:
+    with_tier = work.sets.selection is not None  # --landmark-rule default writes the tier column
+    with shards.open_writer(out / "profile.parquet", work.fingerprint, with_tier) as writer:
         for trajs in shards.shard_chunks(work, 0):
             shards.write_chunk(writer, shards.assemble_chunk(work, trajs, stats))
     profiler.disable()

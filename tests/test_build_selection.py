@@ -174,3 +174,17 @@ def test_a_clip_shaped_table_every_view_labelled(tmp_path):
     rows = pq.read_table(tmp_path / "default" / "data").to_pylist()
     canon = load_canonical()
     assert all(canon.canonical(r["landmark"]) == r["landmark"] for r in rows)
+
+
+def test_a_table_made_for_the_paper_rule_says_how_to_complete_it(tmp_path):
+    from syfis.sample import default_sample_world
+
+    old = tmp_path / "old"
+    assert run_cli("build", "--split", "val_unseen", "--out", old, "--landmark-rule", "paper").exit_code == 0
+    table = old / "landmarks" / "annotations.parquet"
+    result = run_cli("build", "--split", "val_unseen", "--data-dir", default_sample_world().root,
+                     "--landmark-table", table, "--out", tmp_path / "new")
+    assert result.exit_code == 0, result.output
+    text = " ".join(result.output.split())
+    assert "made for --landmark-rule paper" in text
+    assert f"syfis landmarks --detector annotations --all-views --table {table}" in text

@@ -108,8 +108,10 @@ def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray
 
     with reports.timed("landmarks") as r:
         views = views_of_keys(set_keys, index)
+        extra: set = set()
         if config.landmark_rule == "default":  # the target's neighbours and the views that say the rooms
-            views = sorted(set(views) | selection.extra_views(set_keys, index))
+            extra = selection.extra_views(set_keys, index) - set(views)
+            views = sorted(set(views) | extra)
         table_path = Path(config.landmark_table)
         detection: dict = {"needed": len(views)}
         if config.detector is None:
@@ -125,7 +127,23 @@ def landmarks_stage(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray
         r.inputs, r.outputs = len(views), sum(1 for v in views if table.lookup(*v) is not None)
         if r.inputs != r.outputs:
             r.dropped = {"view_not_in_table": r.inputs - r.outputs}
+        if config.detector is None and extra:
+            _check_table_for_default_rule(table, table_path, extra, say)
     return Landmarks(table, table_path, dict(table.detector_id), detection)
+
+
+def _check_table_for_default_rule(table, table_path: Path, extra: set, say) -> None:
+    """A table made for the paper's rule holds only the target and candidate views: the default rule
+    then sees no view beside a target and no room. Say so, and how to complete the table."""
+    missing = sum(1 for v in extra if table.lookup(*v) is None)
+    if missing * 2 <= len(extra):
+        return
+    name = table.detector_id.get("detector", "annotations")
+    say(f"warning: the landmark table {table_path} lacks {missing:,} of the {len(extra):,} views the default "
+        "landmark rule looks at besides the targets (the views beside them and the rooms' views): it was "
+        f"made for --landmark-rule paper. Complete it with `syfis landmarks --detector {name} --all-views "
+        f"--table {table_path}` (or build with --detector {name}, which detects what the table lacks), "
+        "or build with --landmark-rule paper")
 
 
 @dataclass(frozen=True)
