@@ -21,7 +21,12 @@ from syfis.world.geometry import NUM_VIEWS
 ROW_COLUMNS = ("category", "verb", "landmark", "positive", "anchor", "negatives", "distinctive", "hard",
                "easy", "fallback", "next_viewpoint", "candidates", "candidate_views", "target_view",
                "target_scores")
-OPTIONAL_ROW_COLUMNS = ("target_labels", "num_negatives")
+OPTIONAL_ROW_COLUMNS = ("target_labels", "num_negatives", "tier")
+# --landmark-rule default (docs/build.md "Landmark tiers"): the tiers whose landmark is T's own label,
+# those whose landmark is distinctive (fallback false) and those that are not (fallback true).
+TARGET_TIERS = ("target", "target_nondistinctive")
+DISTINCTIVE_TIERS = ("room", "target", "beside")
+FALLBACK_TIERS = ("room_nondistinctive", "target_nondistinctive", "motion_only")
 
 Flag = Callable[[str], None]
 
@@ -139,6 +144,14 @@ def _row_checks(table, template: str | None, max_negatives: int | None) -> Itera
 
 def _check_texts(row: dict, template: str | None, flag: Flag) -> None:
     landmark, positive, anchor, verb = row["landmark"], row["positive"], row["anchor"], row["verb"]
+    if row.get("tier") == "motion_only":  # the phrase alone, no landmark
+        if landmark:
+            flag("a motion-only row names a landmark")
+        if not positive or positive != verb:
+            flag("a motion-only row's positive is not its phrase")
+        if anchor is not None and anchor == positive:
+            flag("anchor equals the positive (it needs a different verb)")
+        return
     if not landmark:
         flag("landmark is empty")
     if not verb:
@@ -164,6 +177,10 @@ def _check_landmark_sets(row: dict, flag: Flag) -> None:
     distinctive, hard, easy = (row[k] or [] for k in ("distinctive", "hard", "easy"))
     if set(distinctive) & set(hard) or set(distinctive) & set(easy) or set(hard) & set(easy):
         flag("distinctive, hard and easy landmark sets overlap")
+    tier = row.get("tier")
+    if tier is not None:
+        _check_tier(row, tier, distinctive, hard, flag)
+        return
     if row["fallback"]:
         if distinctive:
             flag("fallback is true but the step has distinctive landmarks")
@@ -171,6 +188,23 @@ def _check_landmark_sets(row: dict, flag: Flag) -> None:
         flag("no distinctive landmark and fallback is false")
     elif row["landmark"] != distinctive[0]:
         flag("landmark is not the best-ranked distinctive landmark")
+
+
+def _check_tier(row: dict, tier: str, distinctive: list, hard: list, flag: Flag) -> None:
+    from syfis.dataset import LANDMARK_TIERS
+
+    if tier not in LANDMARK_TIERS:
+        flag(f"tier is not one of {', '.join(LANDMARK_TIERS)}")
+    if tier in DISTINCTIVE_TIERS and row["fallback"]:
+        flag(f"fallback is true on a row of the distinctive tier {tier}")
+    if tier in FALLBACK_TIERS and not row["fallback"]:
+        flag(f"fallback is false on a row of the tier {tier}")
+    if tier == "target" and row["landmark"] not in distinctive:
+        flag("a target-tier landmark is not among the distinctive landmarks")
+    if tier == "target_nondistinctive" and (distinctive or row["landmark"] not in hard):
+        flag("a target_nondistinctive row has distinctive landmarks or a landmark outside hard")
+    if tier == "stairs" and row["landmark"] != "stairs":
+        flag("a stairs-tier row's landmark is not 'stairs'")
 
 
 def _check_negatives(row: dict, max_negatives: int | None, flag: Flag) -> None:
@@ -193,12 +227,17 @@ def _check_negatives(row: dict, max_negatives: int | None, flag: Flag) -> None:
             flag("a negative uses the positive's landmark")
         if kind not in NEGATIVE_KINDS:
             flag(f"a negative's kind {kind!r} is not one of {', '.join(NEGATIVE_KINDS)}")
-        elif neg_landmark not in (hard if kind == "hard" else easy):
+        elif neg_landmark not in (hard if kind == "hard" else easy) and not _other_room(row, kind):
             flag(f"a {kind} negative's landmark is not in the step's {kind} set")
     if len(set(texts)) != len(texts):
         flag("two negatives have the same text")
     if "num_negatives" in row and row["num_negatives"] != len(negatives):
         flag("num_negatives differs from the number of negatives stored")
+
+
+def _other_room(row: dict, kind: str) -> bool:
+    """A room's easy negatives include the other candidates' rooms (docs/build.md "Landmark tiers")."""
+    return kind == "easy" and str(row.get("tier") or "").startswith("room")
 
 
 def _check_target(row: dict, flag: Flag) -> None:
@@ -219,7 +258,7 @@ def _check_target(row: dict, flag: Flag) -> None:
         if len(labels) != len(scores):
             flag("target_labels and target_scores differ in length")
         landmark = row["landmark"]
-        if landmark and landmark not in labels:
+        if landmark and landmark not in labels and row.get("tier", "target") in TARGET_TIERS:
             flag("landmark is not among the target view's labels")
         if set(distinctive) | set(row["hard"] or []) != set(labels):
             flag("distinctive ∪ hard is not the target view's labels (T)")
