@@ -151,4 +151,6 @@ def test_samples_where_on_a_real_build(built, tmp_path):
     assert len(picked) == 3
     for p in picked:
         row = rows[(p["traj_id"], p["step"])]
-        assert row["category"] == "LEFT" and not row["fallback"] and row["landmark"] == row["distinctive"][0]
+        assert row["category"] == "LEFT" and not row["fallback"]
+        if row.get("tier", "target") == "target":  # the paper's rule, or the default rule's target tier
+            assert row["landmark"] in row["distinctive"]

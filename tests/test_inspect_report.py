@@ -235,13 +235,16 @@ def test_viewpoint_panorama_marks_the_steps_views(tmp_path):
 def test_real_r2r_build_validates_and_shows_the_views36_viewpoint(shared_data, tmp_path):
     """Done-when of issue #6 on ../shared/data: the val_seen build validates, and the report shows the
     real Matterport3D views of the views36 viewpoint. That viewpoint carries no REVERIE object in any
-    view, so the build has no step there; the panorama says so and still shows its 36 views."""
+    view, so the paper's rule makes no step there; the panorama says so and still shows its 36 views. (The
+    default rule gives every step a row, and `syfis inspect --validate` passes on it too: see
+    test_default_rule_real_build_validates.)"""
     views36 = shared_data / "mp3d_views" / "views36"
     if not (views36 / VIEWS36_SCAN / f"{VIEWS36_VIEWPOINT}_rgb").is_dir():
         pytest.skip("views36 viewpoint not in the shared data")
     out = tmp_path / "syfis-real"
     built = run_cli(
-        "build", "--data-dir", shared_data, "--split", "val_seen", "--detector", "annotations", "--out", out
+        "build", "--data-dir", shared_data, "--split", "val_seen", "--detector", "annotations", "--out", out,
+        "--landmark-rule", "paper",
     )
     assert built.exit_code == 0, built.output
     checked = run_cli("inspect", out, "--validate")
@@ -274,3 +277,17 @@ def test_real_r2r_build_validates_and_shows_the_views36_viewpoint(shared_data, t
         for a, b in zip(pa_, pb, strict=True)
     ) / (100 * 75 * 3)
     assert diff < 12  # the RGB view, not the semantic-label image beside it
+
+
+def test_default_rule_real_build_validates(shared_data, tmp_path):
+    """The default rule on ../shared/data: every step a row, the tiers in the report, --validate clean."""
+    out = tmp_path / "syfis-real"
+    built = run_cli("build", "--data-dir", shared_data, "--split", "val_seen", "--detector", "annotations",
+                    "--out", out)
+    assert built.exit_code == 0, built.output
+    checked = run_cli("inspect", out, "--validate")
+    assert checked.exit_code == 0, checked.output
+    page = tmp_path / "r.html"
+    assert run_cli("inspect", out, "--html", page, "--samples", "3").exit_code == 0
+    html = page.read_text()
+    assert "Rows per landmark tier" in html and "landmark tier motion_only" in html
