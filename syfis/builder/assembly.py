@@ -89,6 +89,7 @@ def draw_verbs(
     if fit is None:
         fit, label, negative_labels = PhraseFit.build(index, [""]), None, None
     label = np.zeros(rows, dtype=np.int64) if label is None else np.asarray(label, dtype=np.int64)
+    negative_given = negative_labels is not None
     if negative_labels is None:
         negative_labels = np.repeat(label[:, None], num_negatives, axis=1)
     start, n = fit.lists(label, category)
@@ -127,15 +128,18 @@ def draw_verbs(
 
     negatives = np.full((rows, num_negatives), -1, dtype=np.int64)
     for i in range(num_negatives):
-        neg_label = np.where(negative_labels[:, i] >= 0, negative_labels[:, i], label)
-        neg_start, m = fit.lists(neg_label, category)
-        taken = np.concatenate([positive[:, None], anchor[:, None], negatives[:, :i]], axis=1)
+        # Only rows with an i-th negative landmark (left-aligned: the later ones have none either) draw
+        # its phrase; the others' phrases were never written (most rows of a default-rule build).
+        at = np.flatnonzero(negative_labels[:, i] >= 0) if negative_given else np.arange(rows)
+        neg_label = np.where(negative_labels[at, i] >= 0, negative_labels[at, i], label[at])
+        neg_start, m = fit.lists(neg_label, category[at])
+        taken = np.concatenate([positive[at, None], anchor[at, None], negatives[at, :i]], axis=1)
         # Avoid all earlier phrases while the list has enough; the positive's is avoided longest.
         avoid = _compact_first(fit.positions(neg_label, taken), np.maximum(m - 1, 0))
         avail = m - (avoid >= 0).sum(axis=1)
-        pick = draws.nth_unused(draws.randint(streams, DRAW_NEGATIVE_VERBS + i, avail), avoid)
+        pick = draws.nth_unused(draws.randint(streams[at], DRAW_NEGATIVE_VERBS + i, avail), avoid)
         pick = np.minimum(pick, np.maximum(m - 1, 0))  # repeats in ``taken`` (a tiny list) must not overrun
-        negatives[:, i] = np.where(has_phrase & (m > 0), fit.flat[neg_start + pick], -1)
+        negatives[at, i] = np.where(has_phrase[at] & (m > 0), fit.flat[neg_start + pick], -1)
     neg_fallback = fit.level[np.maximum(negative_labels, 0), category[:, None]] != FITS
     return VerbDraws(positive, anchor, negatives, fallback, anchor_fallback,
                      (negatives >= 0) & (negative_labels >= 0) & neg_fallback)
