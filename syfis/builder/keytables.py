@@ -22,6 +22,7 @@ from syfis.builder.reports import Reports
 from syfis.builder.verbs import PhraseIndex
 from syfis.builder.world import GraphIndex
 from syfis.io.hashing import sha256_file
+from syfis.world.geometry import NUM_VIEWS
 
 REASON_NO_PHRASES = "category_has_no_phrases"
 
@@ -165,13 +166,13 @@ class SetTables:
         return self.keyed.rows_of(selection.select_keys(steps, self.selection.num_edges))
 
 
-def _default_rule_sets(config: BuildConfig, index: GraphIndex, set_keys: np.ndarray, move_keys: np.ndarray,
-                       landmarks: Landmarks, phrases: PhraseIndex) -> selection.Selection:
+def _default_rule_sets(index: GraphIndex, set_keys: np.ndarray, move_keys: np.ndarray, landmarks: Landmarks,
+                       phrases: PhraseIndex) -> selection.Selection:
     """The default rule: canonical labels, salience-ordered sets per (viewpoint, view), then the tiers."""
     vocab = selection.Vocabularies.load()
     lookup = selection.CanonicalLookup(landmarks.table.lookup, vocab.canon)
     base = keyed_sets(set_keys, index, lookup, "top1", vocab.canon.group, vocab.salience)
-    edges = np.where(move_keys >= 0, move_keys // (2 * 36), -1)
+    edges = np.where(move_keys >= 0, move_keys // 2 // NUM_VIEWS, -1)  # Steps.move_key: (edge·36 + view)·2
     return selection.select(base, index, edges, lookup, vocab, phrases.category_id("UP"),
                             phrases.category_id("DOWN"))
 
@@ -181,7 +182,7 @@ def landmark_sets_stage(config: BuildConfig, index: GraphIndex, set_keys: np.nda
                         phrases: PhraseIndex | None = None) -> SetTables:
     if config.landmark_rule == "default":
         with reports.timed("landmark_sets") as r:
-            chosen = _default_rule_sets(config, index, set_keys, move_keys, landmarks, phrases)
+            chosen = _default_rule_sets(index, set_keys, move_keys, landmarks, phrases)
             r.inputs = r.outputs = len(chosen.keyed.keys)
         return SetTables(chosen.keyed, [OK, REASON_NO_PHRASES], np.zeros(len(chosen.keyed.keys), np.int64),
                          chosen)

@@ -70,7 +70,7 @@ class Vocabularies:
     """What the default rule reads besides the landmark table: canonical labels, rooms, nameability."""
 
     canon: object  # syfis.landmarks.canonical.LabelCanon
-    rooms: object | None  # syfis.landmarks.rooms.RoomMap, None where that module is not there
+    rooms: object | None  # syfis.landmarks.rooms.RoomMap (None: no room is known)
     nameability: Mapping[str, float] | None
     files: dict[str, str] = field(default_factory=dict)  # file -> sha256 (the fingerprint's part)
 
@@ -79,38 +79,21 @@ class Vocabularies:
         from syfis.io.hashing import sha256_file
         from syfis.io.resources import vocab_dir
         from syfis.landmarks.canonical import CANONICAL_FILE, load_canonical
+        from syfis.landmarks.rooms import ROOM_FILE, load_room_map
+        from syfis.landmarks.salience import NAMEABILITY_FILE, load_nameability
 
-        files = {CANONICAL_FILE: sha256_file(vocab_dir() / CANONICAL_FILE)}
         canon = load_canonical()
-        rooms = nameability = None
-        try:
-            from syfis.landmarks.rooms import load_room_map
-
-            # The curated map, not the text model: end to end on val_seen both reach 16.0 % agreement,
-            # the model names "bedroom" in 20.6 % of rows (the map's most frequent room: 13.5 %) and
-            # lowers the distinctive share (49.8 % against 51.6 %); docs/build.md "Landmark tiers".
-            rooms = load_room_map(canon=canon)
-            files["room_types.json"] = _sha_if_there(vocab_dir() / "room_types.json")
-        except ImportError:
-            pass
-        try:
-            from syfis.landmarks.salience import load_nameability
-
-            nameability = load_nameability()
-            files["landmark_nameability.json"] = _sha_if_there(vocab_dir() / "landmark_nameability.json")
-        except ImportError:
-            pass
-        return cls(canon, rooms, nameability, files)
+        # The curated room map, not the text model: end to end on val_seen both reach 16.0 % agreement,
+        # the model names "bedroom" in 20.6 % of rows (the map's most frequent room: 13.5 %) and lowers
+        # the distinctive share (49.8 % against 51.6 %); docs/build.md "Landmark tiers".
+        rooms = load_room_map(canon=canon)
+        names = (CANONICAL_FILE, ROOM_FILE, NAMEABILITY_FILE)
+        files = {name: sha256_file(vocab_dir() / name) for name in names}
+        return cls(canon, rooms, load_nameability(), files)
 
     def salience(self, label: str) -> float:
         prior = self.nameability
         return 0.0 if prior is None else float(prior.get(label, getattr(prior, "default", 0.0)))
-
-
-def _sha_if_there(path) -> str:
-    from syfis.io.hashing import sha256_file
-
-    return sha256_file(path) if path.is_file() else ""
 
 
 class CanonicalLookup:
