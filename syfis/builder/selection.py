@@ -10,12 +10,15 @@ the first tier that has one, in this order:
 2. ``room``    — the move enters a room of another type, or the step is the STOP (the room it ends in),
    and no other candidate's room has that type (distinctive).
 3. ``target``  — the target view's most nameable distinctive label (T ∖ O by synonym group).
-4. ``beside``  — the most nameable label of the two level-neighbour views of the target direction that
-   no other candidate's view shows and T does not hold.
-5. ``room_nondistinctive``   — tier 2's room when another candidate's room has the same type.
+4. ``room_nondistinctive``   — tier 2's room when another candidate's room has the same type.
+5. ``beside``  — the most nameable label of the views beside the target (or ahead at the viewpoint the
+   move reaches) that no other candidate's view shows and T does not hold.
 6. ``target_nondistinctive`` — T's most nameable label (T ∖ O empty; ``fallback``).
-7. ``motion_only`` — nothing: the text is the motion phrase alone ("turn left"), the landmark "", the
+7. ``room_here`` — the room the move reaches, of the same type as here ("walk through the living room").
+8. ``motion_only`` — nothing: the text is the motion phrase alone ("turn left"), the landmark "", the
    reason counted (:data:`REASON_NOT_DETECTED` or :data:`REASON_NO_LABELS`).
+
+The order (:data:`ORDER`) was chosen by measurement (docs/build.md "Why this order").
 
 Labels are canonical (:mod:`syfis.landmarks.canonical`: typos mended, junk dropped) before any set is
 formed, and a negative is never of the positive's synonym group. The work is done once per *select
@@ -32,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from syfis.builder import sets
 from syfis.builder.setarrays import OK, KeyedSets
 from syfis.builder.world import GraphIndex
 from syfis.dataset import LANDMARK_TIERS
@@ -43,8 +47,8 @@ STAIRS, ROOM, TARGET, BESIDE, ROOM_ND, TARGET_ND, ROOM_HERE, MOTION_ONLY = range
 ORDER = (STAIRS, ROOM, TARGET, ROOM_ND, BESIDE, TARGET_ND, ROOM_HERE)  # then MOTION_ONLY
 STAIRS_LABEL = "stairs"
 MOTION_ONLY_LABEL = ""  # the landmark column of a motion-only row
-REASON_NOT_DETECTED = "target_view_not_detected"
-REASON_NO_LABELS = "target_view_has_no_landmarks"
+REASON_NOT_DETECTED = sets.REASON_VIEW_NOT_DETECTED
+REASON_NO_LABELS = sets.REASON_NO_LANDMARKS
 # The rise (m) above which a move is on stairs: the valley of the |Δz| histogram of the 42,936 edges of
 # the 90 Matterport3D graphs between the floor mode (84 % under 0.05 m) and the stairs mode (0.5–1 m):
 # 214 edges in [0.25, 0.30) against 340 below and 572 above (rise_threshold, tests/test_build_selection.py).
