@@ -12,6 +12,7 @@ from syfis.cli import (
     derive,
     download,
     eval_agent,
+    eval_landmarks,
     eval_motion,
     eval_translator,
     export,
@@ -25,6 +26,8 @@ from syfis.cli import (
     validate,
     vocab_landmarks,
     vocab_motion,
+    vocab_nameability,
+    vocab_rooms,
     vocab_spatial,
 )
 from syfis.cli.common import SyfisGroup
@@ -40,12 +43,12 @@ app = typer.Typer(
 )
 vocab_app = typer.Typer(cls=SyfisGroup, no_args_is_help=True,
                         help="Derive the vocabularies syfis ships in vocab/ (motion verbs, landmarks, "
-                        "spatial words per landmark).")
+                        "spatial words per landmark, nameability, room model).")
 
-for module in (info, validate, download, eval_motion, landmarks, build, paths, inspect,
+for module in (info, validate, download, eval_motion, eval_landmarks, landmarks, build, paths, inspect,
                train_translator, eval_translator, train_agent, eval_agent, derive, export, features):
     module.register(app)
-for module in (vocab_motion, vocab_landmarks, vocab_spatial):
+for module in (vocab_motion, vocab_landmarks, vocab_spatial, vocab_nameability, vocab_rooms):
     module.register(vocab_app)
 app.add_typer(vocab_app, name="vocab")
 
