@@ -76,3 +76,11 @@ def test_the_verb_on_a_sample_build(sample_world, tmp_path):
     assert again.exit_code != 0 and "--overwrite" in again.output
     wrong = run_cli("eval-landmarks", out, "--fgr2r", sample_world.root / "fgr2r" / "FGR2R_train.json")
     assert wrong.exit_code != 0 and "none of the build's paths" in wrong.output
+
+
+def test_distinctive_share_is_the_builds_own_fallback_flag_for_every_tier():
+    # stairs another candidate also climbs and a room another candidate's room shares are fallbacks in the
+    # build (fallback=True): the measure must not count them distinctive because of their tier's name
+    rows = [Row("7", 0, "stairs", tier="stairs", fallback=True), Row("7", 1, "stairs", tier="stairs"),
+            Row("7", 2, "kitchen", tier="room_here"), Row("7", 3, "kitchen", tier="room_here", fallback=True)]
+    assert evaluate(rows, [], steps=4)["distinctive_share"] == pytest.approx(2 / 4)

@@ -26,8 +26,6 @@ import numpy as np
 
 KINDS = ("stairs", "room", "object", "none")
 STAIRS_WORDS = frozenset({"stairs", "stair", "steps", "step", "staircase", "stairway"})
-# tiers of `syfis build --landmark-rule default` whose landmark is distinctive (docs/build.md)
-DISTINCTIVE_TIERS = frozenset({"stairs", "room", "target", "beside"})
 
 
 @dataclass(frozen=True)
@@ -101,11 +99,12 @@ def kind_of(row: Row, room_names: frozenset[str]) -> str:
 
 
 def is_distinctive(row: Row) -> bool:
-    if not row.landmark:
+    """The build's own judgement: a landmark that is not a fallback. Under the default rule the ``fallback``
+    column already says it for every tier (stairs shared by another candidate going the same way, a room
+    another candidate's room also has, ...); rows of the paper rule also need it among ``distinctive``."""
+    if not row.landmark or row.fallback:
         return False
-    if row.tier is not None:
-        return row.tier in DISTINCTIVE_TIERS
-    return not row.fallback and row.landmark in row.distinctive
+    return row.tier is not None or row.landmark in row.distinctive
 
 
 def agreement(subs: Sequence[SubInstruction], landmarks: Mapping[tuple[str, int], str]) -> dict:
