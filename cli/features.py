@@ -33,14 +33,30 @@ def register(app: typer.Typer) -> None:
         tsv: Path = typer.Option(None, "--tsv", help="Also write the R2R TSV layout here."),
         batch_size: int = typer.Option(64, "--batch-size", min=1),
         workers: int = typer.Option(2, "--workers", min=0, help="Image-decoding worker processes."),
+        from_annotations: bool = typer.Option(
+            False, "--from-annotations",
+            help="ORACLE features from the data dir's REVERIE object boxes (reverie_bbox/), not images.",
+        ),
+        word_vectors: Path = typer.Option(
+            None, "--word-vectors",
+            help="--from-annotations: label vectors from this train-agent checkpoint's word embeddings "
+                 "(default: seeded hashing).",
+        ),
+        hash_dim: int = typer.Option(128, "--hash-dim", min=1, help="--from-annotations: hashed label width."),
+        overwrite: bool = typer.Option(False, "--overwrite", help="--from-annotations: replace --out."),
         device: str = device_option(),
         threads: int = threads_option(),
     ) -> None:
         """Encode the 36 views of every viewpoint (open_clip or ResNet-152): --features / --image-embeddings.
 
+        --from-annotations: oracle features from the REVERIE boxes instead (docs/data.md).
+
         Multi-GPU: torchrun --nproc_per_node N -m syfis.cli.app features ... (rank r takes every N-th scan).
         Rerunning the same command resumes: views already in --out are not encoded again.
         """
+        if from_annotations:
+            _from_annotations(data_dir, out, word_vectors, hash_dim, overwrite)
+            return
         from syfis.encode.images import ENCODERS, clip_encoder, make_features, resnet152_encoder, write_tsv
         from syfis.errors import SyfisError
         from syfis.runtime.devices import resolve_device
@@ -73,3 +89,48 @@ def register(app: typer.Typer) -> None:
 
             if dist_context(dev).is_main:
                 console.print(f"R2R TSV: {write_tsv(out, tsv):,} viewpoints -> {tsv}", highlight=False)
+
+
+def _from_annotations(data_dir: Path | None, out: Path, word_vectors: Path | None, hash_dim: int,
+                      overwrite: bool) -> None:
+    """`--from-annotations`: every viewpoint of every scan from reverie_bbox/, with the summary."""
+    from syfis.encode.annotations import (
+        WARNING,
+        HashedLabels,
+        WordEmbeddingLabels,
+        annotations_dir,
+        make_annotation_features,
+    )
+    from syfis.errors import SyfisError
+    from syfis.landmarks.annotations import AnnotationsDetector
+    from syfis.runtime.progress import JobProgress
+
+    if out.exists() and not overwrite:
+        raise SyfisError(f"--out {out} exists: pass --overwrite to replace it, or another --out")
+    data = open_data_dir(data_dir)
+    detector = AnnotationsDetector(annotations_dir(data))
+    if word_vectors is not None:
+        from syfis.agent.checkpoint import load_checkpoint
+        from syfis.text.tokenizer import tokenizer_from_dict
+
+        ckpt = load_checkpoint(word_vectors)
+        matrix = ckpt["model"]["vln_bert.embeddings.word_embeddings.weight"].float().numpy()
+        labels = WordEmbeddingLabels(tokenizer_from_dict(ckpt["tokenizer"]), matrix, str(word_vectors))
+    else:
+        labels = HashedLabels(hash_dim)
+    graphs = data.graphs()
+    scans = graphs.scans()
+    with JobProgress("annotation features", len(scans), unit="scans") as bar:
+        run = make_annotation_features(graphs, scans, detector, labels, out, on_scan=bar.update)
+    if run.missing:
+        err_console.print(f"[yellow]{len(run.missing):,} viewpoints have no annotation file (e.g. "
+                          f"{run.missing[0]}.json): their views are zero[/]", highlight=False)
+    if isinstance(labels, WordEmbeddingLabels) and labels.unknown:
+        err_console.print(f"{len(labels.unknown):,} labels with no word in {word_vectors}'s vocabulary were "
+                          f"hashed (e.g. {sorted(labels.unknown)[0]!r})", highlight=False)
+    console.print(
+        f"{run.scans} scans, {run.viewpoints:,} viewpoints ({len(run.missing):,} without annotations) in "
+        f"{run.seconds:.1f} s -> {out}\n"
+        f"{run.views_nonzero / max(run.views, 1):.1%} of views and {run.candidate_coverage:.1%} of the "
+        f"{run.candidates:,} navigable candidates have a non-zero feature; {run.climbing_edges:,} edges climb; "
+        f"{run.rooms_inferred:,} rooms inferred\n{WARNING}", highlight=False)

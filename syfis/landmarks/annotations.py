@@ -94,6 +94,7 @@ class AnnotationsDetector(Detector):
         if top_k is not None and top_k < 1:
             raise DataError("--top-k", "", f"top-k must be at least 1, got {top_k}")
         self.top_k = top_k
+        self._clean: dict[str, str] = {}
 
     @property
     def detector_id(self) -> dict:
@@ -106,24 +107,37 @@ class AnnotationsDetector(Detector):
         }
 
     def clean(self, raw: str) -> str:
-        name = normalise_name(raw)
-        return self.mapping.get(name, name)
+        if raw not in self._clean:  # a few thousand raw names, looked up ~40 times each
+            name = normalise_name(raw)
+            self._clean[raw] = self.mapping.get(name, name)
+        return self._clean[raw]
 
     def detect_viewpoint(self, scan: str, viewpoint: str) -> dict[int, Detection] | None:
         """Detections of all 36 views of a viewpoint, or None when it has no annotation file."""
+        found = self.viewpoint_objects(scan, viewpoint)
+        return None if found is None else found[0]
+
+    def viewpoint_objects(self, scan: str, viewpoint: str) -> tuple[dict[int, Detection], set[str]] | None:
+        """(detections of the 36 views, clean names of every object annotated at the viewpoint, those
+        visible in no view included), or None when it has no annotation file."""
         file = self.dir / f"{scan}_{viewpoint}.json"
         if not file.is_file():
             return None
-        areas = view_areas(read_json(file), viewpoint, file)
+        record = read_json(file)
+        areas = view_areas(record, viewpoint, file)
+        names = {self.clean(obj["name"]) for obj in record[viewpoint].values()} - {""}
         out: dict[int, Detection] = {}
         for ix in range(36):
+            if ix not in areas:
+                out[ix] = ((), ())
+                continue
             best: dict[str, float] = {}
-            for raw, area in areas.get(ix, ()):
+            for raw, area in areas[ix]:
                 name = self.clean(raw)
                 if name:
                     best[name] = max(best.get(name, 0.0), min(area / IMAGE_AREA, 1.0))
             out[ix] = top_k_sorted(list(best.items()), self.top_k)
-        return out
+        return out, names
 
     def run(self, views: list[ViewKey], *, batch_size: int = 256,
             workers: int = 0) -> Iterator[DetectionChunk]:
