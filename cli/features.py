@@ -42,7 +42,8 @@ def register(app: typer.Typer) -> None:
             help="--from-annotations: label vectors from this train-agent checkpoint's word embeddings "
                  "(default: seeded hashing).",
         ),
-        hash_dim: int = typer.Option(128, "--hash-dim", min=1, help="--from-annotations: hashed label width."),
+        hash_dim: int = typer.Option(128, "--hash-dim", min=1,
+                                     help="--from-annotations: hashed label width."),
         overwrite: bool = typer.Option(False, "--overwrite", help="--from-annotations: replace --out."),
         device: str = device_option(),
         threads: int = threads_option(),
@@ -103,6 +104,8 @@ def _from_annotations(data_dir: Path | None, out: Path, word_vectors: Path | Non
     )
     from syfis.errors import SyfisError
     from syfis.landmarks.annotations import AnnotationsDetector
+    from syfis.landmarks.canonical import load_canonical
+    from syfis.landmarks.rooms import load_room_map
     from syfis.runtime.progress import JobProgress
 
     if out.exists() and not overwrite:
@@ -118,10 +121,13 @@ def _from_annotations(data_dir: Path | None, out: Path, word_vectors: Path | Non
         labels = WordEmbeddingLabels(tokenizer_from_dict(ckpt["tokenizer"]), matrix, str(word_vectors))
     else:
         labels = HashedLabels(hash_dim)
+    canon = load_canonical()
+    room_map = load_room_map(canon=canon)
     graphs = data.graphs()
     scans = graphs.scans()
     with JobProgress("annotation features", len(scans), unit="scans") as bar:
-        run = make_annotation_features(graphs, scans, detector, labels, out, on_scan=bar.update)
+        run = make_annotation_features(graphs, scans, detector, labels, out, canon=canon, room_map=room_map,
+                                       on_scan=bar.update)
     if run.missing:
         err_console.print(f"[yellow]{len(run.missing):,} viewpoints have no annotation file (e.g. "
                           f"{run.missing[0]}.json): their views are zero[/]", highlight=False)
@@ -132,5 +138,5 @@ def _from_annotations(data_dir: Path | None, out: Path, word_vectors: Path | Non
         f"{run.scans} scans, {run.viewpoints:,} viewpoints ({len(run.missing):,} without annotations) in "
         f"{run.seconds:.1f} s -> {out}\n"
         f"{run.views_nonzero / max(run.views, 1):.1%} of views and {run.candidate_coverage:.1%} of the "
-        f"{run.candidates:,} navigable candidates have a non-zero feature; {run.climbing_edges:,} edges climb; "
-        f"{run.rooms_inferred:,} rooms inferred\n{WARNING}", highlight=False)
+        f"{run.candidates:,} navigable candidates have a non-zero feature; {run.climbing_edges:,} edges "
+        f"climb; {run.rooms_inferred:,} rooms inferred\n{WARNING}", highlight=False)

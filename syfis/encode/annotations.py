@@ -37,6 +37,8 @@ import numpy as np
 from syfis.data.datadir import DataDir
 from syfis.errors import DataError
 from syfis.landmarks.annotations import AnnotationsDetector
+from syfis.landmarks.canonical import LabelCanon
+from syfis.landmarks.rooms import RoomMap, viewpoint_label_weights
 from syfis.motion.rules import DEFAULT_THETA_E_DEG
 from syfis.text.vocab import instruction_words
 from syfis.world.geometry import NUM_VIEWS
@@ -46,6 +48,7 @@ NEIGHBOUR_WEIGHT = 0.5  # a horizontal neighbour's objects count half as much as
 STAIRS_LABEL = "stairs"
 STAIRS_WEIGHT = 0.5  # a climbing edge's "stairs" counts like an object filling half the view
 UNSEEN_WEIGHT = 0.01  # an object annotated at a viewpoint but visible in none of its views
+BEYOND_WEIGHT = 0.5  # a neighbour with no objects of its own shows what lies one move further
 HASH_DIM = 128  # the small agent's hidden size, so hashed and embedded files have the same width
 KIND = "oracle-annotations"
 WARNING = ("oracle annotation features made from human REVERIE object boxes, not from images: "
@@ -132,7 +135,6 @@ class AnnotationFeatureRun:
 
 
 LabelVectorsLike = HashedLabels | WordEmbeddingLabels
-RoomOf = Callable[[list[tuple[str, float]]], str | None]  # (label, weight) around a viewpoint -> room type
 
 
 def viewpoint_weights(per_view: dict[int, tuple[tuple[str, ...], tuple[float, ...]]],
@@ -163,8 +165,41 @@ def horizontal_weights(area: np.ndarray) -> np.ndarray:
     return (rows + NEIGHBOUR_WEIGHT * near).reshape(area.shape)
 
 
+def _canonical_views(per_view: dict, canon: LabelCanon | None) -> dict:
+    """Per view (labels, scores) with every label canonical (dropped ones left out, a label met twice
+    keeps its largest score)."""
+    if canon is None:
+        return per_view
+    out = {}
+    for ix, (names, scores) in per_view.items():
+        best: dict[str, float] = {}
+        for n, s in zip(names, scores, strict=True):
+            label = canon.canonical(n)
+            if label:
+                best[label] = max(best.get(label, 0.0), s)
+        out[ix] = (tuple(best), tuple(best.values()))
+    return out
+
+
+def ahead_weights(graph: NavGraph, at: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    """What a move to each viewpoint leads to: its own labels; for a viewpoint with none, its own
+    neighbours' labels × :data:`BEYOND_WEIGHT` (largest weight per label)."""
+    out: dict[str, dict[str, float]] = {}
+    for vp, own in at.items():
+        if own:
+            out[vp] = own
+            continue
+        beyond: dict[str, float] = {}
+        for c in graph.candidates(vp):
+            for n, w in at[c.viewpoint].items():
+                beyond[n] = max(beyond.get(n, 0.0), BEYOND_WEIGHT * w)
+        out[vp] = beyond
+    return out
+
+
 def scan_features(graph: NavGraph, detector: AnnotationsDetector, labels: LabelVectorsLike,
-                  run: AnnotationFeatureRun, room_of: RoomOf | None = None) -> dict[str, np.ndarray]:
+                  run: AnnotationFeatureRun, canon: LabelCanon | None = None,
+                  room_map: RoomMap | None = None) -> dict[str, np.ndarray]:
     """``{"{scan}_{viewpoint}": (36, 3·D + 2)}`` of one scan (layout in the module docstring)."""
     dim, theta_e = labels.dim, math.radians(DEFAULT_THETA_E_DEG)
     vps = graph.viewpoints
@@ -174,21 +209,25 @@ def scan_features(graph: NavGraph, detector: AnnotationsDetector, labels: LabelV
         found = detector.viewpoint_objects(graph.scan, vp)
         if found is None:
             run.missing.append(f"{graph.scan}_{vp}")
-        per_view[vp], names = found or ({}, set())
+        views, names = found or ({}, set())
+        per_view[vp] = _canonical_views(views, canon)
+        if canon is not None:
+            names = {label for n in names if (label := canon.canonical(n))}
         at[vp] = viewpoint_weights(per_view[vp], names)
-    vocab = sorted({n for w in at.values() for n in w} | {STAIRS_LABEL})
+    ahead = ahead_weights(graph, at)
+    vocab = sorted({n for w in ahead.values() for n in w} | {STAIRS_LABEL})
     index = {n: i for i, n in enumerate(vocab)}
     vectors = np.stack([labels.vector(n) for n in vocab]).astype(np.float32)
     area = np.zeros((len(vps), NUM_VIEWS, len(vocab)), dtype=np.float32)
-    ahead = np.zeros((len(vps), len(vocab)))
+    ahead_rows = np.zeros((len(vps), len(vocab)), dtype=np.float32)
     rooms = np.zeros((len(vps), dim), dtype=np.float32)
     for k, vp in enumerate(vps):
         for ix, (names, scores) in per_view[vp].items():
             area[k, ix, [index[n] for n in names]] = scores
-        ahead[k, [index[n] for n in at[vp]]] = list(at[vp].values())
-        room = room_of(sorted(at[vp].items())) if room_of is not None and at[vp] else None
+        ahead_rows[k, [index[n] for n in ahead[vp]]] = list(ahead[vp].values())
+        room = room_map.infer(viewpoint_label_weights(per_view[vp])) if room_map is not None else None
         if room:
-            rooms[k] = labels.vector(room)
+            rooms[k] = labels.vector(room_map.name(room))
             run.rooms_inferred += 1
     feats = np.zeros((len(vps), NUM_VIEWS, 3 * dim + 2), dtype=np.float32)
     feats[:, :, :dim] = _rows_mean(horizontal_weights(area), vectors)
@@ -200,7 +239,7 @@ def scan_features(graph: NavGraph, detector: AnnotationsDetector, labels: LabelV
         point = np.array([c.point_id for _, c in edges])
         elevation = np.array([c.elevation for _, c in edges])
         up, down = elevation >= theta_e, elevation <= -theta_e
-        weights = ahead[dst].astype(np.float32)
+        weights = ahead_rows[dst]  # fancy indexing: a copy
         weights[:, index[STAIRS_LABEL]] += STAIRS_WEIGHT * (up | down)
         look = np.concatenate([_rows_mean(weights, vectors), rooms[dst], up[:, None], down[:, None]], axis=1)
         sums = np.zeros((len(vps), NUM_VIEWS, 2 * dim + 2))
@@ -229,7 +268,8 @@ def annotations_dir(data: DataDir) -> Path:
     return folder
 
 
-def file_attrs(labels: LabelVectorsLike, room_source: str | None, run: AnnotationFeatureRun) -> dict:
+def file_attrs(labels: LabelVectorsLike, canon: LabelCanon | None, room_map: RoomMap | None,
+               run: AnnotationFeatureRun) -> dict:
     dim = labels.dim
     return {
         "kind": KIND,
@@ -240,15 +280,16 @@ def file_attrs(labels: LabelVectorsLike, room_source: str | None, run: Annotatio
                    f"[{dim},{2 * dim}) objects at the navigable neighbour of this pointId (+ stairs when the "
                    f"edge climbs); [{2 * dim},{3 * dim}) its room type; {3 * dim}: edge goes up; "
                    f"{3 * dim + 1}: edge goes down"),
-        "rooms": room_source or "none",
+        "canonical_labels": "syfis.landmarks.canonical" if canon is not None else "none",
+        "rooms": (room_map.source or "syfis.landmarks.rooms") if room_map is not None else "none",
         "viewpoints_without_annotations": len(run.missing),
         "candidate_coverage": run.candidate_coverage,
     }
 
 
 def make_annotation_features(graphs, scans: list[str], detector: AnnotationsDetector,
-                             labels: LabelVectorsLike, out: str | Path, *, room_of: RoomOf | None = None,
-                             room_source: str | None = None,
+                             labels: LabelVectorsLike, out: str | Path, *, canon: LabelCanon | None = None,
+                             room_map: RoomMap | None = None,
                              on_scan: Callable[[int], None] | None = None) -> AnnotationFeatureRun:
     """Write every viewpoint of ``scans`` to the HDF5 ``out`` (written to ``out.tmp``, then renamed, so a
     partial file is never mistaken for a complete one)."""
@@ -262,12 +303,12 @@ def make_annotation_features(graphs, scans: list[str], detector: AnnotationsDete
     start = time.perf_counter()
     with h5py.File(tmp, "w") as f:
         for k, scan in enumerate(scans):
-            for key, feats in scan_features(graphs[scan], detector, labels, run, room_of).items():
+            for key, feats in scan_features(graphs[scan], detector, labels, run, canon, room_map).items():
                 f.create_dataset(key, data=feats)
             if on_scan:
                 on_scan(k + 1)
         run.seconds = time.perf_counter() - start
-        for name, value in file_attrs(labels, room_source, run).items():
+        for name, value in file_attrs(labels, canon, room_map, run).items():
             f.attrs[name] = value
     os.replace(tmp, out)
     return run
