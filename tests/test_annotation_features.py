@@ -87,11 +87,10 @@ def test_a_view_facing_a_neighbour_shows_what_lies_there(built):
     assert a[27, 3 * DIM:].tolist() == [1.0, 0.0]
     # c -> a: heading 270°, down row: pointId 9, the edge goes down; b -> a: heading 180°: pointId 18
     c, b = feats["s_c"], feats["s_b"]
-    np.testing.assert_allclose(c[9, DIM:2 * DIM],
-                               mean(labels, {"bed": 0.25, "lamp": 1.0, "chair": 0.01, "stairs": 0.5}), atol=1e-6)
+    at_a = {"bed": 0.25, "lamp": 1.0, "chair": 0.01}
+    np.testing.assert_allclose(c[9, DIM:2 * DIM], mean(labels, {**at_a, "stairs": 0.5}), atol=1e-6)
     assert c[9, 3 * DIM:].tolist() == [0.0, 1.0]
-    np.testing.assert_allclose(b[18, DIM:2 * DIM], mean(labels, {"bed": 0.25, "lamp": 1.0, "chair": 0.01}),
-                               atol=1e-6)
+    np.testing.assert_allclose(b[18, DIM:2 * DIM], mean(labels, at_a), atol=1e-6)
     assert not a[12, 2 * DIM:3 * DIM].any()  # no room map given: no room
 
 
