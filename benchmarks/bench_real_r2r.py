@@ -7,8 +7,10 @@ feature zero, in training and evaluation: what the instructions and the graph al
 evaluations of the text agent's final checkpoint on val_unseen: **text_zero_features** (the same agent,
 every feature zeroed at evaluation) and, given ``--syfis NAME=BUILD``, that SyFiS build's val_unseen
 instructions (each path's sub-instructions joined in order: ``syfis export fgr2r``, then ``syfis
-eval-agent --episodes``). Scores are the final checkpoint's (``latest.pt``; the small preset's learning
-rate decays to 0, so the last checkpoint is a settled one).
+eval-agent --episodes``). ``--shared`` adds **text_shared**: an agent trained from scratch on
+annotation features whose label vectors are the text agent's learned word embeddings
+(``--word-vectors``), the "shared embedding space" design. Scores are the final checkpoint's
+(``latest.pt``; the small preset's learning rate decays to 0, so the last checkpoint is a settled one).
 
 Protocol and decision rule, fixed before the runs: SR / SPL in % on all of val_unseen; every difference
 is paired (same seeds, same paths) with a 95 % paths-bootstrap interval (2,000 resamples of the 783
@@ -39,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-RESULTS = Path(__file__).resolve().parent / "results"
+RESULTS = Path(os.environ.get("BENCH_RESULTS", Path(__file__).resolve().parent / "results"))
 RUNS = ("text", "blank", "trained_on_zeros")
 CONFIG = {"eval_every": 200, "checkpoint_every": 200, "log_every": 50, "eval_predictions": True}
 BOOTSTRAP = 2000
@@ -102,9 +104,9 @@ def evaluate(work: Path, data_dir: Path, name: str, ckpt: Path, feats: Path, epi
         return
     preds.parent.mkdir(exist_ok=True)
     cmd = syfis_cmd("eval-agent", ckpt, "--data-dir", data_dir, "--split", "val_unseen", "--features", feats,
-                    "--threads", "2", "--out", preds)
+                    "--threads", "1", "--out", preds)
     if episodes is not None:
-        cmd += ["--episodes", episodes]
+        cmd += ["--episodes", str(episodes)]
     cpu = timed(cmd, work / "evals" / f"{name}.log")
     (work / "evals" / f"{name}.cpu.json").write_text(json.dumps({"cpu_s": cpu}))
 
@@ -132,6 +134,17 @@ def cmd_run(args: argparse.Namespace) -> None:
                      syfis_episodes(work, name, Path(build)))
         train(work, data_dir, "blank", seed, args.iters, ann)
         train(work, data_dir, "trained_on_zeros", seed, args.iters, zeros)
+        if args.shared:
+            train(work, data_dir, "text_shared", seed, args.iters, shared_features(work, data_dir, text))
+
+
+def shared_features(work: Path, data_dir: Path, text: Path) -> Path:
+    """Annotation features whose label vectors are the text agent's own word embeddings."""
+    out = work / f"annotations_{text.name}_words.h5"
+    if not out.is_file():
+        timed(syfis_cmd("features", "--from-annotations", "--data-dir", data_dir, "--out", out,
+                        "--word-vectors", text / "latest.pt"), work / "features.log")
+    return out
 
 
 # --- report ------------------------------------------------------------------------------------------
@@ -197,7 +210,8 @@ def cmd_report(args: argparse.Namespace) -> None:
     paths = sorted({str(r["path_id"]) for r in json.loads(human.read_text())})
     final = f"val_unseen_{args.iters}.json"
     tables: dict[str, list[np.ndarray]] = {}
-    for run in RUNS:
+    runs = [*RUNS, *(["text_shared"] if args.shared else [])]
+    for run in runs:
         tables[run] = [per_path(scores(work / f"{run}_s{s}" / "predictions" / final, human, graphs), paths)
                        for s in args.seeds]
     tables["text_zero_features"] = [
@@ -208,25 +222,30 @@ def cmd_report(args: argparse.Namespace) -> None:
         tables[name] = [per_path(scores(work / "evals" / f"{name}_s{s}.json", file, graphs), paths)
                         for s in args.seeds]
     cpu = {run: [json.loads((work / f"{run}_s{s}" / "done.json").read_text())["cpu_s"] for s in args.seeds]
-           for run in RUNS}
-    val = {k: dict(zip(("SR", "SPL"), (round(v, 2) for v in sr_spl(t)), strict=True))
-           for k, t in tables.items()}
-    for k in val:
-        val[k]["instructions"] = int(sum(t[:, 2].sum() for t in tables[k]) / len(args.seeds))
-    diffs = {f"text - {k}": paired(tables["text"], tables[k]) for k in tables if k != "text"}
+           for run in runs}
+    diffs = {f"text - {k}": paired(tables["text"], tables[k]) for k in RUNS[1:] + ("text_zero_features",)}
+    if args.shared:  # does vision help when labels live in the agent's word space?
+        diffs["text_shared - trained_on_zeros"] = paired(tables["text_shared"], tables["trained_on_zeros"])
+        diffs["text_shared - text"] = paired(tables["text_shared"], tables["text"])
     for name in args.syfis:  # the paths the build has rows for: their SyFiS text against their human ones
         common = tables[name][0][:, 2] > 0
-        human_there = [t[common] for t in tables["text"]]
-        val[f"text_on_{name}_paths"] = {**dict(zip(("SR", "SPL"), (round(v, 2) for v in sr_spl(human_there)),
-                                                   strict=True)),
-                                        "paths": int(common.sum())}
-        del diffs[f"text - {name}"]
-        diffs[f"{name} - text (same paths)"] = paired([t[common] for t in tables[name]], human_there)
+        tables[f"text_on_{name}_paths"] = [t[common] for t in tables["text"]]
+        diffs[f"{name} - text (same paths)"] = paired([t[common] for t in tables[name]],
+                                                      tables[f"text_on_{name}_paths"])
+    rows = {k: dict(zip(("SR", "SPL"), (round(float(v), 2) for v in sr_spl(t)), strict=True))
+            for k, t in tables.items()}
+    issue_keys = ("text", "blank", "text_zero_features", "trained_on_zeros", "syfis_paper", "syfis_default")
+    feature_build = work / "features.json"
     result = {
         "iterations": args.iters, "seeds": args.seeds, "cpu_s": round(sum(map(sum, cpu.values())), 1),
+        "val_unseen": {k: rows[k] for k in issue_keys if k in rows},
+        "differences": diffs,
+        "other_rows": {k: v for k, v in rows.items() if k not in issue_keys},
+        "instructions": {k: int(sum(t[:, 2].sum() for t in tables[k]) / len(args.seeds)) for k in tables},
+        "paths": {k: int(sum((t[:, 2] > 0).sum() for t in tables[k]) / len(args.seeds)) for k in tables},
         "cpu_s_per_run": {k: [round(v, 1) for v in vs] for k, vs in cpu.items()},
-        "val_unseen": val, "differences": diffs,
-        "curves": {f"{run}_s{s}": curve(work / f"{run}_s{s}") for run in RUNS for s in args.seeds},
+        "feature_build": json.loads(feature_build.read_text()) if feature_build.is_file() else None,
+        "curves": {f"{run}_s{s}": curve(work / f"{run}_s{s}") for run in runs for s in args.seeds},
         "protocol": __doc__.split("Protocol and decision rule, fixed before the runs: ")[1].split("\n\n")[0],
         "features": "oracle annotation features (REVERIE boxes), not comparable with image features",
         "notes": args.note,
@@ -234,7 +253,7 @@ def cmd_report(args: argparse.Namespace) -> None:
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / args.name
     out.write_text(json.dumps(result, indent=1) + "\n")
-    print(json.dumps({"val_unseen": val, "differences": diffs}, indent=1))
+    print(json.dumps({k: result[k] for k in ("val_unseen", "other_rows", "differences")}, indent=1))
     plot(result, out.with_suffix(".png"))
 
 
@@ -265,6 +284,8 @@ def main() -> None:
         s.add_argument("--data-dir", default=os.environ.get("SYFIS_SHARED_DATA", "../shared/data"))
         s.add_argument("--iters", type=int, default=400)
         s.add_argument("--seeds", type=int, nargs="+", default=[0])
+        s.add_argument("--shared", action="store_true",
+                       help="also train text_shared: label vectors from the text agent's word embeddings")
         s.add_argument("--syfis", nargs="*", default=[],
                        help="run: NAME=BUILD (a syfis build with a val_unseen split); report: NAME")
     sub.choices["report"].add_argument("--name", default="real_r2r.json")
