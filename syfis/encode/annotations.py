@@ -10,16 +10,19 @@ Row ``ix`` of viewpoint ``v`` (``(36, 3·D + 2)`` float32, the layout ``syfis.fe
   elevation row, ±30° heading; weight :data:`NEIGHBOUR_WEIGHT`), each object's label vector weighted by
   its box area share (``syfis.landmarks.annotations``), as a weighted mean.
 - ``[D, 2D)`` **ahead**: when ``ix`` is the pointId of a navigable neighbour ``n``, the objects annotated
-  anywhere at ``n`` (each label with its largest area share over ``n``'s 36 views), plus the label
-  ``stairs`` (weight :data:`STAIRS_WEIGHT`) when the edge climbs; several neighbours in one view are
-  averaged.
-- ``[2D, 3D)`` **room**: the label vector of ``n``'s inferred room type (``room_of``), zero when none.
+  anywhere at ``n`` (each label with its largest area share over ``n``'s 36 views; an object visible in no
+  view :data:`UNSEEN_WEIGHT`), plus the label ``stairs`` (:data:`STAIRS_WEIGHT`) when the edge climbs; a
+  neighbour without objects shows its own neighbours' (× :data:`BEYOND_WEIGHT`); several neighbours in
+  one view are averaged.
+- ``[2D, 3D)`` **room**: the label vector of the name of ``n``'s room type
+  (``syfis.landmarks.rooms.RoomMap.infer`` on its canonical labels), zero when none.
 - ``3D``, ``3D + 1``: the edge goes **up** / **down** (its elevation at least the motion rule's θe,
   ``syfis.motion.rules.DEFAULT_THETA_E_DEG``, above / below level).
 
-A label's vector is the mean of its words' vectors, unit-normalised: the agent's own word embeddings
-(:class:`WordEmbeddingLabels`, from a ``train-agent`` checkpoint), so the instruction's "bed" and a
-visible bed share a vector, or :class:`HashedLabels` (a seeded Gaussian vector per word).
+Labels are canonical (``syfis.landmarks.canonical``) when a table is given. A label's vector is the
+mean of its words' vectors, unit-normalised: the agent's own word embeddings (:class:`WordEmbeddingLabels`,
+from a ``train-agent`` checkpoint), so the instruction's "bed" and a visible bed share a vector, or
+:class:`HashedLabels` (a seeded Gaussian vector per word).
 Viewpoints without an annotation file get zeros in their own view block and are counted.
 """
 
@@ -53,8 +56,8 @@ HASH_DIM = 128  # the small agent's hidden size, so hashed and embedded files ha
 KIND = "oracle-annotations"
 WARNING = ("oracle annotation features made from human REVERIE object boxes, not from images: "
            "not comparable with image features (ResNet, CLIP)")
-HOW_TO_GET = ("the REVERIE BBox annotations <scan>_<viewpoint>.json (REVERIE's BBoxes.zip, "
-              "github.com/YuankaiQi/REVERIE, tasks/REVERIE/data/BBox) unpacked into DATA/reverie_bbox/")
+HOW_TO_GET = ("the REVERIE BBox annotations, one <scan>_<viewpoint>.json per viewpoint "
+              "(github.com/YuankaiQi/REVERIE, folder tasks/REVERIE/data/BBox/), into DATA/reverie_bbox/")
 
 
 def label_words(label: str) -> list[str]:
@@ -281,7 +284,7 @@ def file_attrs(labels: LabelVectorsLike, canon: LabelCanon | None, room_map: Roo
                    f"edge climbs); [{2 * dim},{3 * dim}) its room type; {3 * dim}: edge goes up; "
                    f"{3 * dim + 1}: edge goes down"),
         "canonical_labels": "syfis.landmarks.canonical" if canon is not None else "none",
-        "rooms": (room_map.source or "syfis.landmarks.rooms") if room_map is not None else "none",
+        "rooms": Path(room_map.source).name if room_map is not None else "none",
         "viewpoints_without_annotations": len(run.missing),
         "candidate_coverage": run.candidate_coverage,
     }
