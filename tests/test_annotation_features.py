@@ -159,7 +159,8 @@ def test_data_dir_without_reverie_bbox_names_the_folder_and_the_download(tmp_pat
 
 
 def test_real_scans_cover_nine_in_ten_candidates(shared_data, tmp_path):
-    """The issue's target on the real annotations (one scan per split kind, to stay quick)."""
+    """The issue's target (>= 90 % of navigable candidates non-zero) on the real annotations, on the first
+    train and the first val_unseen scan to stay quick (all 90 scans: 95.0 %, docs/data.md)."""
     data = DataDir.open(shared_data)
     det = AnnotationsDetector(annotations_dir(data))
     run = AnnotationFeatureRun()
@@ -169,4 +170,4 @@ def test_real_scans_cover_nine_in_ten_candidates(shared_data, tmp_path):
     for scan in (scans["train"][0], scans["val_unseen"][0]):
         scan_features(data.graphs()[scan], det, HashedLabels(), run, canon, rooms)
     assert not run.missing
-    assert run.candidate_coverage >= 0.85
+    assert run.candidate_coverage >= 0.90
