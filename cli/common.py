@@ -124,6 +124,12 @@ def _refuse_empty_paths(group: click.Group, ctx: click.Context) -> None:
 # --- options every compute verb shares (documented once, in docs/cli.md) -------------------------------
 
 
+def overwrite_option(what: str = "the file"):
+    """``--overwrite`` of a verb that writes one file: without it an existing file is refused
+    (:func:`syfis.io.owners.new_file`, docs/cli.md "Output folders and run folders")."""
+    return typer.Option(False, "--overwrite", help=f"Replace {what} when it exists (refused otherwise).")
+
+
 def threads_option():
     return typer.Option(0, "--threads", min=0, help="torch CPU threads; 0: auto, no more than the free "
                         "cores (docs/cli.md).")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import SyfisGroup, console, open_data_dir
+from syfis.cli.common import SyfisGroup, console, open_data_dir, overwrite_option
 
 DATA_HELP = "Data dir with r2r/ and connectivity/ (default: the built-in sample world)."
 
@@ -19,12 +19,25 @@ def _open(data_dir: Path | None):
     return data
 
 
-def _check_files(*options: tuple[str, Path | None]) -> None:
-    from syfis.io.owners import file_target
+def _check_files(*options: tuple[str, Path | None], overwrite: bool) -> None:
+    """The files named on the command line, before any work: an existing one needs --overwrite."""
+    from syfis.io.owners import new_file
 
     for option, path in options:
         if path is not None:
-            file_target(path, option, "R2R.json")
+            new_file(path, option, "R2R.json", overwrite=overwrite)
+
+
+def _write(write, records: list[dict], target: Path, option: str, *, named: bool, overwrite: bool) -> None:
+    """``write(records, target)``; a default file in the data dir (not ``named`` on the command line)
+    that already holds other bytes is refused without --overwrite, the same bytes (a rerun) are fine."""
+    from syfis.io.owners import unless_changed
+
+    if named:  # checked by _check_files before any work
+        write(records, target)
+        return
+    with unless_changed(target, option, overwrite=overwrite) as path:
+        write(records, path)
 
 
 def _where(target: Path, out: Path | None, name: str, dataset: str) -> str:
@@ -57,20 +70,24 @@ def register(app: typer.Typer) -> None:
             None, "--fg-out",
             help="FG-R4R file (default: FGR4R_<split>.json beside --out; written when FG-R2R exists).",
         ),
+        overwrite: bool = overwrite_option("--out / --fg-out"),
     ) -> None:
         """Room-for-Room: pairs of R2R paths joined by a shortest path, as the official generator."""
         from syfis.derive.fg import fg_r4r_records, write_fg_r4r
         from syfis.derive.r4r import derive_r4r, read_r2r_for_r4r, write_r4r
         from syfis.world.episodes import read_fgr2r
 
-        _check_files(("--out", out), ("--fg-out", fg_out))
+        _check_files(("--out", out), ("--fg-out", fg_out), overwrite=overwrite)
         data = _open(data_dir)
+        fg_file = data.fgr2r_file(split)
+        if out is not None and fg_out is None and fg_file.is_file():  # FG-R4R goes beside the named --out
+            _check_files(("--fg-out", out.with_name(f"FG{out.name}")), overwrite=overwrite)
         graphs = data.graphs()
         source = data.r2r_file(split)
         r2r = read_r2r_for_r4r(source, graphs)
         result = derive_r4r(r2r, graphs, distance_threshold, heading_threshold, None if clean_join else "")
         target = out or data.r4r_file(split)
-        write_r4r(result.records, target)
+        _write(write_r4r, result.records, target, "--out", named=out is not None, overwrite=overwrite)
         s = result.summary()
         console.print(
             f"{source.name}: {s['instructions']:,} instructions, {s['paths']:,} paths -> "
@@ -81,12 +98,12 @@ def register(app: typer.Typer) -> None:
             f"{s['unreachable']:,} unreachable",
             highlight=False, soft_wrap=True,
         )
-        fg_file = data.fgr2r_file(split)
         if fg_file.is_file():
             fg, _problems = read_fgr2r(fg_file)
             records = fg_r4r_records(result.records, fg, {str(r["path_id"]): r["path"] for r in r2r})
             fg_target = fg_out or target.with_name(f"FG{target.name}")
-            write_fg_r4r(records, fg_target)
+            _write(write_fg_r4r, records, fg_target, "--fg-out", named=out is not None or fg_out is not None,
+                   overwrite=overwrite)
             console.print(f"FG-R2R chunks carried onto {len(records):,} paths -> {fg_target.resolve()}",
                           highlight=False)
 
@@ -97,6 +114,7 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(
             None, "--out", help="R2R-Last file to write (default: DATA/r2r_last/R2R-Last_<split>.json)."
         ),
+        overwrite: bool = overwrite_option("--out"),
     ) -> None:
         """R2R-Last: every instruction replaced by its last sentence (instr_ids stay those of R2R)."""
         from syfis.derive.r2r_last import derive_r2r_last, write_r2r_last
@@ -104,14 +122,14 @@ def register(app: typer.Typer) -> None:
         from syfis.io.jsonio import read_json
         from syfis.world.episodes import parse_episodes
 
-        _check_files(("--out", out))
+        _check_files(("--out", out), overwrite=overwrite)
         data = _open(data_dir)
         source = data.r2r_file(split)
         r2r = read_json(source)
         parse_episodes(r2r, source, ProblemSink(strict=True))
         records = derive_r2r_last(r2r)
         target = out or data.r2r_last_file(split)
-        write_r2r_last(records, target)
+        _write(write_r2r_last, records, target, "--out", named=out is not None, overwrite=overwrite)
         n = sum(len(r["instructions"]) for r in records)
         short = sum(len(t.split()) < 3 for r in records for t in r["instructions"])
         console.print(f"{source.name}: {n:,} instructions ({short:,} last sentences under 3 words) -> "

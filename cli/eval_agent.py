@@ -14,6 +14,7 @@ from syfis.cli.common import (
     device_option,
     err_console,
     open_data_dir,
+    overwrite_option,
     setup_compute,
     threads_option,
 )
@@ -61,6 +62,7 @@ def register(app: typer.Typer) -> None:
         ),
         metrics_out: Path = typer.Option(None, "--json", "--metrics-out",
                                          help="Also write the metrics to this JSON file."),
+        overwrite: bool = overwrite_option("--out / --json"),
         allow_missing: bool = typer.Option(False, "--allow-missing",
                                            help="Score only the instructions the file predicts."),
         batch_size: int = typer.Option(32, "--batch-size"),
@@ -74,7 +76,11 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """NE, SR, SPL, OSR, nDTW, sDTW and CLS of an agent (or of a predictions file) on a split."""
         from syfis.errors import SyfisError
+        from syfis.io.owners import new_file
 
+        for option, target in (("--out", out), ("--json", metrics_out)):
+            if target is not None:  # before the evaluation, which takes minutes
+                new_file(target, option, f"{option[2:]}.json", overwrite=overwrite)
         if (checkpoint is None) == (predictions is None):
             raise SyfisError("give an agent CHECKPOINT or --predictions FILE (exactly one)")
         if predictions is not None and max_episodes:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, err_console, open_data_dir
+from syfis.cli.common import console, err_console, open_data_dir, overwrite_option
 
 
 def register(app: typer.Typer) -> None:
@@ -30,6 +30,7 @@ def register(app: typer.Typer) -> None:
                                       "(default 7.5, chosen on FG-R2R val_seen, see docs/motion.md)."),
         json_out: Path = typer.Option(None, "--json", help="Write the metrics and confusions as JSON."),
         png_out: Path = typer.Option(None, "--png", help="Write confusion heatmaps as PNG."),
+        overwrite: bool = overwrite_option("--json / --png"),
     ) -> None:
         """Compare each rule category with the direction words of human sub-instructions."""
         import json
@@ -37,9 +38,13 @@ def register(app: typer.Typer) -> None:
         from rich.progress import Progress
 
         from syfis.errors import DataError
+        from syfis.io.owners import new_file
         from syfis.motion import MotionRule
         from syfis.motion.agreement import evaluate_fgr2r_file
 
+        for option, target in (("--json", json_out), ("--png", png_out)):
+            if target is not None:
+                new_file(target, option, f"agreement.{option[2:]}", overwrite=overwrite)
         data = open_data_dir(data_dir)
         path = fgr2r if fgr2r is not None else data.fgr2r_file(split)
         if not path.is_file():

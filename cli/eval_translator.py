@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, setup_compute, threads_option
+from syfis.cli.common import console, overwrite_option, setup_compute, threads_option
 
 
 def register(app: typer.Typer) -> None:
@@ -20,6 +20,7 @@ def register(app: typer.Typer) -> None:
         max_examples: int = typer.Option(0, "--max-examples", help="Evenly thinned subset; 0 = all steps."),
         batch_size: int = typer.Option(64, "--batch-size"),
         json_out: Path = typer.Option(None, "--json", help="Also write the metrics to this JSON file."),
+        overwrite: bool = overwrite_option("--json"),
         threads: int = threads_option(),
         instructions: Path = typer.Option(
             None, "--instructions",
@@ -27,6 +28,10 @@ def register(app: typer.Typer) -> None:
                  "(default: val_unseen of the data dir the dataset was built from)."),
     ) -> None:
         """Evaluate a translator checkpoint on a SyFiS split."""
+        from syfis.io.owners import new_file
+
+        if json_out is not None:  # before the evaluation, which takes minutes
+            new_file(json_out, "--json", "metrics.json", overwrite=overwrite)
         setup_compute(threads)
         from rich.table import Table
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, open_data_dir
+from syfis.cli.common import console, open_data_dir, overwrite_option
 
 
 def register(app: typer.Typer) -> None:
@@ -33,11 +33,12 @@ def register(app: typer.Typer) -> None:
             help="BERT vocab.txt (bert-base-uncased, the one PREVALENT ships) for the token ids HAMT and "
                  "DUET read (instr_encodings); not needed for fgr2r.",
         ),
+        overwrite: bool = overwrite_option("export's own earlier file in --out"),
     ) -> None:
         """Write the layout another agent's loader reads (docs/data.md "Export")."""
         from syfis.errors import SyfisError
         from syfis.export import FORMATS, SOURCES, out_name
-        from syfis.io.owners import check_replaceable, record_owners
+        from syfis.io.owners import check_replaceable, new_file, record_owners
 
         fmt = fmt.lower()
         if fmt not in FORMATS:
@@ -52,7 +53,7 @@ def register(app: typer.Typer) -> None:
         if source not in SOURCES:
             raise SyfisError(f"--dataset {dataset!r}: use r2r, r4r or r2r-last")
         name = out_name(fmt, source, split)  # an impossible pair fails before any reading
-        target = check_replaceable(out, name, "export")
+        target = new_file(check_replaceable(out, name, "export"), "--out", name, overwrite=overwrite)
         if fmt != "fgr2r" and vocab is None:
             raise SyfisError(f"{fmt} reads BERT token ids (instr_encodings): pass --vocab vocab.txt of "
                              "bert-base-uncased (the one that comes with PREVALENT's weights)")

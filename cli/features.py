@@ -6,7 +6,15 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, device_option, err_console, open_data_dir, setup_compute, threads_option
+from syfis.cli.common import (
+    console,
+    device_option,
+    err_console,
+    open_data_dir,
+    overwrite_option,
+    setup_compute,
+    threads_option,
+)
 
 
 def register(app: typer.Typer) -> None:
@@ -31,6 +39,7 @@ def register(app: typer.Typer) -> None:
             "480x640", "--image-size", metavar="HxW", help="resnet152: views are resized to this first."
         ),
         tsv: Path = typer.Option(None, "--tsv", help="Also write the R2R TSV layout here."),
+        overwrite: bool = overwrite_option("--tsv (--out resumes)"),
         batch_size: int = typer.Option(64, "--batch-size", min=1),
         workers: int = typer.Option(2, "--workers", min=0, help="Image-decoding worker processes."),
         device: str = device_option(),
@@ -43,12 +52,12 @@ def register(app: typer.Typer) -> None:
         """
         from syfis.encode.images import ENCODERS, clip_encoder, make_features, resnet152_encoder, write_tsv
         from syfis.errors import SyfisError
-        from syfis.io.owners import file_target
+        from syfis.io.owners import file_target, new_file
         from syfis.runtime.devices import resolve_device
 
         file_target(out, "--out", "features.h5")
         if tsv is not None:
-            file_target(tsv, "--tsv", "features.tsv")
+            new_file(tsv, "--tsv", "features.tsv", overwrite=overwrite)
         if encoder not in ENCODERS:
             raise SyfisError(f"--encoder {encoder!r}: use {' or '.join(ENCODERS)}")
         if views is None:

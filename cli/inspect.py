@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, err_console
+from syfis.cli.common import console, err_console, overwrite_option
 
 
 def register(app: typer.Typer) -> None:
@@ -37,6 +37,7 @@ def register(app: typer.Typer) -> None:
         ),
         seed: int = typer.Option(0, "--seed", help="Seed of the sample."),
         html: Path | None = typer.Option(None, "--html", help="Write a self-contained HTML report here."),
+        overwrite: bool = overwrite_option("--json / --html"),
         views: list[Path] | None = typer.Option(
             None,
             "--views",
@@ -61,11 +62,11 @@ def register(app: typer.Typer) -> None:
         """
         from syfis.builder.rebuild import rebuild_command
         from syfis.inspect.run import InspectRequest, run_inspect
-        from syfis.io.owners import file_target
+        from syfis.io.owners import new_file
 
         for option, target in (("--json", json_file), ("--html", html)):
             if target is not None:  # before any work, so that nothing is left half done
-                file_target(target, option, f"report.{option[2:]}")
+                new_file(target, option, f"report.{option[2:]}", overwrite=overwrite)
 
         request = InspectRequest(
             out=out,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, overwrite_option
 
 
 def register(app: typer.Typer) -> None:
@@ -21,16 +21,17 @@ def register(app: typer.Typer) -> None:
         seed: int = typer.Option(0, "--seed", help="Seed of the draws."),
         min_moves: int = typer.Option(4, "--min-moves", help="Fewest moves of a path."),
         max_moves: int = typer.Option(7, "--max-moves", help="Most moves of a path."),
+        overwrite: bool = overwrite_option("--out"),
     ) -> None:
         """Shortest paths between random viewpoint pairs (4–7 moves) on the train scans, R2R format."""
         from syfis.builder.augment import check_counts, sample_paths, train_scans, write_r2r
         from syfis.data.datadir import DataDir
         from syfis.errors import SyfisError
-        from syfis.io.owners import file_target
+        from syfis.io.owners import new_file
         from syfis.runtime.progress import JobProgress
 
         check_counts(num, min_moves, max_moves)  # before any output
-        file_target(out, "--out", "paths.json")
+        new_file(out, "--out", "paths.json", overwrite=overwrite)
         if data_dir is None:
             from syfis.sample import default_sample_world
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, err_console
+from syfis.cli.common import console, err_console, overwrite_option
 
 MAX_LISTED = 200
 
@@ -24,6 +24,7 @@ def register(app: typer.Typer) -> None:
         data_dir: Path = typer.Option(None, "--data-dir",
                                       help="Data dir (connectivity/, r2r/, ...); default: the sample world."),
         json_out: Path = typer.Option(None, "--json", help="Also write the full report to this JSON file."),
+        overwrite: bool = overwrite_option("--json"),
         show_warnings: bool = typer.Option(False, "--warnings", help="List warnings, not just errors."),
         images: bool = typer.Option(False, "--images",
                                     help="Also decode every view image (slow; finds truncated files)."),
@@ -38,7 +39,10 @@ def register(app: typer.Typer) -> None:
         from rich.table import Table
 
         from syfis.data.validate import validate_data_dir
+        from syfis.io.owners import new_file
 
+        if json_out is not None:
+            new_file(json_out, "--json", "report.json", overwrite=overwrite)
         if data_dir is None:
             from syfis.sample import default_sample_world
 

@@ -6,11 +6,12 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, overwrite_option
 from syfis.errors import DataError
 from syfis.io.resources import read_stoplist, vocab_dir
 
 VOCAB_DIR = vocab_dir()
+DEFAULT_OUT = VOCAB_DIR / "landmarks.txt"
 
 
 def register(vocab_app: typer.Typer) -> None:
@@ -19,7 +20,7 @@ def register(vocab_app: typer.Typer) -> None:
         data_dir: Path = typer.Option(None, "--data-dir", help="Data dir holding r2r/R2R_train.json."),
         instructions: Path = typer.Option(None, "--instructions",
                                           help="An R2R-schema file instead of DATA_DIR/r2r/R2R_train.json."),
-        out: Path = typer.Option(VOCAB_DIR / "landmarks.txt", "--out", help="Vocabulary file to write."),
+        out: Path = typer.Option(DEFAULT_OUT, "--out", help="Vocabulary file to write."),
         stoplist: Path = typer.Option(VOCAB_DIR / "landmark_stoplist.txt", "--stoplist",
                                       help="Words that are never landmarks (one per line)."),
         head_stoplist: Path = typer.Option(VOCAB_DIR / "landmark_head_stoplist.txt", "--head-stoplist",
@@ -29,12 +30,15 @@ def register(vocab_app: typer.Typer) -> None:
                                        help="A label list to report the overlap with (e.g. faster_obj.txt)."),
         spacy_model: str = typer.Option(None, "--spacy-model", help="spaCy pipeline to use "
                                         "(default en_core_web_sm if installed, else the re-upload)."),
+        overwrite: bool = overwrite_option("an explicit --out (the default is always regenerated)"),
     ) -> None:
         """Derive the CLIP landmark vocabulary from the nouns and noun phrases of R2R train instructions."""
         from syfis.io.atomicfile import write_text_atomic
+        from syfis.io.owners import new_file
         from syfis.landmarks import vocab_build
         from syfis.motion.nlp import load_spacy, model_origin, resolve_spacy_model
 
+        new_file(out, "--out", "landmarks.txt", overwrite=overwrite, regenerates=DEFAULT_OUT)
         if instructions is None:
             if data_dir is None:
                 raise DataError("--data-dir", "", "say where the R2R train instructions are",

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, parse_progress, r2r_split_file
+from syfis.cli.common import console, overwrite_option, parse_progress, r2r_split_file
 from syfis.io.resources import vocab_dir
 
 VOCAB_DIR = vocab_dir()
@@ -35,10 +35,13 @@ def register(vocab_app: typer.Typer) -> None:
         spacy_model: str = typer.Option(None, "--spacy-model", help="spaCy pipeline to use "
                                         "(default en_core_web_sm if installed, else the re-upload)."),
         batch_size: int = typer.Option(256, "--batch-size", help="Texts per nlp.pipe batch."),
+        overwrite: bool = overwrite_option("an explicit --out (the default is always regenerated)"),
     ) -> None:
         """Learn the spatial words ("into", "through", "past", "next to") people use before each landmark."""
+        from syfis.io.owners import new_file
         from syfis.motion.spatial_vocab import build_spatial_vocab, write_spatial_vocab
 
+        new_file(out, "--out", SPATIAL_FILE, overwrite=overwrite, regenerates=VOCAB_DIR / SPATIAL_FILE)
         source = instructions if instructions is not None else r2r_split_file(data_dir, split)
         with parse_progress(source) as callbacks:
             doc = build_spatial_vocab(source, spacy_model, curation, min_count=min_count, min_share=min_share,

@@ -97,7 +97,8 @@ def test_cli_writes_the_same_file_twice_and_compares_with_the_paper(tmp_path):
     assert stop == {"stop at": "", "wait": "next to"}  # "stop at the door", "wait next to the door"
     assert doc["source"]["curation"]["file"] == "motion_curation.json"
     assert doc["source"]["min_count"] == 1 and doc["source"]["instructions"] == 2
-    assert run_cli("vocab", "motion", "--instructions", src, "--min-count", "1", "--out", out).exit_code == 0
+    assert run_cli("vocab", "motion", "--instructions", src, "--min-count", "1", "--out", out,
+                   "--overwrite").exit_code == 0
     assert out.read_bytes() == first
 
 

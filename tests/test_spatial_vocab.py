@@ -95,7 +95,7 @@ def test_cli_rebuilds_the_same_file(tmp_path):
     assert vocab.fits("walk into", "kitchen") and vocab.fits("enter", "kitchen")
     assert vocab.fits("walk around", "chair") and not vocab.fits("walk into", "chair")
     assert json.loads(first)["source"]["instructions"] == 3
-    assert run_cli(*args).exit_code == 0 and out.read_bytes() == first
+    assert run_cli(*args, "--overwrite").exit_code == 0 and out.read_bytes() == first
 
 
 def test_committed_file_covers_every_phrase_relation():

@@ -7,7 +7,9 @@ folder's root (``{"format": 1, "entries": {"data": "build", "README.md": "build"
 never because of its name: a ``README.md`` the user wrote beside a build stays the user's, whatever the
 flags. Folders written by a syfis older than the record are recognised by the caller's ``legacy`` test.
 
-Also here: the checks every path option shares (a folder where a file is expected, and the reverse).
+Also here: the checks every path option shares (a folder where a file is expected, and the reverse),
+and the rule of the verbs that write one file (:func:`new_file`): an existing file is never replaced
+unless ``--overwrite``.
 """
 
 from __future__ import annotations
@@ -150,6 +152,44 @@ def check_replaceable(folder: str | Path, name: str, verb: str, option: str = "-
         raise SyfisError(f"{target} exists and `syfis {verb}` did not write it: it is never replaced; "
                          f"move it away, or choose another {option}")
     return target
+
+
+def new_file(path: str | Path, option: str, example: str, *, overwrite: bool,
+             regenerates: Path | None = None) -> Path:
+    """``path`` as the one file a verb writes (:func:`file_target`), checked before any work: an
+    existing file is refused unless ``overwrite``. ``regenerates``: the verb's default output, a file
+    the project commits and the verb rewrites (the ``vocab`` verbs): that one is always replaced."""
+    path = file_target(path, option, example)
+    if path.exists() and not overwrite and not (regenerates is not None and _same_path(path, regenerates)):
+        raise SyfisError(refused(path, option))
+    return path
+
+
+def refused(path: Path, option: str) -> str:
+    """The one line that refuses to replace ``path`` (written with ``option``)."""
+    return f"{path} exists and is not replaced: pass --overwrite to replace it, or choose another {option}"
+
+
+@contextlib.contextmanager
+def unless_changed(target: Path, option: str, *, overwrite: bool) -> Iterator[Path]:
+    """Where to write ``target`` when rewriting it with the same bytes is fine (a rerun of ``derive``
+    into the data dir): ``target`` itself when it is missing or ``overwrite``; else a temporary sibling
+    that is dropped on exit, ``target`` kept as it is when the bytes are the same and refused
+    (:func:`refused`) when they differ."""
+    if overwrite or not target.exists():
+        yield target
+        return
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.new")
+    try:
+        yield tmp
+        if tmp.read_bytes() != target.read_bytes():
+            raise SyfisError(refused(target, option))
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    return os.path.abspath(a) == os.path.abspath(b) or (a.exists() and b.exists() and os.path.samefile(a, b))
 
 
 def folder_target(path: str | Path, option: str) -> Path:
