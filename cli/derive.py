@@ -19,21 +19,12 @@ def _open(data_dir: Path | None):
     return data
 
 
-def _check_files(*options: tuple[str, Path | None], overwrite: bool) -> None:
-    """The files named on the command line, before any work: an existing one needs --overwrite."""
-    from syfis.io.owners import new_file
-
-    for option, path in options:
-        if path is not None:
-            new_file(path, option, "R2R.json", overwrite=overwrite)
-
-
 def _write(write, records: list[dict], target: Path, option: str, *, named: bool, overwrite: bool) -> None:
     """``write(records, target)``; a default file in the data dir (not ``named`` on the command line)
     that already holds other bytes is refused without --overwrite, the same bytes (a rerun) are fine."""
     from syfis.io.owners import unless_changed
 
-    if named:  # checked by _check_files before any work
+    if named:  # checked by new_file before any work
         write(records, target)
         return
     with unless_changed(target, option, overwrite=overwrite) as path:
@@ -75,13 +66,15 @@ def register(app: typer.Typer) -> None:
         """Room-for-Room: pairs of R2R paths joined by a shortest path, as the official generator."""
         from syfis.derive.fg import fg_r4r_records, write_fg_r4r
         from syfis.derive.r4r import derive_r4r, read_r2r_for_r4r, write_r4r
+        from syfis.io.owners import new_file
         from syfis.world.episodes import read_fgr2r
 
-        _check_files(("--out", out), ("--fg-out", fg_out), overwrite=overwrite)
+        new_file(out, "--out", "R4R.json", overwrite=overwrite)
+        new_file(fg_out, "--fg-out", "FGR4R.json", overwrite=overwrite)
         data = _open(data_dir)
         fg_file = data.fgr2r_file(split)
         if out is not None and fg_out is None and fg_file.is_file():  # FG-R4R goes beside the named --out
-            _check_files(("--fg-out", out.with_name(f"FG{out.name}")), overwrite=overwrite)
+            new_file(out.with_name(f"FG{out.name}"), "--fg-out", "FGR4R.json", overwrite=overwrite)
         graphs = data.graphs()
         source = data.r2r_file(split)
         r2r = read_r2r_for_r4r(source, graphs)
@@ -120,9 +113,10 @@ def register(app: typer.Typer) -> None:
         from syfis.derive.r2r_last import derive_r2r_last, write_r2r_last
         from syfis.errors import ProblemSink
         from syfis.io.jsonio import read_json
+        from syfis.io.owners import new_file
         from syfis.world.episodes import parse_episodes
 
-        _check_files(("--out", out), overwrite=overwrite)
+        new_file(out, "--out", "R2R-Last.json", overwrite=overwrite)
         data = _open(data_dir)
         source = data.r2r_file(split)
         r2r = read_json(source)

@@ -78,9 +78,8 @@ def register(app: typer.Typer) -> None:
         from syfis.errors import SyfisError
         from syfis.io.owners import new_file
 
-        for option, target in (("--out", out), ("--json", metrics_out)):
-            if target is not None:  # before the evaluation, which takes minutes
-                new_file(target, option, f"{option[2:]}.json", overwrite=overwrite)
+        new_file(out, "--out", "predictions.json", overwrite=overwrite)  # before the evaluation: minutes
+        new_file(metrics_out, "--json", "metrics.json", overwrite=overwrite)
         if (checkpoint is None) == (predictions is None):
             raise SyfisError("give an agent CHECKPOINT or --predictions FILE (exactly one)")
         if predictions is not None and max_episodes:

@@ -42,9 +42,8 @@ def register(app: typer.Typer) -> None:
         from syfis.motion import MotionRule
         from syfis.motion.agreement import evaluate_fgr2r_file
 
-        for option, target in (("--json", json_out), ("--png", png_out)):
-            if target is not None:
-                new_file(target, option, f"agreement.{option[2:]}", overwrite=overwrite)
+        new_file(json_out, "--json", "agreement.json", overwrite=overwrite)
+        new_file(png_out, "--png", "agreement.png", overwrite=overwrite)
         data = open_data_dir(data_dir)
         path = fgr2r if fgr2r is not None else data.fgr2r_file(split)
         if not path.is_file():

@@ -30,8 +30,7 @@ def register(app: typer.Typer) -> None:
         """Evaluate a translator checkpoint on a SyFiS split."""
         from syfis.io.owners import new_file
 
-        if json_out is not None:  # before the evaluation, which takes minutes
-            new_file(json_out, "--json", "metrics.json", overwrite=overwrite)
+        new_file(json_out, "--json", "metrics.json", overwrite=overwrite)  # before the evaluation: minutes
         setup_compute(threads)
         from rich.table import Table
 

@@ -33,12 +33,12 @@ def register(app: typer.Typer) -> None:
             help="BERT vocab.txt (bert-base-uncased, the one PREVALENT ships) for the token ids HAMT and "
                  "DUET read (instr_encodings); not needed for fgr2r.",
         ),
-        overwrite: bool = overwrite_option("export's own earlier file in --out"),
+        overwrite: bool = overwrite_option("export's own earlier file in --out with other bytes"),
     ) -> None:
         """Write the layout another agent's loader reads (docs/data.md "Export")."""
         from syfis.errors import SyfisError
         from syfis.export import FORMATS, SOURCES, out_name
-        from syfis.io.owners import check_replaceable, new_file, record_owners
+        from syfis.io.owners import check_replaceable, record_owners, unless_changed
 
         fmt = fmt.lower()
         if fmt not in FORMATS:
@@ -53,7 +53,7 @@ def register(app: typer.Typer) -> None:
         if source not in SOURCES:
             raise SyfisError(f"--dataset {dataset!r}: use r2r, r4r or r2r-last")
         name = out_name(fmt, source, split)  # an impossible pair fails before any reading
-        target = new_file(check_replaceable(out, name, "export"), "--out", name, overwrite=overwrite)
+        target = check_replaceable(out, name, "export")
         if fmt != "fgr2r" and vocab is None:
             raise SyfisError(f"{fmt} reads BERT token ids (instr_encodings): pass --vocab vocab.txt of "
                              "bert-base-uncased (the one that comes with PREVALENT's weights)")
@@ -69,7 +69,8 @@ def register(app: typer.Typer) -> None:
             records = with_encodings(records, WordPieceTokenizer.from_file(vocab))
         from syfis.export import write_records
 
-        write_records(records, target)
+        with unless_changed(target, "--out", overwrite=overwrite) as path:  # a rerun's same bytes: fine
+            write_records(records, path)
         record_owners(out, "export", [name])
         n = sum(len(r["instructions"]) for r in records)
         console.print(f"{len(records):,} paths, {n:,} instructions -> {target}", highlight=False)

@@ -56,8 +56,7 @@ def register(app: typer.Typer) -> None:
         from syfis.runtime.devices import resolve_device
 
         file_target(out, "--out", "features.h5")
-        if tsv is not None:
-            new_file(tsv, "--tsv", "features.tsv", overwrite=overwrite)
+        new_file(tsv, "--tsv", "features.tsv", overwrite=overwrite)
         if encoder not in ENCODERS:
             raise SyfisError(f"--encoder {encoder!r}: use {' or '.join(ENCODERS)}")
         if views is None:

@@ -64,9 +64,8 @@ def register(app: typer.Typer) -> None:
         from syfis.inspect.run import InspectRequest, run_inspect
         from syfis.io.owners import new_file
 
-        for option, target in (("--json", json_file), ("--html", html)):
-            if target is not None:  # before any work, so that nothing is left half done
-                new_file(target, option, f"report.{option[2:]}", overwrite=overwrite)
+        new_file(json_file, "--json", "report.json", overwrite=overwrite)  # before any work
+        new_file(html, "--html", "report.html", overwrite=overwrite)
 
         request = InspectRequest(
             out=out,

@@ -41,8 +41,7 @@ def register(app: typer.Typer) -> None:
         from syfis.data.validate import validate_data_dir
         from syfis.io.owners import new_file
 
-        if json_out is not None:
-            new_file(json_out, "--json", "report.json", overwrite=overwrite)
+        new_file(json_out, "--json", "report.json", overwrite=overwrite)
         if data_dir is None:
             from syfis.sample import default_sample_world
 

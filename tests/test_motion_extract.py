@@ -118,5 +118,5 @@ def test_the_curation_file_drops_and_overrides_and_a_rebuild_keeps_it(tmp_path):
     assert doc["dropped"]["FORWARD"] == dropped
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"schema": "syfis.motion_curation/1", "spatial": {"wait": "Next  To"}}))
-    result = run_cli("vocab", "motion", "--instructions", src, "--out", out, "--curation", bad)
+    result = run_cli("vocab", "motion", "--instructions", src, "--out", out, "--curation", bad, "--overwrite")
     assert result.exit_code == 1 and "'spatial' must be lowercase words" in result.output

@@ -62,14 +62,16 @@ def test_an_existing_file_is_refused_in_one_line_and_kept(words, option, name, e
     _refused(run_cli(*words, option, target, *extra), target, option)
 
 
-def test_export_refuses_its_own_earlier_file_without_overwrite(sample_world, tmp_path):
+def test_export_refuses_other_bytes_in_its_own_earlier_file_without_overwrite(sample_world, tmp_path):
     args = ("export", "fgr2r", "--data-dir", sample_world.root, "--dataset", "r2r-last", "--split",
             "val_seen", "--out", tmp_path)
     assert run_cli(*args).exit_code == 0
     (written,) = [p for p in tmp_path.iterdir() if p.suffix == ".json" and not p.name.startswith(".")]
     first = written.read_bytes()
+    assert run_cli(*args).exit_code == 0 and written.read_bytes() == first  # a rerun: the same bytes
     written.write_bytes(NOTES)  # the earlier result, as the next run finds it
     _refused(run_cli(*args), written, "--out")
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith((".new", ".tmp"))]
     assert run_cli(*args, "--overwrite").exit_code == 0 and written.read_bytes() == first
 
 

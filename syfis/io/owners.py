@@ -154,11 +154,14 @@ def check_replaceable(folder: str | Path, name: str, verb: str, option: str = "-
     return target
 
 
-def new_file(path: str | Path, option: str, example: str, *, overwrite: bool,
-             regenerates: Path | None = None) -> Path:
+def new_file(path: str | Path | None, option: str, example: str, *, overwrite: bool,
+             regenerates: Path | None = None) -> Path | None:
     """``path`` as the one file a verb writes (:func:`file_target`), checked before any work: an
     existing file is refused unless ``overwrite``. ``regenerates``: the verb's default output, a file
-    the project commits and the verb rewrites (the ``vocab`` verbs): that one is always replaced."""
+    the project commits and the verb rewrites (the ``vocab`` verbs): that one is always replaced.
+    ``None`` (an output option not given) passes."""
+    if path is None:
+        return None
     path = file_target(path, option, example)
     if path.exists() and not overwrite and not (regenerates is not None and _same_path(path, regenerates)):
         raise SyfisError(refused(path, option))
