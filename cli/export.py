@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, open_data_dir
+from syfis.cli.common import console, open_data_dir, overwrite_option
 
 
 def register(app: typer.Typer) -> None:
@@ -33,11 +33,12 @@ def register(app: typer.Typer) -> None:
             help="BERT vocab.txt (bert-base-uncased, the one PREVALENT ships) for the token ids HAMT and "
                  "DUET read (instr_encodings); not needed for fgr2r.",
         ),
+        overwrite: bool = overwrite_option("export's own earlier file in --out with other bytes"),
     ) -> None:
         """Write the layout another agent's loader reads (docs/data.md "Export")."""
         from syfis.errors import SyfisError
         from syfis.export import FORMATS, SOURCES, out_name
-        from syfis.io.owners import check_replaceable, record_owners
+        from syfis.io.owners import check_replaceable, record_owners, unless_changed
 
         fmt = fmt.lower()
         if fmt not in FORMATS:
@@ -68,7 +69,8 @@ def register(app: typer.Typer) -> None:
             records = with_encodings(records, WordPieceTokenizer.from_file(vocab))
         from syfis.export import write_records
 
-        write_records(records, target)
+        with unless_changed(target, "--out", overwrite=overwrite) as path:  # a rerun's same bytes: fine
+            write_records(records, path)
         record_owners(out, "export", [name])
         n = sum(len(r["instructions"]) for r in records)
         console.print(f"{len(records):,} paths, {n:,} instructions -> {target}", highlight=False)

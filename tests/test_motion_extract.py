@@ -97,7 +97,8 @@ def test_cli_writes_the_same_file_twice_and_compares_with_the_paper(tmp_path):
     assert stop == {"stop at": "", "wait": "next to"}  # "stop at the door", "wait next to the door"
     assert doc["source"]["curation"]["file"] == "motion_curation.json"
     assert doc["source"]["min_count"] == 1 and doc["source"]["instructions"] == 2
-    assert run_cli("vocab", "motion", "--instructions", src, "--min-count", "1", "--out", out).exit_code == 0
+    assert run_cli("vocab", "motion", "--instructions", src, "--min-count", "1", "--out", out,
+                   "--overwrite").exit_code == 0
     assert out.read_bytes() == first
 
 
@@ -117,5 +118,5 @@ def test_the_curation_file_drops_and_overrides_and_a_rebuild_keeps_it(tmp_path):
     assert doc["dropped"]["FORWARD"] == dropped
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"schema": "syfis.motion_curation/1", "spatial": {"wait": "Next  To"}}))
-    result = run_cli("vocab", "motion", "--instructions", src, "--out", out, "--curation", bad)
+    result = run_cli("vocab", "motion", "--instructions", src, "--out", out, "--curation", bad, "--overwrite")
     assert result.exit_code == 1 and "'spatial' must be lowercase words" in result.output
