@@ -39,7 +39,7 @@ def register(app: typer.Typer) -> None:
             "480x640", "--image-size", metavar="HxW", help="resnet152: views are resized to this first."
         ),
         tsv: Path = typer.Option(None, "--tsv", help="Also write the R2R TSV layout here."),
-        overwrite: bool = overwrite_option("--tsv (--out resumes)"),
+        overwrite: bool = overwrite_option("--tsv, and --out of --from-annotations (images resume)"),
         batch_size: int = typer.Option(64, "--batch-size", min=1),
         workers: int = typer.Option(2, "--workers", min=0, help="Image-decoding worker processes."),
         from_annotations: bool = typer.Option(
@@ -53,7 +53,6 @@ def register(app: typer.Typer) -> None:
         ),
         hash_dim: int = typer.Option(128, "--hash-dim", min=1,
                                      help="--from-annotations: hashed label width."),
-        overwrite: bool = typer.Option(False, "--overwrite", help="--from-annotations: replace --out."),
         device: str = device_option(),
         threads: int = threads_option(),
     ) -> None:
@@ -114,14 +113,13 @@ def _from_annotations(data_dir: Path | None, out: Path, word_vectors: Path | Non
         annotations_dir,
         make_annotation_features,
     )
-    from syfis.errors import SyfisError
+    from syfis.io.owners import new_file
     from syfis.landmarks.annotations import AnnotationsDetector
     from syfis.landmarks.canonical import load_canonical
     from syfis.landmarks.rooms import load_room_map
     from syfis.runtime.progress import JobProgress
 
-    if out.exists() and not overwrite:
-        raise SyfisError(f"--out {out} exists: pass --overwrite to replace it, or another --out")
+    new_file(out, "--out", "features.h5", overwrite=overwrite)
     data = open_data_dir(data_dir)
     detector = AnnotationsDetector(annotations_dir(data))
     if word_vectors is not None:
