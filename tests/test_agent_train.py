@@ -408,3 +408,55 @@ def test_learning_rate_schedule():
     assert got == pytest.approx([1e-3, 5e-4, 1e-3 / 300])
     with pytest.raises(ValueError, match="lr_schedule"):
         AgentConfig(lr_schedule="cosine")
+
+
+def test_pretrained_translator_computes_inside_the_agent_what_it_computes_alone(tmp_path):
+    """The recipe end to end on fixed inputs: a translator pre-trained on a baseline agent's frozen
+    language branch, loaded into an agent initialised from that baseline, gives the same X~, X~' and SIG
+    logits at every word position as the translator alone on the same instruction and views (eval mode,
+    no dropout). A different input layout (e.g. the LSTM not reading [CLS] first, as in pre-training) or
+    weights left fresh or overwritten would break the equality."""
+    from syfis.agent.checkpoint import load_pretrained_weights, save_checkpoint
+    from syfis.text.encoder import load_text_encoder
+
+    tokenizer = WordTokenizer.build(["walk forward past the sofa . turn right and stop at the lamp"])
+    config = AgentConfig(**TINY)
+    torch.manual_seed(3)
+    baseline = NavigationAgent(config.override(use_translator=False), len(tokenizer), 136)
+    base_ckpt = save_checkpoint(tmp_path / "base.pt", model=baseline, optimizer=None, tokenizer=tokenizer,
+                                iteration=1, features={"dim": 8, "file_dim": 8, "path": "tiny.h5"},
+                                translator=None)
+    encoder, enc_tokenizer, enc_info = load_text_encoder(base_ckpt)
+    translator = Translator(TranslatorConfig(hidden=32, embed=16),
+                            TranslatorShape(len(enc_tokenizer), feature_dim=8, text_dim=32))
+    translator.attach_text_encoder(encoder, tokenizer.pad_id, tokenizer.cls_id, tokenizer.sep_id)
+    tr_ckpt = save_translator(tmp_path / "translator.pt", model=translator, optimizer=None,
+                              vocab=TextCodec(enc_tokenizer), step=5,
+                              features={"dim": 8, "file_dim": 8, "path": "tiny.h5"}, text_encoder=enc_info)
+    alone = translator.eval()
+
+    loaded, _, agent_tokenizer = load_pretrained_translator(tr_ckpt)
+    agent = NavigationAgent(config, len(agent_tokenizer), 136, loaded)
+    load_pretrained_weights(agent, base_ckpt, agent_tokenizer, strict=True, report=lambda line: None)
+    agent.eval()
+
+    enc = tokenizer.encode("walk forward past the sofa . turn right".split(), 20)
+    ids = torch.tensor([enc.ids])
+    mask = torch.ones_like(ids, dtype=torch.bool)
+    gen = torch.Generator().manual_seed(0)
+    views = torch.randn(1, 3, 136, generator=gen)  # 3 candidate views, then STOP (zeros)
+    cand = torch.cat([views, torch.zeros(1, 1, 136)], dim=1)
+    cand_mask = torch.ones(1, 4, dtype=torch.bool)
+
+    with torch.no_grad():
+        text_alone = alone.encode_text(ids)  # [CLS] w1..wn [SEP], as in pre-training
+        attended_alone = alone.attend(text_alone, mask, views, torch.ones(1, 3, dtype=torch.bool))
+        logits_alone = alone.generate_logits(attended_alone, text_alone)
+
+        state, ctx = agent.encode_language(ids, mask)
+        out = agent.step(state, ctx, torch.zeros(1, 128), cand, cand_mask)
+        logits_agent = agent.translator.generate_logits(out.translated, out.translator_text)
+    # the agent's positions are X's: w1..wn [SEP] (its [CLS] is the state), the translator's 1..n+1
+    torch.testing.assert_close(out.translator_text, text_alone[:, 1:], rtol=0, atol=1e-6)
+    torch.testing.assert_close(out.translated, attended_alone[:, 1:], rtol=0, atol=1e-6)
+    torch.testing.assert_close(logits_agent, logits_alone[:, 1:], rtol=0, atol=1e-5)

@@ -206,7 +206,11 @@ class NavigationAgent(nn.Module):
         for layer in self.vln_bert.lalayer:
             x = layer(x, ext)
         tokens = x[:, 1:]
-        translator_text = self.translator.read_states(tokens) if self.translator is not None else None
+        translator_text = None
+        if self.translator is not None:
+            # the LSTM reads [CLS] w1..wn [SEP], the layout of its pre-training (the frozen encoder's
+            # states start at [CLS], which predicts the first word); X~ is kept at X's positions
+            translator_text = self.translator.read_states(x)[:, 1:]
         return self.vln_bert.pooler(x[:, 0]), TextContext(tokens, mask[:, 1:], translator_text)
 
     # --- one navigation step ----------------------------------------------------------------------
