@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import sys
 
 import pytest
 from conftest import REPO
@@ -12,6 +13,7 @@ def _bench():
     spec = importlib.util.spec_from_file_location("bench_agent_ablation",
                                                   REPO / "benchmarks" / "bench_agent_ablation.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -47,3 +49,53 @@ def test_decision_rule():
     assert decision == "inconclusive" and "blind control" in reason
     decision, reason = rule(wide, big, planned=8)
     assert decision == "inconclusive" and "only 4 of 8" in reason
+
+
+def test_resume_runs_only_unfinished_runs_and_the_producers_they_lack(tmp_path):
+    b = _bench()
+
+    def task(name, needs=(), result=False, checkpoint=False):
+        t = b.Task(name, tmp_path / "work" / name, tmp_path / "results" / f"{name}.json", ["x"],
+                   lambda task, cost: {}, needs=list(needs))
+        if result:
+            t.result.parent.mkdir(parents=True, exist_ok=True)
+            t.result.write_text("{}")
+        if checkpoint:
+            t.run_dir.mkdir(parents=True, exist_ok=True)
+            (t.run_dir / t.checkpoint).write_text("")
+        return t
+
+    # a later session: results of stage 1, one translator and one row are committed, no checkpoints
+    stage1 = task("stage1_s0", result=True)
+    tr0 = task("translator_seeing_s0", [stage1], result=True)
+    done = task("full_s0", [stage1, tr0], result=True)
+    base0 = task("baseline_s0", [stage1])
+    tr1 = task("translator_seeing_s1", [stage1])
+    full1 = task("full_s1", [stage1, tr1])
+    order = [t.name for t in b.wanted([stage1, tr0, done, base0, tr1, full1])]
+    # stage 1 is re-made (its checkpoint is gone) before the runs that read it; tr0 is not (no unfinished
+    # run needs it); the finished row is skipped
+    assert order == ["stage1_s0", "baseline_s0", "translator_seeing_s1", "full_s1"]
+    (stage1.run_dir).mkdir(parents=True)
+    (stage1.run_dir / "latest.pt").write_text("")
+    assert [t.name for t in b.wanted([stage1, tr0, done, base0])] == ["baseline_s0"]
+
+
+def test_check_1_the_baseline_levelled_off():
+    b = _bench()
+
+    def run(last, previous):
+        return {"score": {"SR": last}, "previous_window_SR": previous}
+
+    # mean(last - previous) over seeds: (0.5 + 1.0) / 2 = 0.75 < 1 -> levelled; (2.0 + 1.0) / 2 = 1.5 -> not
+    levelled = b.checks({"baseline": {"runs": {"0": run(40.5, 40.0), "1": run(41.0, 40.0)}}})
+    assert levelled["baseline_levelled"]["difference"] == pytest.approx(0.75)
+    assert levelled["baseline_levelled"]["passed"]
+    rising = b.checks({"baseline": {"runs": {"0": run(42.0, 40.0), "1": run(41.0, 40.0)}}})
+    assert not rising["baseline_levelled"]["passed"]
+    decision, reason = b.decide_v3({}, rising, 8)
+    assert decision == "inconclusive" and "check 1 failed" in reason
+    ss = b.checks({"full": {"runs": {"0": {"held_out_ss": {"ss": 0.40, "ss_prior": 0.55}},
+                                     "1": {"held_out_ss": {"ss": 0.44, "ss_prior": 0.55}}}}})
+    assert ss["full_ss_below_lookup"]["ss_mean"] == pytest.approx(0.42)  # not below 0.416
+    assert not ss["full_ss_below_lookup"]["passed"]
