@@ -112,7 +112,11 @@ def main() -> None:
     rows = {"baseline": Row(args, False, data), "translator": Row(args, True, data)}
     for row in rows.values():  # warm-up: first-call allocations and caches
         row.train(data, 2)
-    timings: dict[str, dict[str, list[float]]] = {k: {"iter_cpu_s": [], "eval_cpu_s": []} for k in rows}
+    path = Path(args.out)
+    doc = json.loads(path.read_text()) if path.exists() else {"what": __doc__.split("::")[0].strip()}
+    earlier = doc.get(args.label, {})  # rounds of earlier invocations (alternating code versions) add up
+    timings = {k: {m: list(earlier.get(k, {}).get(m, [])) for m in ("iter_cpu_s", "eval_cpu_s")}
+               for k in rows}
     for _ in range(args.rounds):
         for name, row in rows.items():
             timings[name]["iter_cpu_s"].append(row.train(data, args.iters))
@@ -135,8 +139,6 @@ def main() -> None:
         rows["translator"].evaluate(data)
         prof.disable()
         pstats.Stats(prof).sort_stats("tottime").print_stats(25)
-    path = Path(args.out)
-    doc = json.loads(path.read_text()) if path.exists() else {"what": __doc__.split("::")[0].strip()}
     doc[args.label] = {"args": {k: v for k, v in vars(args).items() if k not in ("stage1", "translator")},
                        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), **out}
     write_json(path, doc)

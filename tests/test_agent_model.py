@@ -9,6 +9,7 @@ from syfis.agent.checkpoint import load_pretrained_weights
 from syfis.agent.config import PRESETS, AgentConfig
 from syfis.agent.model import NavigationAgent
 from syfis.errors import DataError
+from syfis.text.bert import extended_mask
 from syfis.text.tokenizer import WordPieceTokenizer, WordTokenizer
 from syfis.translator.config import TranslatorConfig
 from syfis.translator.model import Translator, TranslatorShape
@@ -152,9 +153,15 @@ def test_translator_is_in_the_loop():
     ids, mask, cand, cmask = _batch(agent)
     state, ctx = agent.encode_language(ids, mask)
     out = agent.step(state, ctx, torch.zeros(2, 128), cand, cmask)
-    # X~ is the translator's text LSTM over the agent's own token states X; X~' its attention over the
-    # candidates (only the real candidate views: the last valid entry of a row is STOP)
-    torch.testing.assert_close(ctx.translator_text, agent.translator.read_states(ctx.tokens))
+    # X~ is the translator's text LSTM over the agent's own token states [CLS] X (the layout of its
+    # pre-training), kept at X's positions; X~' its attention over the candidates (only the real
+    # candidate views: the last valid entry of a row is STOP)
+    x = agent.vln_bert.embeddings(ids)
+    for layer in agent.vln_bert.lalayer:
+        x = layer(x, extended_mask(mask, x.dtype))
+    torch.testing.assert_close(ctx.tokens, x[:, 1:])
+    torch.testing.assert_close(ctx.translator_text, agent.translator.read_states(x)[:, 1:])
+    assert not torch.allclose(ctx.translator_text, agent.translator.read_states(ctx.tokens))
     views = torch.tensor([[True, True, True, False], [True, False, False, False]])
     expected = agent.translator.attend(ctx.translator_text, ctx.mask, cand, views)
     torch.testing.assert_close(out.translated, expected)
@@ -288,3 +295,35 @@ def test_tf_layernorm_names_are_mapped_fresh_tensors_reported_and_strict_fails(t
     with pytest.raises(DataError, match=r"vln_bert\.lalayer\.1\.output\.dense\.weight.*1 backbone tensor"):
         load_pretrained_weights(NavigationAgent(TINY, len(tokenizer), FEAT), path, tokenizer, strict=True,
                                 report=lines.append)
+
+
+def test_step_shortcuts_compute_what_the_plain_formulas_do():
+    """The step's savings are exact: X'' = X_m' ⊙ X projected as m ⊙ (X W) + b, the split head's state
+    half computed once per row, the translator's text half of its attention once per episode."""
+    from syfis.agent.model import StepText
+
+    torch.manual_seed(0)
+    linear = torch.nn.Linear(32, 32)
+    x, xt, gate = torch.randn(2, 5, 32), torch.randn(2, 5, 32), torch.rand(2, 5)
+    text = StepText(x, xt, gate)
+    plain = torch.cat([x, xt, gate[..., None] * x], dim=1)
+    torch.testing.assert_close(text.states(), plain)
+    torch.testing.assert_close(text.project(linear), linear(plain))
+
+    agent = NavigationAgent(TINY, vocab_size=20, feature_dim=FEAT, translator=_translator()).eval()
+    ids, mask, cand, cmask = _batch(agent)
+    state, ctx = agent.encode_language(ids, mask)
+    angle = torch.randn(2, 128)
+    out = agent.step(state, ctx, angle, cand, cmask)
+    state_in = agent.action_LayerNorm(agent.action_state_project(torch.cat([state, angle], dim=-1)))
+    views = torch.tensor([[True, True, True, False], [True, False, False, False]])
+    tr = agent.translator
+    text_states = ctx.translator_text
+    weights = torch.einsum("blh,bch->blc", tr.attention(text_states), tr.encode_views(cand))
+    weights = weights.masked_fill(~views[:, None, :], torch.finfo(weights.dtype).min).softmax(dim=-1)
+    context = torch.einsum("blc,bch->blh", weights, tr.encode_views(cand))
+    translated = torch.tanh(tr.attention_out(torch.cat([context, text_states], dim=-1)))
+    translated = translated * ctx.mask[..., None]
+    torch.testing.assert_close(out.translated, translated)
+    split_in = torch.cat([translated, state_in[:, None, :].expand(-1, translated.shape[1], -1)], dim=-1)
+    torch.testing.assert_close(out.split_logits, agent.split_head(split_in).squeeze(-1))

@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from syfis.agent.config import AgentConfig
@@ -37,6 +38,31 @@ from syfis.text.bert import (
     SelfAttentionBlock,
     extended_mask,
 )
+from syfis.translator.model import TextKeys
+
+
+@dataclass
+class StepText:
+    """The text the cross-modal layers read at one step: X, or with the translator [X; X~'; X''] where
+    X'' = X_m' ⊙ X."""
+
+    tokens: torch.Tensor  # X (B, L, H)
+    translated: torch.Tensor | None = None  # X~' in the agent's space (B, L, H)
+    gate: torch.Tensor | None = None  # X_m' (B, L)
+
+    def states(self) -> torch.Tensor:
+        if self.translated is None:
+            return self.tokens
+        return torch.cat([self.tokens, self.translated, self.gate[..., None] * self.tokens], dim=1)
+
+    def project(self, linear: nn.Linear) -> torch.Tensor:
+        """``linear(self.states())`` with one matmul over X for both X and X'': (m ⊙ x) W + b =
+        m ⊙ (x W) + b, so X'' costs no projection of its own."""
+        if self.translated is None:
+            return linear(self.tokens)
+        xw = F.linear(self.tokens, linear.weight)
+        return torch.cat([xw + linear.bias, linear(self.translated), self.gate[..., None] * xw + linear.bias],
+                         dim=1)
 
 
 class CrossAttentionBlock(nn.Module):
@@ -48,9 +74,9 @@ class CrossAttentionBlock(nn.Module):
         self.output = AddNorm(c, c.hidden)
 
     def forward(
-        self, x: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor
+        self, x: torch.Tensor, text: StepText, mask: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        out, scores = self.att(x, ctx, mask)
+        out, scores = self.att.attend(x, text.project(self.att.key), text.project(self.att.value), mask)
         return self.output(out, x), scores
 
 
@@ -67,7 +93,7 @@ class CrossModalLayer(nn.Module):
     def forward(
         self,
         state: torch.Tensor,
-        text: torch.Tensor,
+        text: StepText,
         text_mask: torch.Tensor,
         vis: torch.Tensor,
         sv_mask: torch.Tensor,
@@ -132,6 +158,7 @@ class TextContext:
     mask: torch.Tensor  # (B, L-1) bool
     # (B, L-1, Ht): X~, the translator's text LSTM over X; None without translator
     translator_text: torch.Tensor | None = None
+    translator_keys: TextKeys | None = None  # X~'s part of the translator's attention, once per episode
 
 
 @dataclass
@@ -211,7 +238,8 @@ class NavigationAgent(nn.Module):
             # the LSTM reads [CLS] w1..wn [SEP], the layout of its pre-training (the frozen encoder's
             # states start at [CLS], which predicts the first word); X~ is kept at X's positions
             translator_text = self.translator.read_states(x)[:, 1:]
-        return self.vln_bert.pooler(x[:, 0]), TextContext(tokens, mask[:, 1:], translator_text)
+        keys = self.translator.text_keys(translator_text) if translator_text is not None else None
+        return self.vln_bert.pooler(x[:, 0]), TextContext(tokens, mask[:, 1:], translator_text, keys)
 
     # --- one navigation step ----------------------------------------------------------------------
     def step(
@@ -227,23 +255,14 @@ class NavigationAgent(nn.Module):
         visual, angle = cand_feats.split([self.feature_dim - c.angle_dim, c.angle_dim], dim=-1)
         cand_feats = torch.cat([self.drop_env(visual), angle], dim=-1)
 
-        tokens, tmask = text.tokens, text.mask
+        step_text, tmask = StepText(text.tokens), text.mask
         translated = translator_text = split_logits = None
         if self.translator is not None:
             translator_text = text.translator_text
-            # the translator sees the real candidate views only (STOP is the last valid entry of a row),
-            # as in its pre-training
-            views_mask = cand_mask.clone()
-            views_mask[torch.arange(cand_mask.shape[0]), cand_mask.sum(dim=1) - 1] = False
-            translated = self.translator.attend(translator_text, tmask, cand_feats, views_mask)
-            split_in = translated
-            if c.split_reads_state:
-                # the step's state (recurrent state + previous action): where the agent is on its path
-                split_in = torch.cat([translated, state_in[:, None, :].expand(-1, translated.shape[1], -1)],
-                                     dim=-1)
-            split_logits = self.split_head(split_in).squeeze(-1)  # (B, L-1)
-            gated = torch.sigmoid(split_logits)[..., None] * tokens  # X'' = X_m' ⊙ X
-            tokens = torch.cat([tokens, self.translator_to_text(translated), gated], dim=1)
+            translated, split_logits = self._translate(state_in, text, cand_feats, cand_mask)
+            # X'' = X_m' ⊙ X, X_m' the split head's scalar per token
+            gate = torch.sigmoid(split_logits)
+            step_text = StepText(text.tokens, self.translator_to_text(translated), gate)
             tmask = torch.cat([tmask, tmask, tmask], dim=1)
 
         vis_embed = self.vln_bert.vision_encoder(cand_feats)
@@ -252,15 +271,35 @@ class NavigationAgent(nn.Module):
         sv_ext = extended_mask(sv_mask, vis_embed.dtype)
         s, vis = state_in[:, None, :], vis_embed
         for layer in self.vln_bert.addlayer:
-            s, vis, text_scores, cand_scores = layer(s, tokens, text_ext, vis, sv_ext)
+            s, vis, text_scores, cand_scores = layer(s, step_text, text_ext, vis, sv_ext)
         h = self.vln_bert.pooler(s[:, 0])
         text_logits = text_scores.mean(dim=1)
         logits = cand_scores.mean(dim=1).masked_fill(~cand_mask, float("-inf"))
-        attended_text = (text_logits.softmax(dim=-1)[..., None] * tokens).sum(dim=1)
+        attended_text = (text_logits.softmax(dim=-1)[..., None] * step_text.states()).sum(dim=1)
         attended_vis = (logits.softmax(dim=-1)[..., None] * vis_embed).sum(dim=1)
         mixed = self.vis_lang_LayerNorm(attended_text * attended_vis)
         new_state = self.state_LayerNorm(self.state_proj(torch.cat([h, mixed], dim=-1)))
         return StepOutput(new_state, logits, translated, translator_text, split_logits)
+
+    def _translate(self, state_in: torch.Tensor, text: TextContext, cand_feats: torch.Tensor,
+                   cand_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """X~' (B, L-1, Ht) and the split head's logits (B, L-1) of one step."""
+        # the translator sees the real candidate views only (STOP is the last valid entry of a row), as
+        # in its pre-training
+        views_mask = cand_mask.clone()
+        views_mask[torch.arange(cand_mask.shape[0]), cand_mask.sum(dim=1) - 1] = False
+        translated = self.translator.attend(text.translator_text, text.mask, cand_feats, views_mask,
+                                            text.translator_keys)
+        if not self.config.split_reads_state:
+            return translated, self.split_head(translated).squeeze(-1)
+        # MLP([X~'_i; state]) (the step's state: recurrent state + previous action, where the agent is on
+        # its path); the first layer's state half W_s·state + b is the same for every token, so it is
+        # computed once per row: W [x; s] + b = W_x x + (W_s s + b)
+        first, act, last = self.split_head
+        ht = translated.shape[-1]
+        hidden = (F.linear(translated, first.weight[:, :ht])
+                  + F.linear(state_in, first.weight[:, ht:], first.bias)[:, None, :])
+        return translated, last(act(hidden)).squeeze(-1)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

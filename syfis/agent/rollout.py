@@ -211,14 +211,16 @@ def _sub_instruction_losses(
     positive = int((span * valid).sum())
     if agent.config.freeze_translator:  # a fixed translator has nothing for SIG to train
         return ss, int(valid.sum()), positive, out.split_logits.sum() * 0.0, 0
-    gen_logits = agent.translator.generate_logits(out.translated, out.translator_text)
-    sig_t = torch.from_numpy(sig).to(device)
-    ce = F.cross_entropy(
-        gen_logits.reshape(-1, gen_logits.shape[-1]), sig_t.reshape(-1), ignore_index=IGNORE, reduction="sum"
-    )
-    if not (sig_t != IGNORE).any():
+    # the generation head runs only at the tokens with a target (a quarter of them or fewer)
+    rows, cols = np.nonzero(sig != IGNORE)
+    rows_t, cols_t = torch.from_numpy(rows).to(device), torch.from_numpy(cols).to(device)
+    gen_logits = agent.translator.generate_logits(out.translated[rows_t, cols_t],
+                                                  out.translator_text[rows_t, cols_t])
+    if len(rows):
+        ce = F.cross_entropy(gen_logits, torch.from_numpy(sig[rows, cols]).to(device), reduction="sum")
+    else:
         ce = gen_logits.sum() * 0.0  # keeps every parameter in the graph (DDP)
-    return ss, int(valid.sum()), positive, ce, int((sig != IGNORE).sum())
+    return ss, int(valid.sum()), positive, ce, len(rows)
 
 
 def sample_rollout(

@@ -60,7 +60,14 @@ class MultiHeadAttention(nn.Module):
     def forward(
         self, x: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        q, k, v = self._split(self.query(x)), self._split(self.key(ctx)), self._split(self.value(ctx))
+        return self.attend(x, self.key(ctx), self.value(ctx), mask)
+
+    def attend(
+        self, x: torch.Tensor, keys: torch.Tensor, values: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``forward`` with the context already projected: keys / values (B, K, hidden), for callers that
+        build them from parts (the agent's [X; X~'; X''], where X'' = X_m' ⊙ X reuses X's projection)."""
+        q, k, v = self._split(self.query(x)), self._split(keys), self._split(values)
         scores = q @ k.transpose(-1, -2) / math.sqrt(self.head_dim) + mask
         probs = self.dropout(scores.softmax(dim=-1))
         out = (probs @ v).transpose(1, 2).reshape(x.shape[0], x.shape[1], -1)

@@ -31,10 +31,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from syfis.text.vocab import BOS_ID, EOS_ID, PAD_ID
 from syfis.translator.config import TranslatorConfig
+
+
+@dataclass(frozen=True)
+class TextKeys:
+    """A text's part of the attention (``Translator.text_keys``)."""
+
+    states: torch.Tensor  # X~ (B, L, H)
+    keys: torch.Tensor  # X~ W (B, L, H)
+    text_out: torch.Tensor | None  # W_o[:, H:] x~ (B, L, H); None without the Speaker attention
 
 
 @dataclass(frozen=True)
@@ -111,22 +121,34 @@ class Translator(nn.Module):
         return states
 
     # --- attention and heads ----------------------------------------------------------------------
-    def attend_states(self, text_states: torch.Tensor, view_states: torch.Tensor,
-                      cand_mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """X~' and the attention weights (B, L, C) from already-encoded text and views."""
-        scores = torch.einsum("blh,bch->blc", self.attention(text_states), view_states)
+    def text_keys(self, text_states: torch.Tensor) -> TextKeys:
+        """What the attention computes from the text alone (x~_i W, and W_o's x~ half): once per text, for
+        every set of views it meets (the agent: every step of an episode)."""
+        text_out = None
+        if self.attention_out is not None:
+            text_out = F.linear(text_states, self.attention_out.weight[:, self.config.hidden:])
+        return TextKeys(text_states, self.attention(text_states), text_out)
+
+    def attend_states(self, text_states: torch.Tensor, view_states: torch.Tensor, cand_mask: torch.Tensor,
+                      keys: TextKeys | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """X~' and the attention weights (B, L, C) from already-encoded text and views (``keys``: the
+        text's ``text_keys``, when already computed)."""
+        keys = keys if keys is not None else self.text_keys(text_states)
+        scores = torch.einsum("blh,bch->blc", keys.keys, view_states)
         scores = scores.masked_fill(~cand_mask[:, None, :], torch.finfo(scores.dtype).min)
         weights = scores.softmax(dim=-1)
         context = torch.einsum("blc,bch->blh", weights, view_states)
         if self.attention_out is None:
             return context, weights
-        return torch.tanh(self.attention_out(torch.cat([context, text_states], dim=-1))), weights
+        # W_o [ctx; x~] = W_o[:, :H] ctx + W_o[:, H:] x~, the second half from text_keys
+        ctx_out = F.linear(context, self.attention_out.weight[:, : self.config.hidden])
+        return torch.tanh(ctx_out + keys.text_out), weights
 
     def attend(self, text_states: torch.Tensor, text_mask: torch.Tensor, cand_feats: torch.Tensor,
-               cand_mask: torch.Tensor) -> torch.Tensor:
+               cand_mask: torch.Tensor, keys: TextKeys | None = None) -> torch.Tensor:
         """X~' (the Speaker attention, module docstring) for any text representation (B, L, H); padded
         tokens give zeros."""
-        attended, _ = self.attend_states(text_states, self.encode_views(cand_feats), cand_mask)
+        attended, _ = self.attend_states(text_states, self.encode_views(cand_feats), cand_mask, keys)
         return attended * text_mask[..., None].to(attended.dtype)
 
     def generate_logits(self, attended: torch.Tensor,
