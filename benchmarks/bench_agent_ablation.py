@@ -409,10 +409,12 @@ def plan(args: argparse.Namespace) -> list[Task]:
         "--iters", str(args.base_iters)), finish_stage1)
     tasks = [stage1]
     rows = [r for r in ROWS if r in args.rows]
+    translators: dict[str, Task] = {}
     for seed in args.seeds:
         seed_rows = [r for r in rows if seed in row_seeds(args, r)]
-        translators: dict[str, Task] = {}
-        for kind in sorted({ROWS[r]["translator"] for r in seed_rows if ROWS[r]}):
+        if not args.shared_translators:
+            translators = {}
+        for kind in sorted({ROWS[r]["translator"] for r in seed_rows if ROWS[r]} - set(translators)):
             name = f"translator_{kind}_s{seed}"
             tcfg = write_json(cfg / f"{name}.json", {
                 **TRANSLATORS[kind], "seed": seed, "eval_every": args.translator_eval_every,
@@ -453,8 +455,8 @@ def cmd_run(args: argparse.Namespace) -> None:
                          if args.one_instruction_per_path else None)
     settings = {k: v for k, v in vars(args).items() if k not in ("cmd", "work", "jobs", "func", "results")}
     plan_file = res / "plan.json"
-    fixed = ("base_iters", "one_instruction_per_path", "translator_steps", "iters", "eval_every", "rl_weight",
-             "score_last", "lr", "lr_schedule", "data_dir")
+    fixed = ("base_iters", "one_instruction_per_path", "translator_steps", "shared_translators", "iters",
+             "eval_every", "rl_weight", "score_last", "lr", "lr_schedule", "data_dir")
     previous = json.loads(plan_file.read_text())["args"] if plan_file.exists() else None
     if previous and any(previous.get(k) != settings[k] for k in fixed):
         raise SystemExit(f"{plan_file}: these results were planned with other settings "
@@ -719,7 +721,10 @@ def main() -> None:
     r.add_argument("--base-iters", type=int, default=300)
     r.add_argument("--one-instruction-per-path", action=argparse.BooleanOptionalAction, default=True,
                    help="evaluate on each held-out path's first instruction (a file in --work)")
-    r.add_argument("--translator-steps", type=int, default=2000)
+    r.add_argument("--translator-steps", type=int, default=3000)
+    r.add_argument("--shared-translators", action=argparse.BooleanOptionalAction, default=True,
+                   help="one pre-trained translator per kind (the first seed's) for every seed, as one "
+                        "stage-1 model is every seed's start; seeds then vary fine-tuning")
     r.add_argument("--translator-eval-every", type=int, default=250)
     r.add_argument("--iters", type=int, default=600, help="further iterations of every row")
     r.add_argument("--eval-every", type=int, default=50)

@@ -440,7 +440,7 @@ def test_pretrained_translator_computes_inside_the_agent_what_it_computes_alone(
     load_pretrained_weights(agent, base_ckpt, agent_tokenizer, strict=True, report=lambda line: None)
     agent.eval()
 
-    enc = tokenizer.encode("walk forward past the sofa . turn right".split(), 20)
+    enc = tokenizer.encode(["walk", "forward", "past", "the", "sofa", ".", "turn", "right"], 20)
     ids = torch.tensor([enc.ids])
     mask = torch.ones_like(ids, dtype=torch.bool)
     gen = torch.Generator().manual_seed(0)
