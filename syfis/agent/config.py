@@ -115,6 +115,10 @@ PRESETS: dict[str, AgentConfig] = {
         iters=300,
         il_weight=0.2,  # with il_norm "batch" as in the paper: the paper's balance of IL vs SIG / SS
         rl_weight=0.0,
+        # SS as measured to learn in a CPU-length run (docs/agent.md, "SS"): β3 = 1 and the fresh split
+        # head at 10 x lr; at the paper's 0.1 and 1 x it ends the recipe at its prior (issue 26)
+        ss_weight=1.0,
+        split_lr_scale=10.0,
         log_every=20,
         eval_every=100,
         checkpoint_every=100,
