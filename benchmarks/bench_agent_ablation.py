@@ -55,13 +55,16 @@ TRANSLATORS = {"seeing": {"alpha_dsl": 1.0}, "blind": {"alpha_dsl": 1.0, "blind_
 # learning rate, with β3 = 1 (departures from the paper's 0.1, stated in the protocol)
 SPLIT = dict(split_reads_state=True, split_lr_scale=10.0, ss_weight=1.0)
 # in-agent SIG weight β2 (protocol v3: docs/agent.md "Ablation v3", from issue 26's measurement)
-SIG_WEIGHT = 1.0
+SIG_WEIGHT = 1e-4  # the authors' (r2r_src_navigator/agent.py: 0.0001 x the step's SIG, summed / batch)
 ROWS: dict[str, dict | None] = {
     "baseline": None,
     "full": dict(translator="seeing", freeze_translator=False, sig_weight=SIG_WEIGHT, **SPLIT),
     "blind": dict(translator="blind", freeze_translator=False, sig_weight=SIG_WEIGHT, **SPLIT),
-    "frozen_sig": dict(translator="sig", freeze_translator=True, sig_weight=0.0, ss_weight=0.0),
-    "frozen_sigdsl": dict(translator="seeing", freeze_translator=True, sig_weight=0.0, ss_weight=0.0),
+    # Table 4 rows 1-2: β2 = β3 = 0 (the split head, fresh, moves only with the navigation loss)
+    "frozen_sig": dict(translator="sig", freeze_translator=True, sig_weight=0.0,
+                       **{**SPLIT, "ss_weight": 0.0}),
+    "frozen_sigdsl": dict(translator="seeing", freeze_translator=True, sig_weight=0.0,
+                          **{**SPLIT, "ss_weight": 0.0}),
 }
 TABLE4 = ("frozen_sig", "frozen_sigdsl")
 COMPARISONS = {"full - baseline": ("full", "baseline"), "full - blind": ("full", "blind"),
@@ -126,6 +129,7 @@ class Task:
     finish: Callable[[Task, dict], dict]
     checkpoint: str = "latest.pt"
     needs: list[Task] = field(default_factory=list)
+    producer: bool = False  # stage 1 or a translator: run only when an unfinished run needs its checkpoint
 
     def finished(self) -> bool:
         return self.result.exists()
@@ -148,9 +152,7 @@ def wanted(tasks: list[Task]) -> list[Task]:
             out.append(t)
 
     for t in tasks:
-        if not t.needs and t.finished():  # a producer: only when an unfinished run needs it
-            continue
-        if t.needs and not t.finished():
+        if not t.producer and not t.finished():
             add(t)
     return out
 
@@ -406,7 +408,7 @@ def plan(args: argparse.Namespace) -> list[Task]:
         "train-agent", *data, "--out", str(base), "--config", str(write_json(cfg / "stage1_s0.json", {
             "eval_every": args.base_iters, "log_every": 10, "rl_weight": args.rl_weight,
             "use_translator": False, "seed": 0, "checkpoint_every": args.base_iters})),
-        "--iters", str(args.base_iters)), finish_stage1)
+        "--iters", str(args.base_iters)), finish_stage1, producer=True)
     tasks = [stage1]
     rows = [r for r in ROWS if r in args.rows]
     translators: dict[str, Task] = {}
@@ -423,7 +425,8 @@ def plan(args: argparse.Namespace) -> list[Task]:
                 "train-translator", "--data", args.syfis, "--features", args.features, "--preset", "small",
                 "--config", str(tcfg), "--steps", str(args.translator_steps), "--out", str(w / name),
                 "--text-encoder", str(base / "latest.pt"), "--val-split", "val_seen", "--threads", "1",
-                "--no-curve"), finish_translator, checkpoint="checkpoint.pt", needs=[stage1])
+                "--no-curve"), finish_translator, checkpoint="checkpoint.pt", needs=[stage1],
+                producer=True)
             tasks.append(translators[kind])
         for row in seed_rows:
             spec = ROWS[row]

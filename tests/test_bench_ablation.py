@@ -54,9 +54,9 @@ def test_decision_rule():
 def test_resume_runs_only_unfinished_runs_and_the_producers_they_lack(tmp_path):
     b = _bench()
 
-    def task(name, needs=(), result=False, checkpoint=False):
+    def task(name, needs=(), result=False, checkpoint=False, producer=False):
         t = b.Task(name, tmp_path / "work" / name, tmp_path / "results" / f"{name}.json", ["x"],
-                   lambda task, cost: {}, needs=list(needs))
+                   lambda task, cost: {}, needs=list(needs), producer=producer)
         if result:
             t.result.parent.mkdir(parents=True, exist_ok=True)
             t.result.write_text("{}")
@@ -66,13 +66,13 @@ def test_resume_runs_only_unfinished_runs_and_the_producers_they_lack(tmp_path):
         return t
 
     # a later session: results of stage 1, one translator and one row are committed, no checkpoints
-    stage1 = task("stage1_s0", result=True)
-    tr0 = task("translator_seeing_s0", [stage1], result=True)
+    stage1 = task("stage1_s0", result=True, producer=True)
+    tr0 = task("translator_seeing_s0", [stage1], result=True, producer=True)
     done = task("full_s0", [stage1, tr0], result=True)
     base0 = task("baseline_s0", [stage1])
-    tr1 = task("translator_seeing_s1", [stage1])
+    tr1 = task("translator_seeing_s1", [stage1], producer=True)
     full1 = task("full_s1", [stage1, tr1])
-    order = [t.name for t in b.wanted([stage1, tr0, done, base0, tr1, full1])]
+    order = [t.name for t in b.wanted([stage1, tr0, tr1, done, base0, full1])]
     # stage 1 is re-made (its checkpoint is gone) before the runs that read it; tr0 is not (no unfinished
     # run needs it); the finished row is skipped
     assert order == ["stage1_s0", "baseline_s0", "translator_seeing_s1", "full_s1"]
