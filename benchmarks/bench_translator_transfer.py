@@ -5,8 +5,9 @@ From one stage-1 baseline agent, per condition (same seed, same budget, the abla
 settings): ``syfis train-agent --translator T`` for ``--iters`` iterations, logged every iteration, one
 evaluation at the end on the held-out set. Conditions: translator pre-trained (``pretrained``) or its
 tensors re-drawn from the architecture's initialisation (``random``; the frozen text encoder, which the
-agent never uses, is kept so that the checkpoint loads the same way), each with SIG weight β2 = 1 (syfis's
-default) and β2 = 0 (no in-agent SIG: the authors weight it 1e-4 / batch, ``r2r_src_navigator/agent.py``).
+agent never uses, is kept so that the checkpoint loads the same way), with SIG weight β2 = 1 (syfis's
+default; ``--sig-weights 1 0`` adds β2 = 0, no in-agent SIG: the authors weight it 1e-4 / batch,
+``r2r_src_navigator/agent.py``).
 
 Reported per run: in-agent SIG (nats / token) at iteration 1 and over iterations 1-50, SS (BCE) and its
 constant prior over iterations 1-50, SR / SPL at the end::
@@ -88,7 +89,7 @@ def main() -> None:
     p.add_argument("--iters", type=int, default=100)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--lr", type=float, default=5e-4)
-    p.add_argument("--sig-weights", type=float, nargs="+", default=[1.0, 0.0])
+    p.add_argument("--sig-weights", type=float, nargs="+", default=[1.0])
     p.add_argument("--out", default=str(RESULTS / "translator_transfer.json"))
     args = p.parse_args()
     w = Path(args.work)
