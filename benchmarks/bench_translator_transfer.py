@@ -10,10 +10,12 @@ default; ``--sig-weights 1 0`` adds β2 = 0, no in-agent SIG: the authors weight
 ``r2r_src_navigator/agent.py``).
 
 Reported per run: in-agent SIG (nats / token) at iteration 1 and over iterations 1-50, SS (BCE) and its
-constant prior over iterations 1-50, SR / SPL at the end::
+constant prior over iterations 1-50, SR / SPL at the end; with ``--syfis``, in-agent SIG before any
+fine-tuning (also with the pre-fix layout, X without [CLS]) and the share of in-agent SIG targets the
+pre-training texts never contain::
 
     python benchmarks/bench_translator_transfer.py --work $WORK/transfer --data-dir aw --syfis syfis-aw \
-        --stage1 $WORK/stage1/latest.pt --translator $WORK/translator/checkpoint.pt --iters 100
+        --stage1 $WORK/stage1/latest.pt --translator $WORK/translator/checkpoint.pt --iters 50
 """
 
 from __future__ import annotations
@@ -55,6 +57,81 @@ def random_translator(pretrained: Path, out: Path, seed: int) -> Path:
     return out
 
 
+def sig_at_init(data_dir: str, stage1: str, translators: dict[str, Path], episodes: int = 96) -> dict:
+    """In-agent SIG (nats / token) before any fine-tuning, eval mode, on the first train episodes: each
+    translator as loaded, and the pre-trained one with the LSTM reading X without [CLS] (the layout
+    before issue 26)."""
+    from bench_translator_speed import Data, Row
+
+    from syfis.agent.rollout import teacher_rollout
+
+    data = Data(data_dir, 1)
+    eps = data.train[:episodes]
+
+    def measure(path: Path, old_layout: bool = False) -> float:
+        torch.manual_seed(0)
+        row = Row(argparse.Namespace(stage1=stage1, translator=str(path)), True, data)
+        agent = row.agent.eval()
+        if old_layout:
+            encode = agent.encode_language
+
+            def without_cls(ids, mask):
+                state, ctx = encode(ids, mask)
+                ctx.translator_text = agent.translator.read_states(ctx.tokens)
+                ctx.translator_keys = agent.translator.text_keys(ctx.translator_text)
+                return state, ctx
+
+            agent.encode_language = without_cls
+        total = tokens = 0.0
+        with torch.no_grad():
+            for i in range(0, len(eps), 16):
+                r = teacher_rollout(agent, data.env, eps[i:i + 16], row.encoder, torch.device("cpu"))
+                total += float(r.losses["sig"]) * r.stats["sig_tokens"]
+                tokens += r.stats["sig_tokens"]
+        return total / tokens
+
+    out = {f"{kind}": measure(path) for kind, path in translators.items()}
+    out["pretrained_without_cls"] = measure(translators["pretrained"], old_layout=True)
+    return {"episodes": episodes, **out}
+
+
+def unseen_targets(data_dir: str, syfis: str, stage1: str, episodes: int = 400) -> dict:
+    """The share of in-agent SIG targets (next tokens of the current sub-instruction, [SEP] after its
+    last) that never occur in the SyFiS train texts the translator was pre-trained to generate."""
+    from collections import Counter
+
+    import pyarrow.parquet as pq
+
+    from syfis.agent.evaluate import default_features
+    from syfis.data.datadir import DataDir
+    from syfis.features.stores import open_features
+    from syfis.navigation.episodes import SkipReport, load_split
+    from syfis.runtime.checkpointing import read_weights
+    from syfis.text.encoder import TextCodec
+    from syfis.text.tokenizer import tokenizer_from_dict
+
+    tok = tokenizer_from_dict(read_weights(Path(stage1), "", "stage 1")["tokenizer"])
+    codec = TextCodec(tok)
+    seen: Counter = Counter()
+    for f in sorted((Path(syfis) / "data").glob("train-*.parquet")):
+        for text in pq.read_table(f, columns=["positive"]).column("positive").to_pylist():
+            seen.update(codec.encode(text) + [tok.sep_id])
+    d = DataDir.open(data_dir)
+    graphs = d.graphs()
+    features = open_features(default_features(d))
+    targets: Counter = Counter()
+    for ep in load_split(d, "train", features, SkipReport(), graphs)[:episodes]:
+        for i in range(len(ep.path)):
+            span = ep.sub_word_mask(i)
+            if span is not None:
+                words = [w for w, s in zip(ep.words, span, strict=True) if s > 0]
+                targets.update(([p for w in words for p in tok.pieces(w)] + [tok.sep_id])[1:])
+    total = sum(targets.values())
+    unseen = sum(c for t, c in targets.items() if not seen[t])
+    return {"episodes": episodes, "targets": total, "never_in_pretraining_texts": unseen,
+            "share": unseen / total}
+
+
 def summarize_run(run: Path) -> dict:
     train, evals = [], []
     for line in (run / "log.jsonl").read_text().splitlines():
@@ -89,6 +166,8 @@ def main() -> None:
     p.add_argument("--iters", type=int, default=100)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--lr", type=float, default=5e-4)
+    p.add_argument("--syfis", default=None, help="the SyFiS build the translator was pre-trained on: also "
+                   "measure SIG at initialisation and the in-agent targets the pre-training never saw")
     p.add_argument("--sig-weights", type=float, nargs="+", default=[1.0])
     p.add_argument("--out", default=str(RESULTS / "translator_transfer.json"))
     args = p.parse_args()
@@ -122,6 +201,10 @@ def main() -> None:
                   f"SS {r[f'ss_iters_1_{WINDOW}']:.3f} (prior {r[f'ss_prior_iters_1_{WINDOW}']:.3f})  "
                   f"SR {r['evals'][-1]['SR']:.1f}", flush=True)
     doc = {"what": __doc__.split("::")[0].strip(), "args": vars(args), "runs": runs}
+    if args.syfis:
+        doc["sig_at_init"] = sig_at_init(args.data_dir, args.stage1, translators)
+        doc["unseen_targets"] = unseen_targets(args.data_dir, args.syfis, args.stage1)
+        print(json.dumps({k: doc[k] for k in ("sig_at_init", "unseen_targets")}))
     doc = json.loads(json.dumps(doc).replace(str(w.resolve().parent), "$WORK"))
     write_json(Path(args.out), doc)
 

@@ -42,7 +42,6 @@ from syfis.translator.config import TranslatorConfig
 class TextKeys:
     """A text's part of the attention (``Translator.text_keys``)."""
 
-    states: torch.Tensor  # X~ (B, L, H)
     keys: torch.Tensor  # X~ W (B, L, H)
     text_out: torch.Tensor | None  # W_o[:, H:] x~ (B, L, H); None without the Speaker attention
 
@@ -127,7 +126,7 @@ class Translator(nn.Module):
         text_out = None
         if self.attention_out is not None:
             text_out = F.linear(text_states, self.attention_out.weight[:, self.config.hidden:])
-        return TextKeys(text_states, self.attention(text_states), text_out)
+        return TextKeys(self.attention(text_states), text_out)
 
     def attend_states(self, text_states: torch.Tensor, view_states: torch.Tensor, cand_mask: torch.Tensor,
                       keys: TextKeys | None = None) -> tuple[torch.Tensor, torch.Tensor]:
