@@ -660,13 +660,16 @@ def _plot(doc: dict, path: Path) -> None:
 
     fig, axes = plt.subplots(1, 3, figsize=(18, 5), gridspec_kw={"width_ratios": [1.4, 1, 1]})
     ax = axes[0]
+    base = doc["args"]["base_iters"]
     for name, row in doc["rows"].items():
+        start = 0 if name == "stage 1" else base  # every row continues stage 1
         for k, (_seed, run) in enumerate(sorted(row["runs"].items())):
-            ax.plot([e["iter"] for e in run["evals"]], [e["SR"] for e in run["evals"]],
+            ax.plot([start + e["iter"] for e in run["evals"]], [e["SR"] for e in run["evals"]],
                     color=COLORS.get(name, "k"), alpha=0.45, lw=1, marker=".",
                     label=name if k == 0 else None)
     ax.set_ylim(0, 100)
-    ax.set_xlabel("iteration (stage 1: from scratch; rows: from stage 1's weights)")
+    ax.set_xlim(0, base + doc["args"]["iters"])
+    ax.set_xlabel(f"iteration from scratch (stage 1: 0-{base}; every row continues it)")
     ax.set_ylabel("held-out SR %")
     ax.set_title("every evaluation of every run")
     ax = axes[1]
