@@ -316,11 +316,18 @@ def _checked_digest(task: Task, cost: dict) -> dict:
     """A producer's weights digest; a producer re-trained for a later session must give the same one."""
     digest = weights_digest(task.run_dir / task.checkpoint)
     if task.result.exists():
-        recorded = json.loads(task.result.read_text()).get("digest")
-        if recorded != digest:
-            raise RuntimeError(f"{task.name} trained again gives weights {digest}, the recorded result "
-                               f"{recorded}: the runs would not continue the same experiment")
+        earlier = json.loads(task.result.read_text())
+        if earlier.get("digest") != digest:
+            if not ACCEPT_RETRAINED:
+                raise RuntimeError(f"{task.name} trained again gives weights {digest}, the recorded result "
+                                   f"{earlier.get('digest')}: the runs would not continue the same "
+                                   "experiment (--accept-retrained continues with the new weights, recording "
+                                   "both)")
+            return {**cost, "digest": digest, "earlier": earlier}
     return {**cost, "digest": digest}
+
+
+ACCEPT_RETRAINED = False  # set by ``run --accept-retrained``
 
 
 def finish_stage1(task: Task, cost: dict) -> dict:
@@ -452,11 +459,14 @@ def plan(args: argparse.Namespace) -> list[Task]:
 
 
 def cmd_run(args: argparse.Namespace) -> None:
+    global ACCEPT_RETRAINED
+    ACCEPT_RETRAINED = args.accept_retrained
     w, res = Path(args.work), Path(args.results)
     w.mkdir(parents=True, exist_ok=True)
     args.val_episodes = (str(first_instructions(args.data_dir, w / "val_unseen_first.json"))
                          if args.one_instruction_per_path else None)
-    settings = {k: v for k, v in vars(args).items() if k not in ("cmd", "work", "jobs", "func", "results")}
+    settings = {k: v for k, v in vars(args).items()
+                if k not in ("cmd", "work", "jobs", "func", "results", "accept_retrained")}
     plan_file = res / "plan.json"
     fixed = ("base_iters", "one_instruction_per_path", "translator_steps", "shared_translators", "iters",
              "eval_every", "rl_weight", "score_last", "lr", "lr_schedule", "data_dir")
@@ -740,6 +750,8 @@ def main() -> None:
     r.add_argument("--rl-weight", type=float, default=0.0, help="0: imitation only")
     r.add_argument("--split-check", action=argparse.BooleanOptionalAction, default=True,
                    help="measure each translator row's held-out SS at its end (check 2)")
+    r.add_argument("--accept-retrained", action="store_true",
+                   help="continue when a re-trained stage 1 / translator differs from the recorded one")
     r.add_argument("--jobs", type=int, default=1)
     r.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS))
     q = sub.add_parser("report")
