@@ -116,6 +116,10 @@ def register(app: typer.Typer) -> None:
         ),
         motion_rule: str = typer.Option(None, "--motion-rule", help="paper | reference | goal."),
         landmark_rule: str = typer.Option(None, "--landmark-rule", help="default (tiers) | paper."),
+        phrase_temperature: float = typer.Option(
+            None, "--phrase-temperature",
+            help="default rule: phrases drawn with p ∝ (R2R count)^T; 0 = uniform (default 0.5).",
+        ),
         theta_h: float = typer.Option(None, "--theta-h", help="paper rule: heading threshold, degrees."),
         theta_e: float = typer.Option(None, "--theta-e", help="paper rule: elevation threshold, degrees."),
         phrases: Path = typer.Option(
@@ -156,6 +160,7 @@ def register(app: typer.Typer) -> None:
             "annotations": annotations, "mapping": mapping, "views": views,
             "image_embeddings": image_embeddings, "feature_stage": feature_stage, "clip_model": clip_model,
             "clip_pretrained": clip_pretrained, "landmark_rule": landmark_rule,
+            "phrase_temperature": phrase_temperature,
             "vocab": vocab, "prompt": prompt, "tau": tau, "top_k": top_k, "device": device,
             "landmark_table": landmark_table, "out": out, "workers": workers, "num_shards": num_shards,
             "shard_index": shard_index, "seed": seed, "motion_rule": motion_rule, "theta_h": theta_h,

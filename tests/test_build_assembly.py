@@ -5,12 +5,15 @@ from __future__ import annotations
 import itertools
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from syfis.builder import assembly, draws
+from syfis.builder.keytables import tempered_weights
 from syfis.builder.verbs import PhraseIndex
+from syfis.motion import CATEGORIES, PhraseBook
 
 BOOK = {
     "FORWARD": ["go forward", "go through", "walk past", "walk into", "head straight", "proceed to", "exit"],
@@ -172,3 +175,70 @@ def test_draws_are_uniform_enough():
     b = draws.uniform(draws.step_streams(keys, np.zeros(n)), 1)
     assert abs(np.corrcoef(a, b)[0, 1]) < 0.05
     assert list(itertools.islice(a, 3)) != list(itertools.islice(b, 3))
+
+
+def test_weighted_index_is_the_inverse_cdf_and_never_takes_a_zero_weight():
+    weights = np.array([[0.0, 3.0, 1.0], [0.0, 3.0, 1.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    u = np.array([0.5, 0.8, 0.99, 0.3, np.nextafter(1.0, 0.0)])
+    # by hand: row 0 target 2 of 4 falls in column 1's share (0, 3]; row 1 target 3.2 in column 2's (3, 4]
+    assert draws.weighted_index(u, weights).tolist() == [1, 2, 0, -1, 1]
+
+
+def _tempered_index(counts: dict[str, dict[str, int]], temperature: float) -> PhraseIndex:
+    """A hand-made phrase book (phrases said as they are, no indicator added) with tempered weights."""
+    by_category = {c: sorted(counts.get(c, {})) for c in CATEGORIES}
+    flat = {p: n for phrases in counts.values() for p, n in phrases.items()}
+    book = PhraseBook(by_category, {}, flat, spatial={p: "" for p in flat})
+    index = PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of)
+    return replace(index, weight=tempered_weights(book, index, temperature))
+
+
+def _binomial_ok(hits: int, n: int, p: float) -> bool:
+    """Within 4 binomial standard deviations of n·p (a false alarm about once in 16,000 runs)."""
+    return abs(hits - n * p) <= 4 * (n * p * (1 - p)) ** 0.5
+
+
+def test_positive_phrases_follow_the_tempered_r2r_counts():
+    index = _tempered_index({"STOP": {"stop at": 100, "stop past": 1}}, 0.5)
+    assert index.weight.tolist() == [10.0, 1.0]  # 100^0.5, 1^0.5
+    n = 20000
+    traj, step, cat, streams = _steps(n, [index.category_id("STOP")])
+    v = assembly.draw_verbs(index, cat, traj, step, streams, 0)
+    hits = int((v.positive == index.phrases.index("stop at")).sum())
+    assert _binomial_ok(hits, n, 10 / 11)  # p = 10 / (10 + 1)
+    assert not _binomial_ok(hits, n, 0.5)  # what the uniform draw gives
+
+
+def test_anchor_and_negatives_are_drawn_by_weight_among_other_verbs():
+    # weights 10 (stop at), 9 (wait by), 1 (wait near), 4 (halt at): p(positive "stop at") = 10 / 24, and
+    # after it the anchor is one of the other verbs: p("wait by") = 9 / (9 + 1 + 4)
+    index = _tempered_index({"STOP": {"stop at": 100, "wait by": 81, "wait near": 1, "halt at": 16}}, 0.5)
+    n = 20000
+    traj, step, cat, streams = _steps(n, [index.category_id("STOP")])
+    v = assembly.draw_verbs(index, cat, traj, step, streams, 1)
+    verb = [p.split()[0] for p in index.phrases]
+    assert all(verb[a] != verb[p] for a, p in zip(v.anchor.tolist(), v.positive.tolist(), strict=True))
+    stop_at, wait_by = index.phrases.index("stop at"), index.phrases.index("wait by")
+    assert _binomial_ok(int((v.positive == stop_at).sum()), n, 10 / 24)
+    after_stop = v.anchor[v.positive == stop_at]
+    assert _binomial_ok(int((after_stop == wait_by).sum()), len(after_stop), 9 / 14)
+    assert not _binomial_ok(int((after_stop == wait_by).sum()), len(after_stop), 1 / 3)  # uniform
+    assert ((v.negatives[:, 0] != v.positive) & (v.negatives[:, 0] != v.anchor)).all()
+
+
+def test_weighted_positives_still_do_not_repeat_until_the_category_is_used_up():
+    counts = {"FORWARD": {p: 10000 if p == "walk past" else 1 for p in BOOK["FORWARD"]},
+              "LEFT": {"turn left": 400, "go left": 1}}
+    index = _tempered_index(counts, 0.5)
+    forward, left = index.category_id("FORWARD"), index.category_id("LEFT")
+    traj, step, cat, streams = _steps(2000, [left, left, left] + [forward] * 10)
+    v = assembly.draw_verbs(index, cat, traj, step, streams, 0)
+    first = []
+    for t in range(2000):
+        lefts = [index.phrases[x] for x in v.positive[(traj == t) & (cat == left)]]
+        assert sorted(lefts[:2]) == ["go left", "turn left"]  # "go left" (weight 1 of 21) comes second
+        fwd = [index.phrases[x] for x in v.positive[(traj == t) & (cat == forward)]]
+        assert len(set(fwd[:7])) == 7 and len(set(fwd[7:])) == 3  # a second cycle after 7 phrases
+        first.append(fwd[0])
+    # the first draw of a trajectory: "walk past" with weight 100 against six of weight 1
+    assert _binomial_ok(first.count("walk past"), 2000, 100 / 106)

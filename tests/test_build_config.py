@@ -58,6 +58,10 @@ def test_config_is_frozen_and_checked():
         config.seed = 1  # type: ignore[misc]
     with pytest.raises(SyfisError, match="--hard-negatives"):
         BuildConfig(negatives=1, hard_negatives=2)
+    assert BuildConfig().phrase_temperature == 0.5
+    for bad in (-0.1, 1.5):
+        with pytest.raises(SyfisError, match="--phrase-temperature must be between 0"):
+            BuildConfig(phrase_temperature=bad)
 
 
 def test_unknown_detector_option_in_a_config_file_fails_naming_it(tmp_path):

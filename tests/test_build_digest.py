@@ -37,9 +37,14 @@ PINNED = {
 # distinctive mirror, then stairs distinctive in T; "move into the bedroom" entering it with the other
 # candidate's room among the negatives ("pass through the bathroom"); "walk by the bed" from the view
 # ahead; the STOP "stand in the bedroom" (another candidate is in the bedroom too: fallback).
+# Updated for issue 25 item 6: the default rule draws phrases by tempered R2R frequency (p ∝ count^0.5),
+# which changes phrase texts only (the previous digests: train 28014e44…, val_unseen 819c4602…). Checked
+# by hand on path 385: the same tiers, landmarks and negative landmarks; the climbs now "climb the stairs",
+# "walk up the stairs", "go up the stairs" (were "ascend", "start up", "go straight up the stairs"), the
+# negatives' "stop by the door", "wait next to the bed" (were "stand at", "wait near").
 PINNED_DEFAULT = {
-    "train": (2066, "28014e448d029b7dd739a62056503ca3c22aec2146e2aac453679f1623ae436d"),
-    "val_unseen": (784, "819c46021031c1b9980d6be274a9024cdbd666f3f13076aef5fd450390d8e9de"),
+    "train": (2066, "25dcb6ae7ade69a74f8174768f6aa17e3277cf510eb45d30e89869b006e0b8f1"),
+    "val_unseen": (784, "6b2861435fca0336fd3a6d98732879bdf12fefae88deaf7636de4fc241b6e774"),
 }
 # The rows of the builder before issue 19 (every phrase of a category fitting every landmark).
 PINNED_WITHOUT_FIT = {
@@ -100,6 +105,14 @@ def test_rows_do_not_depend_on_chunks_shards_or_workers(tmp_path, monkeypatch):
     rows = [row for s in files for row in pq.read_table(s).to_pylist()]
     digest = hashlib.sha256(json.dumps(rows, sort_keys=True, default=str).encode()).hexdigest()
     assert (len(rows), digest) == PINNED["train"]
+    # The default rule's weighted draws come from the same per-step streams: the same rows too.
+    result = run_cli("build", "--split", "train", "--out", tmp_path / "default", "--num-shards", "3",
+                     "--workers", "2")
+    assert result.exit_code == 0, result.output
+    rows = [row for s in sorted((tmp_path / "default" / "data").glob("train-*.parquet"))
+            for row in pq.read_table(s).to_pylist()]
+    digest = hashlib.sha256(json.dumps(rows, sort_keys=True, default=str).encode()).hexdigest()
+    assert (len(rows), digest) == PINNED_DEFAULT["train"]
     # The same trajectories one record per line: Arrow's line reader, a few records per block.
     from syfis.builder.augment import write_r2r
     from syfis.sample import default_sample_world

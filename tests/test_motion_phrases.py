@@ -44,6 +44,17 @@ def test_committed_vocab_records_its_provenance_and_is_in_canonical_form():
         assert keys == sorted(keys) and all(e["count"] >= src["min_count"] for e in entries)
 
 
+def test_indicator_counts_sum_their_phrases_and_an_uncounted_phrase_counts_as_the_rarest():
+    book = PhraseBook(
+        by_category={c: [] for c in CATEGORIES} | {"STOP": ["halt at", "stop", "stop at", "wait by"]},
+        verbs={}, counts={"stop": 30, "stop at": 70, "wait by": 5},
+        spatial={"stop": "at", "stop at": "", "wait by": "", "halt at": ""},
+    )
+    # "stop" said with its indicator is "stop at": 30 + 70; "halt at" (supplement, no count) as "wait by"
+    assert book.indicator_counts("STOP") == {"stop at": 100, "wait by": 5, "halt at": 5}
+    assert book.indicator_counts("UP") == {}
+
+
 def test_supplement_is_merged_and_bad_files_are_named(tmp_path):
     verbs = tmp_path / "motion_verbs.json"
     verbs.write_text(json.dumps({"source": {"min_count": 1}, "categories": {

@@ -99,6 +99,9 @@ class ClipOptions(DetectorOptions):
         return {renamed.get(k, k): v for k, v in self.detector_flags().items()}
 
 
+# p(phrase) ∝ count^0.5: "stop at" (1,160 R2R uses) 11x as likely as "stop past" (9), not 129x.
+DEFAULT_PHRASE_TEMPERATURE = 0.5
+
 DETECTOR_OPTIONS: dict[str, type[DetectorOptions]] = {"annotations": AnnotationsOptions, "clip": ClipOptions}
 _DETECTOR_FLAGS = {f.name: cls for cls in DETECTOR_OPTIONS.values() for f in fields(cls)}
 
@@ -128,6 +131,9 @@ class BuildConfig(DataclassConfig):
     seed: int = 0
     motion_rule: str = "paper"
     landmark_rule: str = "default"
+    # The default rule draws motion phrases with p ∝ (R2R count)^T (docs/build.md, phrase draws);
+    # the paper rule draws them uniformly and ignores it.
+    phrase_temperature: float = DEFAULT_PHRASE_TEMPERATURE
     theta_h: float | None = None
     theta_e: float | None = None
     phrases: str | None = None
@@ -155,6 +161,11 @@ class BuildConfig(DataclassConfig):
                 "(it names the shard files and the dataset split)"
             )
         check_rule(self.landmark_rule)
+        if not 0 <= self.phrase_temperature <= 1:
+            raise SyfisError(
+                f"--phrase-temperature must be between 0 (uniform) and 1 (R2R's frequencies), "
+                f"got {self.phrase_temperature}"
+            )
         if self.no_distinctive not in NO_DISTINCTIVE_POLICIES:
             raise SyfisError(
                 f"--no-distinctive must be one of {', '.join(NO_DISTINCTIVE_POLICIES)}, "

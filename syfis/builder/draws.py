@@ -71,6 +71,24 @@ def randint(streams: np.ndarray, draw: int, n: np.ndarray) -> np.ndarray:
     return np.minimum(out, np.maximum(n - 1, 0))
 
 
+def weighted_index(u: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Per row the column whose share of the row's total weight holds ``u`` (inverse CDF); −1 where the
+    row's weights are all 0.
+
+    ``weights`` is (rows, k), non-negative; a column of weight 0 is never picked (an unused or excluded
+    value). With the used values' weights set to 0, repeated draws are sequential weighted sampling
+    without replacement: p(i) = w_i / Σ unused w.
+    """
+    if weights.shape[1] == 0:
+        return np.full(len(u), -1, dtype=np.int64)
+    cum = np.cumsum(weights, axis=1)
+    total = cum[:, -1]
+    pick = (cum <= (np.asarray(u) * total)[:, None]).sum(axis=1)
+    # u·total can round up to the total: the pick is then the last column of positive weight.
+    last = weights.shape[1] - 1 - np.argmax(weights[:, ::-1] > 0, axis=1)
+    return np.where(total > 0, np.minimum(pick, last), -1).astype(np.int64)
+
+
 def nth_unused(u: np.ndarray, excluded: np.ndarray) -> np.ndarray:
     """The ``u``-th (0-based) integer that is not in its row of ``excluded``.
 

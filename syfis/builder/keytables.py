@@ -39,7 +39,7 @@ class Categories:
         return self.move_lut[move_keys + 1].astype(np.int64)
 
 
-def _phrase_index(phrases_file: str | None) -> tuple[PhraseIndex, dict]:
+def _phrase_index(phrases_file: str | None, temperature: float | None = None) -> tuple[PhraseIndex, dict]:
     from syfis.motion import CATEGORIES, PhraseBook
     from syfis.motion.phrasebook import SUPPLEMENT_FILE, VERBS_FILE, default_vocab_dir
     from syfis.motion.spatial import SpatialVocab, spatial_file_beside
@@ -54,7 +54,17 @@ def _phrase_index(phrases_file: str | None) -> tuple[PhraseIndex, dict]:
     files[spatial_file.name] = sha256_file(spatial_file)  # which phrases fit which landmark decides rows
     # A build draws motion indicators: each phrase with its spatial indicator ("turn left towards").
     index = PhraseIndex.build(CATEGORIES, book.indicators, book.verb_of, spatial)
-    return replace(index, standalone=_standalone(book, index)), files
+    weight = None if temperature is None else tempered_weights(book, index, temperature)
+    return replace(index, standalone=_standalone(book, index), weight=weight), files
+
+
+def tempered_weights(book, index: PhraseIndex, temperature: float) -> np.ndarray:
+    """Per indicator of ``index``, count^T with count its R2R train count (PhraseBook.indicator_counts):
+    the default rule draws p(phrase) ∝ count^T among the phrases that fit (docs/build.md, phrase draws)."""
+    counts = {c: book.indicator_counts(c) for c in index.categories}
+    cats = np.repeat(np.arange(len(index.categories)), index.count)
+    raw = [counts[index.categories[c]][p] for c, p in zip(cats.tolist(), index.phrases, strict=True)]
+    return np.asarray(raw, dtype=np.float64) ** float(temperature)
 
 
 # Phrases that need their landmark although the dictionary adds the indicator ("step towards the door";
@@ -82,7 +92,8 @@ def _standalone(book, index: PhraseIndex) -> tuple:
 def categories_stage(config: BuildConfig, rule, index: GraphIndex, move_keys: np.ndarray,
                      reports: Reports) -> Categories:
     with reports.timed("categories") as r:
-        phrases, files = _phrase_index(config.phrases)
+        temperature = config.phrase_temperature if config.landmark_rule == "default" else None
+        phrases, files = _phrase_index(config.phrases, temperature)
         move_cat = move_categories(move_keys, index, rule, phrases.categories)
         r.inputs = r.outputs = len(move_keys)
         moves = move_keys >= 0

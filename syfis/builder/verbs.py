@@ -29,6 +29,9 @@ class PhraseIndex:
     # Per phrase, the text it says without a landmark ("turn left" for "turn left towards"), or None when
     # it needs one ("walk past"): what a motion-only row says (syfis.builder.selection).
     standalone: tuple = ()
+    # Per phrase its draw weight (tempered R2R frequency, syfis.builder.keytables.tempered_weights);
+    # None: the draws are uniform (the paper rule).
+    weight: np.ndarray | None = None
 
     def category_id(self, name: str) -> int:
         return self.categories.index(name)

@@ -71,6 +71,19 @@ class PhraseBook:
         """The sorted distinct indicators of a category: the motion texts a build draws from."""
         return sorted({self.indicator(p, category) for p in self.phrases(category)})
 
+    def indicator_counts(self, category: str) -> dict[str, int]:
+        """Per indicator of a category, the R2R train count of its phrases summed: how often R2R says it.
+
+        A phrase without a count (the curated supplement) counts as the category's rarest counted phrase
+        (1 when none is counted): known to be said, not how often."""
+        phrases = self.phrases(category)
+        floor = max(min((self.counts[p] for p in phrases if p in self.counts), default=1), 1)
+        out: dict[str, int] = {}
+        for p in phrases:
+            said = self.indicator(p, category)
+            out[said] = out.get(said, 0) + max(self.counts.get(p, floor), 1)
+        return out
+
     def distinct_verbs(self, category: str) -> list[str]:
         return sorted({self.verb_of(p) for p in self.phrases(category)})
 
