@@ -184,6 +184,32 @@ def test_weighted_index_is_the_inverse_cdf_and_never_takes_a_zero_weight():
     assert draws.weighted_index(u, weights).tolist() == [1, 2, 0, -1, 1]
 
 
+def test_weighted_unused_matches_brute_force():
+    rng = np.random.default_rng(0)
+    weight = rng.integers(1, 50, size=30) / 7  # per phrase
+    flat = rng.integers(0, 30, size=200)
+    cum = draws.flat_cumulative(weight, flat)
+    units = np.diff(cum)
+    for _ in range(300):
+        n = int(rng.integers(1, 12))
+        start = int(rng.integers(0, 200 - n))
+        ex = rng.choice(n, size=int(rng.integers(0, n)), replace=False)
+        block = None
+        if ex.size and rng.random() < 0.3:  # a run of excluded places instead
+            first, length = int(ex.min()), int(rng.integers(1, n - ex.min() + 1))
+            ex, block = np.arange(first, first + length), (np.array([first]), np.array([length]))
+        free = [p for p in range(n) if p not in set(ex.tolist())]
+        if not free:
+            continue
+        u = rng.random()
+        free_units = units[start + np.array(free)]
+        point = min(int(np.floor(u * free_units.sum())), int(free_units.sum()) - 1)
+        expect = free[int(np.searchsorted(np.cumsum(free_units), point, side="right"))]
+        excluded = None if block is not None else np.r_[ex, [-1]][None, :]
+        got = draws.weighted_unused(np.array([u]), cum, np.array([start]), np.array([n]), excluded, block)
+        assert got[0] == expect
+
+
 def _tempered_index(counts: dict[str, dict[str, int]], temperature: float) -> PhraseIndex:
     """A hand-made phrase book (phrases said as they are, no indicator added) with tempered weights."""
     by_category = {c: sorted(counts.get(c, {})) for c in CATEGORIES}

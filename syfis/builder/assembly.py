@@ -93,16 +93,17 @@ def draw_verbs(
     if negative_labels is None:
         negative_labels = np.repeat(label[:, None], num_negatives, axis=1)
     weight = index.weight  # None: uniform draws (the paper rule), else tempered R2R frequencies
+    cum = None if weight is None else draws.flat_cumulative(weight, fit.flat)
     start, n = fit.lists(label, category)
     group = traj.astype(np.int64) * len(index.categories) + category
-    pos_local = _draw_positive(fit, label, group, step, start, n, streams, weight)
+    pos_local = _draw_positive(fit, label, group, step, start, n, streams, cum)
     has_phrase = pos_local >= 0
     positive = np.where(has_phrase, fit.flat[start + np.maximum(pos_local, 0)], -1)
 
     # The anchor: the u-th phrase of the positive's list whose head verb differs from the positive's.
     safe_pos = np.maximum(positive, 0)
     if weight is not None:
-        other = _draw_anchor_weighted(fit, label, safe_pos, has_phrase, start, n, streams, weight)
+        other = _draw_anchor_weighted(fit, label, safe_pos, has_phrase, start, n, streams, cum)
         n_other = np.where(other >= 0, 1, 0)
     elif fit.verb_skip is not None:  # the positive's verb is one block of the list: skip it
         skip_flat = np.maximum(label, 0) * fit.position.shape[1] + safe_pos
@@ -149,9 +150,8 @@ def draw_verbs(
             avail = m - (avoid >= 0).sum(axis=1)
             pick = draws.nth_unused(draws.randint(streams[at], DRAW_NEGATIVE_VERBS + i, avail), avoid)
         else:
-            weights = _without(_list_weights(fit, neg_start, m, weight), avoid)
             u = draws.uniform(streams[at], DRAW_NEGATIVE_VERBS + i)
-            pick = np.maximum(draws.weighted_index(u, weights), 0)
+            pick = np.maximum(draws.weighted_unused(u, cum, neg_start, m, _distinct(avoid)), 0)
         pick = np.minimum(pick, np.maximum(m - 1, 0))  # repeats in ``taken`` (a tiny list) must not overrun
         negatives[at, i] = np.where(has_phrase[at] & (m > 0), fit.flat[neg_start + pick], -1)
     neg_fallback = fit.level[np.maximum(negative_labels, 0), category[:, None]] != FITS
@@ -159,47 +159,26 @@ def draw_verbs(
                      (negatives >= 0) & (negative_labels >= 0) & neg_fallback)
 
 
-def _list_weights(fit: PhraseFit, start: np.ndarray, n: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """(rows, max n): the draw weight of each place of each row's list, 0 past its end."""
-    width = int(n.max(initial=0))
-    places = np.arange(width)
-    inside = places[None, :] < n[:, None]
-    ids = fit.flat[np.where(inside, start[:, None] + places[None, :], 0)] if fit.flat.size else \
-        np.zeros((len(n), width), dtype=np.int64)
-    return np.where(inside, weight[ids], 0.0)
-
-
-def _without(weights: np.ndarray, places: np.ndarray) -> np.ndarray:
-    """``weights`` with the given places of each row (−1 = none) set to 0: values a draw must not take."""
-    rows = np.broadcast_to(np.arange(len(weights))[:, None], places.shape)
-    ok = places >= 0
-    weights[rows[ok], places[ok]] = 0.0
-    return weights
-
-
 def _draw_anchor_weighted(fit: PhraseFit, label: np.ndarray, safe_pos: np.ndarray, has_phrase: np.ndarray,
                           start: np.ndarray, n: np.ndarray, streams: np.ndarray,
-                          weight: np.ndarray) -> np.ndarray:
+                          cum: np.ndarray) -> np.ndarray:
     """The anchor's place in the positive's list by weight among the phrases of another head verb; −1 none."""
-    weights = _list_weights(fit, start, np.where(has_phrase, n, 0), weight)
+    u, n = draws.uniform(streams, DRAW_ANCHOR), np.where(has_phrase, n, 0)
     if fit.verb_skip is not None:  # the positive's verb is one block of the list
         skip_flat = np.maximum(label, 0) * fit.position.shape[1] + safe_pos
-        skip_start, skip_len = (a.reshape(-1)[skip_flat] for a in fit.verb_skip)
-        places = np.arange(weights.shape[1])[None, :]
-        weights[(places >= skip_start[:, None]) & (places < (skip_start + skip_len)[:, None])] = 0.0
-    else:
-        weights = _without(weights, fit.positions(label, fit.same_verb[safe_pos]))
-    return draws.weighted_index(draws.uniform(streams, DRAW_ANCHOR), weights)
+        block = tuple(a.reshape(-1)[skip_flat] for a in fit.verb_skip)
+        return draws.weighted_unused(u, cum, start, n, block=block)
+    return draws.weighted_unused(u, cum, start, n, fit.positions(label, fit.same_verb[safe_pos]))
 
 
 def _draw_positive(fit: PhraseFit, label: np.ndarray, group: np.ndarray, order: np.ndarray, start: np.ndarray,
-                   n: np.ndarray, streams: np.ndarray, weight: np.ndarray | None = None) -> np.ndarray:
+                   n: np.ndarray, streams: np.ndarray, cum: np.ndarray | None = None) -> np.ndarray:
     """Per row a place in its list, not repeating a phrase of its trajectory and category while unused ones
     fit: the j-th visit of a group avoids the most recent of the group's earlier picks that are in its
     list — as many as it has drawn from that list in the current cycle — so that with one list for all
     rows this is :func:`~syfis.builder.draws.draw_without_repeats`' cycle. Rows with an empty list: −1.
-    With ``weight`` (per phrase), the pick among the unused places is by weight (sequential weighted
-    sampling without replacement), else uniform.
+    With ``cum`` (:func:`~syfis.builder.draws.flat_cumulative`), the pick among the unused places is by
+    weight (sequential weighted sampling without replacement), else uniform.
     """
     rows = len(group)
     picks = np.full(rows, -1, dtype=np.int64)
@@ -221,12 +200,12 @@ def _draw_positive(fit: PhraseFit, label: np.ndarray, group: np.ndarray, order: 
         used = in_list.sum(axis=1) % nj  # how far the current cycle of this list has come
         keep = in_list & (np.cumsum(in_list, axis=1) <= used[:, None])
         avoid = _distinct(np.where(keep, places, -1))
-        if weight is None:
+        if cum is None:
             u = draws.randint(streams[perm[at]], DRAW_POSITIVE, nj - (avoid >= 0).sum(axis=1))
             picked_local[at] = draws.nth_unused(u, avoid)
         else:
-            weights = _without(_list_weights(fit, start_sorted[at], nj, weight), avoid)
-            picked_local[at] = draws.weighted_index(draws.uniform(streams[perm[at]], DRAW_POSITIVE), weights)
+            u = draws.uniform(streams[perm[at]], DRAW_POSITIVE)
+            picked_local[at] = draws.weighted_unused(u, cum, start_sorted[at], nj, avoid)
         picked_global[at] = fit.flat[start_sorted[at] + picked_local[at]]
     picks[perm] = picked_local
     return picks

@@ -89,6 +89,57 @@ def weighted_index(u: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.where(total > 0, np.minimum(pick, last), -1).astype(np.int64)
 
 
+# Weights become integers (1 = 2^16 units) so that the cumulative sums below are exact: a draw never lands
+# on the edge of an excluded phrase by rounding.
+WEIGHT_UNITS = 1 << 16
+
+
+def flat_cumulative(weight: np.ndarray, flat: np.ndarray) -> np.ndarray:
+    """cum[i] = the integer weight of the flat list entries before i (``flat`` holds phrase ids): (F + 1,)."""
+    units = np.maximum(np.rint(np.asarray(weight, dtype=np.float64) * WEIGHT_UNITS), 1).astype(np.int64)
+    return np.r_[np.int64(0), np.cumsum(units[flat])] if len(flat) else np.zeros(1, dtype=np.int64)
+
+
+def weighted_unused(u: np.ndarray, cum: np.ndarray, start: np.ndarray, n: np.ndarray,
+                    excluded: np.ndarray | None = None,
+                    block: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """Per row a place in its list [start, start + n) of the flat lists, drawn with p ∝ weight among the
+    places not excluded; −1 where none is left.
+
+    ``cum`` is :func:`flat_cumulative`. ``excluded`` (rows, k): distinct places, −1 = none; ``block``
+    (first place, length): one run of excluded places (the anchor's: the positive's verb). The draw
+    ``u`` picks a point of the unused weight; walking the excluded places in ascending order and
+    stepping past each one that starts at or before it maps the point back to the whole list (the
+    weighted :func:`nth_unused`), where a binary search finds its place.
+    """
+    start, n = np.asarray(start, dtype=np.int64), np.asarray(n, dtype=np.int64)
+    last = len(cum) - 1
+    base = cum[start]
+
+    def span(place: np.ndarray, length) -> tuple[np.ndarray, np.ndarray]:  # (weight before, weight of)
+        lo = cum[np.minimum(start + place, last)]
+        return lo - base, cum[np.minimum(start + place + length, last)] - lo
+
+    total = cum[np.minimum(start + n, last)] - base
+    runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (valid, before, weight), ascending
+    if block is not None:
+        valid = block[1] > 0
+        before, w = span(np.where(valid, block[0], 0), np.where(valid, block[1], 0))
+        runs.append((valid, before, w))
+    if excluded is not None and excluded.size:
+        for col in sorted_columns(np.where(excluded < 0, _BIG, excluded).astype(np.int64)):
+            valid = col < _BIG
+            before, w = span(np.where(valid, col, 0), 1)
+            runs.append((valid, before, w))
+    for valid, _, w in runs:
+        total = total - np.where(valid, w, 0)
+    target = np.minimum(np.floor(np.asarray(u) * total).astype(np.int64), total - 1)
+    for valid, before, w in runs:
+        target += np.where(valid & (target >= before), w, 0)
+    pick = np.searchsorted(cum, base + np.maximum(target, 0), side="right") - 1 - start
+    return np.where((total > 0) & (n > 0), pick, -1).astype(np.int64)
+
+
 def nth_unused(u: np.ndarray, excluded: np.ndarray) -> np.ndarray:
     """The ``u``-th (0-based) integer that is not in its row of ``excluded``.
 
