@@ -188,7 +188,10 @@ def test_build_counts_the_object_safe_fallback(tmp_path):
     only_into = {"schema": SPATIAL_SCHEMA, "kinds": kinds, "nouns": {}}
     (vocab / SPATIAL_FILE).write_text(json.dumps(only_into), encoding="utf-8")
     out = tmp_path / "out"
-    result = run_cli("build", "--split", "val_unseen", "--out", out, "--phrases", vocab / "motion_verbs.json")
+    # the paper rule: every row has a landmark the fit filter judges (the default rule's motion-only rows
+    # have none, and its stairs / room rows take phrases of their own)
+    result = run_cli("build", "--split", "val_unseen", "--out", out, "--phrases", vocab / "motion_verbs.json",
+                     "--landmark-rule", "paper")
     assert result.exit_code == 0, result.output
     rows = pq.read_table(out / "data" / "val_unseen-00000-of-00001.parquet").to_pylist()
     forward = [r for r in rows if r["category"] == "FORWARD"]
