@@ -189,7 +189,10 @@ def test_a_build_with_few_rows_warns_and_strict_or_min_rows_fail(world_root, tmp
     boxes.mkdir()
     for f in sorted((world_root / "reverie_bbox").iterdir())[15::16]:
         (boxes / f.name).write_bytes(f.read_bytes())
-    args = ["build", "--split", "val_seen", "--detector", "annotations", "--annotations", boxes]
+    # the paper rule leaves out steps without a distinctive landmark (the default rule writes them as
+    # motion-only rows, counted in its tiers)
+    args = ["build", "--split", "val_seen", "--detector", "annotations", "--annotations", boxes,
+            "--landmark-rule", "paper"]
     res = _syfis(*args, "--out", tmp_path / "out")
     assert res.returncode == 0, res.stderr
     [line] = _warnings(res)
