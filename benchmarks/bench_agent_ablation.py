@@ -134,6 +134,10 @@ class Task:
     def finished(self) -> bool:
         return self.result.exists()
 
+    def shown(self) -> str:
+        """The command as the result files record it: the work folder (this machine's) written WORK."""
+        return " ".join(["python", *self.command[1:]]).replace(str(self.run_dir.parent), "WORK")
+
     def usable(self) -> bool:
         """Its result and the checkpoint dependants read are both there."""
         return self.finished() and (self.run_dir / self.checkpoint).exists()
@@ -187,7 +191,7 @@ def run_all(tasks: list[Task], jobs: int, log) -> None:
             rc, wall, cpu = _run(task.command, task.run_dir.with_suffix(".out"))
             log(f"rc {rc} in {wall:.0f} s wall, {cpu:.0f} s CPU: {task.name}")
             cost = {"rc": rc, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
-                    "command": " ".join(["python", *task.command[1:]])}
+                    "command": task.shown()}
             try:
                 if rc != 0:
                     raise RuntimeError(f"exit status {rc}: see {task.run_dir.with_suffix('.out')}")
@@ -482,7 +486,7 @@ def cmd_run(args: argparse.Namespace) -> None:
     tasks = plan(args)
     write_json(plan_file, {"args": {**settings, "val_episodes": "WORK/val_unseen_first.json"
                                     if args.val_episodes else None},
-                           "commands": [" ".join(["python", *t.command[1:]]) for t in tasks]})
+                           "commands": [t.shown() for t in tasks]})
 
     def log(msg: str) -> None:
         print(time.strftime("%H:%M:%S"), msg, flush=True)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console
+from syfis.cli.common import console, overwrite_option
 from syfis.errors import DataError
 
 COLUMNS = ("path_id", "step", "landmark", "target_labels", "distinctive", "fallback")
@@ -24,17 +24,17 @@ def register(app: typer.Typer) -> None:
                                   help="Split of the build to score (default: the only one)."),
         seed: int = typer.Option(0, "--seed", help="Seed of the permutation and of the random labels."),
         json_out: Path = typer.Option(None, "--json", help="Write the metrics as JSON."),
-        overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing --json file."),
+        overwrite: bool = overwrite_option("--json"),
     ) -> None:
         """Agreement of a build's landmarks with FG-R2R human sub-instructions, against chance."""
         import json
 
+        from syfis.io.owners import new_file
         from syfis.landmarks.agreement import evaluate, sub_instructions
         from syfis.landmarks.rooms import load_room_map
         from syfis.world.episodes import read_fgr2r
 
-        if json_out is not None and json_out.exists() and not overwrite:
-            raise DataError(json_out, "", "the JSON file exists", "pass --overwrite or another --json")
+        new_file(json_out, "--json", "landmarks.json", overwrite=overwrite)
         split, steps, rows = read_build_rows(build, split)
         episodes, _problems = read_fgr2r(fgr2r)
         subs = sub_instructions(episodes)

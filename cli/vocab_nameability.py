@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, open_data_dir
+from syfis.cli.common import console, open_data_dir, overwrite_option
 from syfis.io.resources import vocab_dir
 
 VOCAB_DIR = vocab_dir()
@@ -26,11 +26,15 @@ def register(vocab_app: typer.Typer) -> None:
         strength: float = typer.Option(PRIOR_STRENGTH, "--prior-strength", min=0.0,
                                        help="Pseudo-counts shrinking each label's rate to the pooled rate."),
         out: Path = typer.Option(VOCAB_DIR / NAMEABILITY_FILE, "--out", help="File to write."),
+        overwrite: bool = overwrite_option("an explicit --out (the default is always regenerated)"),
     ) -> None:
         """How often R2R train instructions name a label that is in a target view of their path."""
         from syfis.io.atomicfile import write_text_atomic
+        from syfis.io.owners import new_file
         from syfis.landmarks.salience import derive_nameability, format_nameability
 
+        new_file(out, "--out", NAMEABILITY_FILE, overwrite=overwrite,
+                 regenerates=VOCAB_DIR / NAMEABILITY_FILE)
         data = open_data_dir(data_dir)
         file = instructions if instructions is not None else data.r2r_file("train")
         with console.status(f"reading the target views of {file.name}"):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from syfis.cli.common import console, open_data_dir
+from syfis.cli.common import console, open_data_dir, overwrite_option
 from syfis.io.resources import vocab_dir
 
 VOCAB_DIR = vocab_dir()
@@ -26,11 +26,14 @@ def register(vocab_app: typer.Typer) -> None:
         room_types: Path = typer.Option(None, "--room-types",
                                         help="Room types and their words (default vocab/room_types.json)."),
         out: Path = typer.Option(VOCAB_DIR / MODEL_FILE, "--out", help="File to write."),
+        overwrite: bool = overwrite_option("an explicit --out (the default is always regenerated)"),
     ) -> None:
         """Fit the naive Bayes room types on the last sentences of R2R train instructions."""
         from syfis.io.atomicfile import write_text_atomic
+        from syfis.io.owners import new_file
         from syfis.landmarks.rooms_fit import derive_room_model, format_room_model
 
+        new_file(out, "--out", MODEL_FILE, overwrite=overwrite, regenerates=VOCAB_DIR / MODEL_FILE)
         data = open_data_dir(data_dir)
         file = instructions if instructions is not None else data.r2r_file("train")
         with console.status(f"reading the last viewpoints of {file.name}"):

@@ -51,6 +51,9 @@ REFUSED = [
     (("vocab", "landmarks", "--instructions", "/nonexistent-syfis.json"), "--out", "landmarks.txt", ()),
     (("vocab", "motion", "--instructions", "/nonexistent-syfis.json"), "--out", "motion_verbs.json", ()),
     (("vocab", "spatial", "--instructions", "/nonexistent-syfis.json"), "--out", "spatial.json", ()),
+    (("vocab", "nameability", "--instructions", "/nonexistent-syfis.json"), "--out", "names.json", ()),
+    (("vocab", "rooms", "--instructions", "/nonexistent-syfis.json"), "--out", "rooms.json", ()),
+    (("eval-landmarks", "/nonexistent-syfis", "--fgr2r", "/nonexistent-syfis.json"), "--json", "l.json", ()),
 ]
 
 
