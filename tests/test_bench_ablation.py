@@ -99,3 +99,14 @@ def test_check_1_the_baseline_levelled_off():
                                      "1": {"held_out_ss": {"ss": 0.44, "ss_prior": 0.55}}}}})
     assert ss["full_ss_below_lookup"]["ss_mean"] == pytest.approx(0.42)  # not below 0.416
     assert not ss["full_ss_below_lookup"]["passed"]
+
+
+def test_recorded_commands_name_the_work_folder_work(tmp_path):
+    # result files are committed: they must not carry this machine's work path
+    b = _bench()
+    work = tmp_path / "work"
+    cmd = ["/venv/bin/python", "-m", "syfis.cli.app", "train-agent", "--out", str(work / "baseline_s0"),
+           "--config", str(work / "cfg" / "baseline_s0.json")]
+    t = b.Task("baseline_s0", work / "baseline_s0", tmp_path / "r.json", cmd, lambda task, cost: {})
+    assert t.shown() == ("python -m syfis.cli.app train-agent --out WORK/baseline_s0 "
+                         "--config WORK/cfg/baseline_s0.json")
