@@ -398,8 +398,9 @@ def row_seeds(args: argparse.Namespace, row: str) -> list[int]:
 
 
 def plan(args: argparse.Namespace) -> list[Task]:
-    """Every task in the order to run them: seed by seed, so finished seeds accumulate when the budget runs
-    out (the Table-4 rows of a seed after its three main rows)."""
+    """Every task in the order to run them: the three main rows seed by seed, so finished seeds accumulate
+    when the budget runs out, then the Table-4 rows seed by seed (the decision needs the main rows at every
+    seed; Table 4 needs only four)."""
     w, res = Path(args.work), Path(args.results)
     data = ["--data-dir", args.data_dir, "--threads", "1"]
     if args.val_episodes:
@@ -459,7 +460,7 @@ def plan(args: argparse.Namespace) -> list[Task]:
                 "--iters", str(args.iters),
                 "--pretrained", str(base / "latest.pt"), "--strict-pretrained", *extra), finish_agent,
                 needs=needs))
-    return tasks
+    return sorted(tasks, key=lambda t: t.name.rsplit("_s", 1)[0] in TABLE4)  # stable: plan order kept
 
 
 def cmd_run(args: argparse.Namespace) -> None:
