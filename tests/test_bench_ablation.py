@@ -110,3 +110,18 @@ def test_recorded_commands_name_the_work_folder_work(tmp_path):
     t = b.Task("baseline_s0", work / "baseline_s0", tmp_path / "r.json", cmd, lambda task, cost: {})
     assert t.shown() == ("python -m syfis.cli.app train-agent --out WORK/baseline_s0 "
                          "--config WORK/cfg/baseline_s0.json")
+
+
+def test_plan_runs_every_seeds_main_rows_before_any_table4_row(tmp_path):
+    # the decision needs the three main rows at all eight seeds; Table 4 only four seeds: when the budget
+    # runs out, the missing runs must be Table-4 ones
+    b = _bench()
+    args = b.argparse.Namespace(
+        work=str(tmp_path / "w"), results=str(tmp_path / "r"), data_dir="aw", syfis="syfis-aw",
+        features="f.h5", seeds=[0, 1, 2], table4_seeds=[0, 1], base_iters=3, translator_steps=3,
+        shared_translators=True, translator_eval_every=1, iters=2, eval_every=1, score_last=1, lr=5e-4,
+        lr_schedule="linear", rl_weight=0.0, split_check=False, rows=list(b.ROWS), val_episodes=None)
+    agents = [t.name for t in b.plan(args) if not t.producer]
+    assert agents == ["baseline_s0", "full_s0", "blind_s0", "baseline_s1", "full_s1", "blind_s1",
+                      "baseline_s2", "full_s2", "blind_s2",
+                      "frozen_sig_s0", "frozen_sigdsl_s0", "frozen_sig_s1", "frozen_sigdsl_s1"]
