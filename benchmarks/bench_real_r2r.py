@@ -160,13 +160,22 @@ def scores(pred_file: Path, episodes_file: Path, graphs) -> dict[str, tuple[floa
     return {r.instr_id: (r.SR, r.SPL) for r in rows}
 
 
-def per_path(rows: dict[str, tuple[float, float]], paths: list[str]) -> np.ndarray:
-    """(paths, 3): per path, Σ success, Σ SPL and the number of instructions."""
+def per_path(rows: dict[str, tuple[float, float]], paths: list[str],
+             source: dict[str, str] | None = None) -> np.ndarray:
+    """(paths, 3): per path, Σ success, Σ SPL and the number of instructions; ``source`` maps an
+    episode file's path ids to the R2R ones (a SyFiS export's ``syfis-<id>`` -> its ``source_path_id``)."""
     index = {p: i for i, p in enumerate(paths)}
     out = np.zeros((len(paths), 3))
     for instr_id, (sr, spl) in rows.items():
-        out[index[instr_id.rsplit("_", 1)[0]]] += (sr, spl, 1.0)
+        path_id = instr_id.rsplit("_", 1)[0]
+        out[index[source[path_id] if source else path_id]] += (sr, spl, 1.0)
     return out
+
+
+def source_path_ids(episodes_file: Path) -> dict[str, str]:
+    """An exported episode file's path id -> the R2R path it was built from (``source_path_id``)."""
+    return {str(r["path_id"]): str(r.get("source_path_id", r["path_id"]))
+            for r in json.loads(episodes_file.read_text())}
 
 
 def sr_spl(tables: list[np.ndarray], pick: np.ndarray | None = None) -> np.ndarray:
@@ -219,8 +228,8 @@ def cmd_report(args: argparse.Namespace) -> None:
         for s in args.seeds]
     for name in args.syfis:
         file = work / "export" / name / "FGSyFiS_val_unseen.json"
-        tables[name] = [per_path(scores(work / "evals" / f"{name}_s{s}.json", file, graphs), paths)
-                        for s in args.seeds]
+        tables[name] = [per_path(scores(work / "evals" / f"{name}_s{s}.json", file, graphs), paths,
+                                 source_path_ids(file)) for s in args.seeds]
     cpu = {run: [json.loads((work / f"{run}_s{s}" / "done.json").read_text())["cpu_s"] for s in args.seeds]
            for run in runs}
     diffs = {f"text - {k}": paired(tables["text"], tables[k]) for k in RUNS[1:] + ("text_zero_features",)}
