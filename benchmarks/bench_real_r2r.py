@@ -277,6 +277,7 @@ def plot(result: dict, path: Path) -> None:
         ax.plot([p["iter"] for p in points], [p["SR"] for p in points], marker="o", label=name)
     ax.set_xlabel("iteration (batch 16)")
     ax.set_ylabel("val_unseen SR (%)")
+    ax.set_ylim(bottom=0)  # unzoomed: differences read against the whole scale
     ax.set_title("Real R2R, small preset, oracle annotation features")
     ax.grid(alpha=0.3)
     ax.legend()
