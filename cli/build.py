@@ -191,16 +191,19 @@ def register(app: typer.Typer) -> None:
 
 
 def _check_yield(entry: dict, split: str, min_row_share: float | None, min_rows: int, strict: bool) -> None:
-    """One warning line per reason trajectories were left out, and one for a split with few rows
-    (an error with --strict or below --min-rows): a build that ends with almost nothing says so."""
+    """One warning line per reason trajectories were left out, and one for a split with few rows or (the
+    default rule, which writes every step) mostly motion-only rows (an error with --strict or below
+    --min-rows): a build that ends with almost nothing says so."""
     from rich.markup import escape
 
-    from syfis.builder.advice import low_yield, trajectory_warnings
+    from syfis.builder.advice import low_yield, mostly_motion_only, trajectory_warnings
     from syfis.errors import SyfisError
 
     for line in trajectory_warnings(entry, split):
         err_console.print(f"[yellow]warning:[/] {escape(line)}", highlight=False)
     low = low_yield(entry, split, min_row_share, min_rows)
+    if low is None and (motion_only := mostly_motion_only(entry, split)) is not None:
+        low = motion_only, False
     if low is None:
         return
     line, missed = low

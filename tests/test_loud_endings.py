@@ -225,3 +225,23 @@ def test_a_scan_without_its_graph_is_one_warning_line(world_root, tmp_path):
                     "'QTlJiSD3Crv' has no connectivity file) — the data dir has no connectivity graph for "
                     "these scans: add connectivity/<scan>_connectivity.json, or pass the --data-dir the "
                     "trajectories were made on"), line
+
+
+def test_a_default_rule_build_that_names_few_landmarks_warns_and_strict_fails(world_root, tmp_path):
+    # the default rule writes every step, so a landmark table missing most views shows as motion-only rows
+    boxes = tmp_path / "few_boxes"
+    boxes.mkdir()
+    for f in sorted((world_root / "reverie_bbox").iterdir())[15::16]:
+        (boxes / f.name).write_bytes(f.read_bytes())
+    args = ["build", "--split", "val_seen", "--detector", "annotations", "--annotations", boxes]
+    res = _syfis(*args, "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    [line] = _warnings(res)
+    tiers = json.loads((tmp_path / "out" / "meta" / "info.json").read_text())["splits"]["val_seen"]["tiers"]
+    motion = tiers["motion_only"]
+    assert sum(tiers.values()) == 412 and motion > 206  # every step is a row; most of them motion-only
+    assert line.startswith(f"warning: split val_seen: {motion} of its 412 rows ({motion / 412:.1%}, above "
+                           "50%) name no landmark (tier motion_only); most: target_view_not_detected: "), line
+    assert "the landmark table has no labels" in line and line.endswith("(--strict makes this an error)")
+    strict = _one_error(_syfis(*args, "--out", tmp_path / "strict", "--strict"))
+    assert strict.startswith(f"error: split val_seen: {motion} of its 412 rows"), strict

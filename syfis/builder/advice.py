@@ -1,5 +1,6 @@
 """What a finished build's counts say to the user in one line each: a split whose rows fall below a share
-of its steps, and every reason trajectories were left out (docs/build.md, "Skips").
+of its steps, a default-rule split whose rows mostly name no landmark, and every reason trajectories were
+left out (docs/build.md, "Skips").
 
 The counts are those of the split's ``meta/info.json`` entry; the CLI prints the lines (or, with
 ``--strict`` / ``--min-rows``, fails on the low yield).
@@ -12,6 +13,10 @@ from __future__ import annotations
 # 21-26 % of steps become rows), so the annotations detector gets a lower bar.
 MIN_ROW_SHARE = {"clip": 0.5, "annotations": 0.1}
 DEFAULT_MIN_ROW_SHARE = 0.5
+# The default rule writes every step, so a missing landmark table shows as motion-only rows, not as few
+# rows. On real R2R val_unseen with REVERIE's boxes 893 of 4,671 rows (19 %) are motion-only; above half,
+# the landmark source is probably missing most views.
+MAX_MOTION_ONLY_SHARE = 0.5
 
 # What to do about each drop reason, in the words of the options that change it.
 FIXES = {
@@ -68,6 +73,23 @@ def low_yield(entry: dict, split: str, share: float | None = None,
         if fix:
             line += f" — {fix}"
     return line, below_rows
+
+
+def mostly_motion_only(entry: dict, split: str) -> str | None:
+    """The line for a split (default rule) more than :data:`MAX_MOTION_ONLY_SHARE` of whose rows are
+    ``motion_only`` (no landmark named), with the main reason and its fix; None otherwise."""
+    rows, motion = int(entry.get("rows") or 0), int((entry.get("tiers") or {}).get("motion_only", 0))
+    if rows == 0 or motion <= MAX_MOTION_ONLY_SHARE * rows:
+        return None
+    line = (f"split {split}: {motion:,} of its {rows:,} rows ({motion / rows:.1%}, above "
+            f"{MAX_MOTION_ONLY_SHARE:.0%}) name no landmark (tier motion_only)")
+    reasons = entry.get("motion_only_reasons") or {}
+    if reasons:
+        reason, n = max(reasons.items(), key=lambda kv: (kv[1], kv[0]))
+        line += f"; most: {reason}: {n:,}"
+        if reason in FIXES:
+            line += f" — {FIXES[reason]}"
+    return line
 
 
 def trajectory_warnings(entry: dict, split: str) -> list[str]:
