@@ -23,7 +23,7 @@ from pathlib import Path
 
 from syfis.counts import Counts
 from syfis.errors import DataError
-from syfis.io.resources import vocab_dir
+from syfis.io.resources import read_vocab_text
 
 CANONICAL_FILE = "landmark_canonical.tsv"
 KINDS = ("map", "drop", "group")
@@ -162,10 +162,6 @@ def _groups(group_lines: list[tuple[int, str, list[str]]], mapping: dict[str, st
 
 def load_canonical(path: str | Path | None = None) -> LabelCanon:
     """The canonical-label table at ``path`` (default: the committed ``vocab/landmark_canonical.tsv``)."""
-    path = Path(path) if path is not None else vocab_dir() / CANONICAL_FILE
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise DataError(path, "", f"cannot read the canonical-label table: {e}",
-                        f"pass a TSV in the format of vocab/{CANONICAL_FILE}") from None
+    path, text = read_vocab_text(path, CANONICAL_FILE, "canonical-label table",
+                                 f"pass a TSV in the format of vocab/{CANONICAL_FILE}")
     return parse_canonical(text.splitlines(), str(path))

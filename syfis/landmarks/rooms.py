@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from syfis.errors import DataError
-from syfis.io.resources import vocab_dir
+from syfis.io.resources import read_vocab_json, read_vocab_text
 from syfis.landmarks.agreement import fold
 from syfis.landmarks.canonical import LabelCanon
 from syfis.landmarks.detector import Detection
@@ -183,12 +183,8 @@ def _spread_to_groups(evidence: dict[str, dict[str, float]], canon: LabelCanon
 
 def load_room_map(path: str | Path | None = None, canon: LabelCanon | None = None) -> RoomMap:
     """The room map at ``path`` (default: the committed ``vocab/room_types.json``)."""
-    path = Path(path) if path is not None else vocab_dir() / ROOM_FILE
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise DataError(path, "", f"cannot read the room map: {e}",
-                        f"pass a JSON file in the format of vocab/{ROOM_FILE}") from None
+    path, text = read_vocab_text(path, ROOM_FILE, "room map",
+                                 f"pass a JSON file in the format of vocab/{ROOM_FILE}")
     return parse_room_map(text, str(path), canon)
 
 
@@ -290,12 +286,8 @@ def count_examples(examples: Iterable[tuple[Iterable[str], str]]) -> tuple[dict[
 def load_room_model(path: str | Path | None = None, room_map: RoomMap | None = None) -> RoomModel:
     """The model at ``path`` (default: the committed ``vocab/room_model.json``); room names from
     ``room_map`` (default: the committed map)."""
-    path = Path(path) if path is not None else vocab_dir() / MODEL_FILE
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DataError(path, "", f"cannot read the room model: {e}",
-                        "rebuild it with `syfis vocab rooms --data-dir DIR`") from None
+    path, data = read_vocab_json(path, MODEL_FILE, "room model",
+                                 "rebuild it with `syfis vocab rooms --data-dir DIR`")
     if not isinstance(data, dict) or data.get("schema") != MODEL_SCHEMA:
         raise DataError(path, "", f"not a room model (expected \"schema\": {MODEL_SCHEMA!r})",
                         "rebuild it with `syfis vocab rooms --data-dir DIR`")

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from syfis.errors import DataError
-from syfis.io.resources import vocab_dir
+from syfis.io.resources import read_vocab_json, vocab_dir
 from syfis.landmarks.agreement import fold, head_noun
 from syfis.world.graph import NavGraph, agent_views
 
@@ -87,12 +87,8 @@ class Nameability(Mapping[str, float]):
 
 def load_nameability(path: str | Path | None = None) -> Nameability:
     """The nameability prior at ``path`` (default: the committed ``vocab/landmark_nameability.json``)."""
-    path = Path(path) if path is not None else vocab_dir() / NAMEABILITY_FILE
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise DataError(path, "", f"cannot read the nameability prior: {e}",
-                        "rebuild it with `syfis vocab nameability --data-dir DIR`") from None
+    path, data = read_vocab_json(path, NAMEABILITY_FILE, "nameability prior",
+                                 "rebuild it with `syfis vocab nameability --data-dir DIR`")
     if not isinstance(data, dict) or data.get("schema") != SCHEMA or not isinstance(data.get("labels"), dict):
         raise DataError(path, "", f"not a nameability prior (expected \"schema\": {SCHEMA!r} and 'labels')",
                         "rebuild it with `syfis vocab nameability --data-dir DIR`")
